@@ -1,0 +1,40 @@
+"""Exceptions raised by lidarnav. Every one names what was wrong and where."""
+
+from __future__ import annotations
+
+
+class LidarnavError(Exception):
+    """Base class of every error lidarnav raises on purpose."""
+
+
+class ConfigError(LidarnavError, ValueError):
+    """A configuration value is out of range or inconsistent."""
+
+
+class WorldFileError(LidarnavError, ValueError):
+    """A world / map file is missing, truncated or malformed.
+
+    ``path`` is the file, ``field`` the key, line or element that is wrong.
+    """
+
+    def __init__(self, path: object, field: str, message: str) -> None:
+        self.path = str(path)
+        self.field = field
+        self.message = message
+        super().__init__(f"{self.path}: {field}: {message}")
+
+
+class GeometryError(LidarnavError, ValueError):
+    """A shape is degenerate (non-convex polygon, zero radius, z_max <= z_min, ...)."""
+
+
+class SpawnError(LidarnavError, ValueError):
+    """A robot was placed inside a solid or outside the scene."""
+
+
+class InvalidCommandError(LidarnavError, ValueError):
+    """A velocity command is NaN/inf or otherwise unusable."""
+
+
+class SensorError(LidarnavError, ValueError):
+    """A sensor was configured in a way that cannot produce readings."""

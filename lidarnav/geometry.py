@@ -1,0 +1,84 @@
+"""SE(2) poses, angle wrapping and the relative target of paper 000 (eq. 2).
+
+Frames are named in docstrings: a ``Pose2`` is always "pose of frame B expressed in frame A".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def wrap_angle(a):
+    """Wrap an angle (scalar or array) to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi if isinstance(a, np.ndarray) else (
+        (a + math.pi) % (2.0 * math.pi) - math.pi
+    )
+
+
+@dataclass(frozen=True)
+class Pose2:
+    """A planar pose (x, y, theta): metres and radians."""
+
+    x: float = 0.0
+    y: float = 0.0
+    theta: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("x", "y", "theta"):
+            v = getattr(self, name)
+            if not math.isfinite(v):
+                raise ValueError(f"Pose2.{name} must be finite, got {v!r}")
+
+    @classmethod
+    def from_array(cls, a) -> Pose2:
+        a = np.asarray(a, dtype=float).reshape(-1)
+        if a.shape[0] != 3:
+            raise ValueError(f"Pose2.from_array expects 3 values, got shape {a.shape}")
+        return cls(float(a[0]), float(a[1]), float(a[2]))
+
+    def as_array(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.theta])
+
+    def compose(self, other: Pose2) -> Pose2:
+        """self ⊕ other: ``other`` expressed in this pose's frame, returned in the parent frame."""
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        return Pose2(
+            self.x + c * other.x - s * other.y,
+            self.y + s * other.x + c * other.y,
+            wrap_angle(self.theta + other.theta),
+        )
+
+    def inverse(self) -> Pose2:
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        return Pose2(-c * self.x - s * self.y, s * self.x - c * self.y, wrap_angle(-self.theta))
+
+    def between(self, other: Pose2) -> Pose2:
+        """The pose of ``other`` expressed in this pose's frame (self⁻¹ ⊕ other)."""
+        return self.inverse().compose(other)
+
+    def transform_points(self, pts: np.ndarray) -> np.ndarray:
+        """Map (N, 2) points from this pose's frame to the parent frame."""
+        pts = np.asarray(pts, dtype=float)
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        out = np.empty_like(pts)
+        out[:, 0] = self.x + c * pts[:, 0] - s * pts[:, 1]
+        out[:, 1] = self.y + s * pts[:, 0] + c * pts[:, 1]
+        return out
+
+    def matrix(self) -> np.ndarray:
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        return np.array([[c, -s, self.x], [s, c, self.y], [0.0, 0.0, 1.0]])
+
+
+def relative_target(robot: Pose2, target: Pose2) -> tuple[float, float, float]:
+    """Paper 000, eq. 2: the target C_d = (X_d, Y_d, theta_d) in the robot (base) frame."""
+    rel = robot.between(target)
+    return rel.x, rel.y, rel.theta
+
+
+def rot_z(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
