@@ -13,8 +13,10 @@ import numpy as np
 
 def wrap_angle(a):
     """Wrap an angle (scalar or array) to [-pi, pi)."""
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi if isinstance(a, np.ndarray) else (
-        (a + math.pi) % (2.0 * math.pi) - math.pi
+    return (
+        (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+        if isinstance(a, np.ndarray)
+        else ((a + math.pi) % (2.0 * math.pi) - math.pi)
     )
 
 

@@ -46,8 +46,10 @@ class OccupancyGrid:
         return ix, iy
 
     def cell_to_world(self, ix, iy):
-        return (self.origin[0] + (np.asarray(ix) + 0.5) * self.resolution,
-                self.origin[1] + (np.asarray(iy) + 0.5) * self.resolution)
+        return (
+            self.origin[0] + (np.asarray(ix) + 0.5) * self.resolution,
+            self.origin[1] + (np.asarray(iy) + 0.5) * self.resolution,
+        )
 
     def in_bounds(self, ix, iy):
         return (ix >= 0) & (iy >= 0) & (ix < self.width) & (iy < self.height)
@@ -90,8 +92,13 @@ class OccupancyGrid:
         return bool(la != 0 and la == lb)
 
 
-def rasterize(scene, resolution: float = 0.05, z_band: tuple[float, float] = (0.0, 2.0),
-              mode: Literal["center", "touch"] = "center", bounds=None) -> OccupancyGrid:
+def rasterize(
+    scene,
+    resolution: float = 0.05,
+    z_band: tuple[float, float] = (0.0, 2.0),
+    mode: Literal["center", "touch"] = "center",
+    bounds=None,
+) -> OccupancyGrid:
     """Rasterise the solids of ``scene`` that occupy some height in ``z_band``.
 
     mode="center": a cell is occupied when its centre lies in a footprint (exact round trip for
@@ -109,6 +116,10 @@ def rasterize(scene, resolution: float = 0.05, z_band: tuple[float, float] = (0.
     half = 0.5 * resolution
     for s in scene.solids:
         if not s.overlaps_band(*z_band):
+            continue
+        rect = _axis_rect(s.vertices) if s.kind == "polygon" else None
+        if rect is not None:
+            _fill_axis_rect(data, rect, resolution, (x0, y0), mode)
             continue
         ax0, ay0, ax1, ay1 = s.aabb()
         pad = resolution if mode == "touch" else 0.0
@@ -134,6 +145,58 @@ def rasterize(scene, resolution: float = 0.05, z_band: tuple[float, float] = (0.
                 m &= n[k, 0] * X + n[k, 1] * Y - half * (abs(n[k, 0]) + abs(n[k, 1])) <= d[k] + 1e-12
         data[j0:j1, i0:i1] |= m
     return OccupancyGrid(data, float(resolution), (float(x0), float(y0)))
+
+
+def _axis_rect(vertices: np.ndarray) -> tuple[float, float, float, float] | None:
+    """(x_min, y_min, x_max, y_max) when a convex polygon is an axis-aligned rectangle, else None."""
+    if vertices.shape != (4, 2):
+        return None
+    pts = vertices.tolist()
+    xs = {p[0] for p in pts}
+    ys = {p[1] for p in pts}
+    if len(xs) != 2 or len(ys) != 2 or len({(p[0], p[1]) for p in pts}) != 4:
+        return None
+    return (min(xs), min(ys), max(xs), max(ys))
+
+
+def _cell_span(lo: float, hi: float, origin: float, res: float, n: int, mode: str) -> tuple[int, int]:
+    """Half-open range of cells along one axis that an interval [lo, hi] covers.
+
+    Evaluates, cell by cell near the ends, the very float expressions of the general polygon path
+    (centre in the half-planes with their 1e-12 slack, or the cell-square overlap for "touch"),
+    so both paths give identical grids; the conditions are monotone, so the set is one run.
+    """
+    half = 0.5 * res
+    if mode == "center":
+        lo_d, hi_d = -lo + 1e-12, hi + 1e-12
+
+        def inside(i: int) -> bool:
+            c = origin + (i + 0.5) * res
+            return -c <= lo_d and c <= hi_d
+    else:
+
+        def inside(i: int) -> bool:
+            c = origin + (i + 0.5) * res
+            return c + half >= lo and c - half <= hi
+
+    pad = res if mode == "touch" else 0.0
+    a = max(0, int(math.floor((lo - pad - origin) / res)))
+    b = min(n, int(math.ceil((hi + pad - origin) / res)) + 1)
+    while a < b and not inside(a):
+        a += 1
+    while b > a and not inside(b - 1):
+        b -= 1
+    return a, b
+
+
+def _fill_axis_rect(
+    data: np.ndarray, rect: tuple[float, float, float, float], res: float, origin: tuple[float, float], mode: str
+) -> None:
+    """Mark the cells of an axis-aligned rectangle: the fast path of :func:`rasterize`."""
+    i0, i1 = _cell_span(rect[0], rect[2], origin[0], res, data.shape[1], mode)
+    j0, j1 = _cell_span(rect[1], rect[3], origin[1], res, data.shape[0], mode)
+    if i0 < i1 and j0 < j1:
+        data[j0:j1, i0:i1] = True
 
 
 def grid_to_rectangles(occ: np.ndarray) -> list[tuple[int, int, int, int]]:

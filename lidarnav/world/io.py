@@ -51,8 +51,11 @@ def scene_from_dict(d, path="<dict>") -> Scene:
     materials = dict(DEFAULT_MATERIALS)
     for k, m in (d.get("materials") or {}).items():
         try:
-            materials[k] = Material(k, tuple(_vec(path, f"materials.{k}.color", m.get("color"), 3)),
-                                    _num(path, f"materials.{k}.lidar_visibility", m.get("lidar_visibility", 1.0)))
+            materials[k] = Material(
+                k,
+                tuple(_vec(path, f"materials.{k}.color", m.get("color"), 3)),
+                _num(path, f"materials.{k}.lidar_visibility", m.get("lidar_visibility", 1.0)),
+            )
         except (GeometryError, AttributeError) as e:
             raise WorldFileError(path, f"materials.{k}", str(e)) from e
     solids = []
@@ -71,8 +74,11 @@ def scene_from_dict(d, path="<dict>") -> Scene:
         try:
             if kind == "circle":
                 c = _vec(path, f"{f}.center", s.get("center"), 2)
-                solids.append(Solid.circle(c[0], c[1], _num(path, f"{f}.radius", s.get("radius")), z[0], z[1], mat,
-                                           s.get("name", "")))
+                solids.append(
+                    Solid.circle(
+                        c[0], c[1], _num(path, f"{f}.radius", s.get("radius")), z[0], z[1], mat, s.get("name", "")
+                    )
+                )
             elif kind == "polygon":
                 vs = s.get("vertices")
                 if not isinstance(vs, list) or len(vs) < 3:

@@ -154,8 +154,17 @@ class Solid:
 
     @classmethod
     def rect(cls, x_min, y_min, x_max, y_max, z_min=0.0, z_max=2.5, material="wall", name="") -> Solid:
-        return cls.box(0.5 * (x_min + x_max), 0.5 * (y_min + y_max), x_max - x_min, y_max - y_min,
-                       0.0, z_min, z_max, material, name)
+        return cls.box(
+            0.5 * (x_min + x_max),
+            0.5 * (y_min + y_max),
+            x_max - x_min,
+            y_max - y_min,
+            0.0,
+            z_min,
+            z_max,
+            material,
+            name,
+        )
 
     @classmethod
     def segment_wall(cls, x0, y0, x1, y1, thickness=0.1, z_min=0.0, z_max=2.5, material="wall", name="") -> Solid:
@@ -163,8 +172,17 @@ class Solid:
         length = math.hypot(x1 - x0, y1 - y0)
         if length <= 0:
             raise GeometryError(f"solid {name!r}: wall segment has zero length")
-        return cls.box(0.5 * (x0 + x1), 0.5 * (y0 + y1), length, thickness, math.atan2(y1 - y0, x1 - x0),
-                       z_min, z_max, material, name)
+        return cls.box(
+            0.5 * (x0 + x1),
+            0.5 * (y0 + y1),
+            length,
+            thickness,
+            math.atan2(y1 - y0, x1 - x0),
+            z_min,
+            z_max,
+            material,
+            name,
+        )
 
     @classmethod
     def polygon(cls, vertices, z_min=0.0, z_max=2.5, material="wall", name="") -> Solid:
@@ -273,8 +291,13 @@ class Scene:
     def size(self) -> tuple[float, float]:
         return (self.bounds[2] - self.bounds[0], self.bounds[3] - self.bounds[1])
 
-    def occupancy_grid(self, resolution: float = 0.05, z_band: tuple[float, float] = (0.0, 2.0),
-                       mode: Literal["center", "touch"] = "center", bounds=None):
+    def occupancy_grid(
+        self,
+        resolution: float = 0.05,
+        z_band: tuple[float, float] = (0.0, 2.0),
+        mode: Literal["center", "touch"] = "center",
+        bounds=None,
+    ):
         """Rasterise solids that occupy some height in ``z_band`` (see :func:`lidarnav.world.grid.rasterize`)."""
         from lidarnav.world.grid import rasterize
 
@@ -282,14 +305,21 @@ class Scene:
 
     # -- serialisation ------------------------------------------------------------------------
     def to_dict(self) -> dict:
-        d: dict = {"lidarnav_scene": 1, "name": self.name, "bounds": [_r(v) for v in self.bounds],
-                   "ground_z": _r(self.ground_z), "ceiling_z": None if self.ceiling_z is None else _r(self.ceiling_z),
-                   "ground_color": [_r(c) for c in self.ground_color],
-                   "ceiling_color": [_r(c) for c in self.ceiling_color]}
+        d: dict = {
+            "lidarnav_scene": 1,
+            "name": self.name,
+            "bounds": [_r(v) for v in self.bounds],
+            "ground_z": _r(self.ground_z),
+            "ceiling_z": None if self.ceiling_z is None else _r(self.ceiling_z),
+            "ground_color": [_r(c) for c in self.ground_color],
+            "ceiling_color": [_r(c) for c in self.ceiling_color],
+        }
         custom = {k: m for k, m in self.materials.items() if DEFAULT_MATERIALS.get(k) != m}
         if custom:
-            d["materials"] = {k: {"color": [_r(c) for c in m.color], "lidar_visibility": _r(m.lidar_visibility)}
-                              for k, m in custom.items()}
+            d["materials"] = {
+                k: {"color": [_r(c) for c in m.color], "lidar_visibility": _r(m.lidar_visibility)}
+                for k, m in custom.items()
+            }
         if self.start is not None:
             d["start"] = [_r(v) for v in self.start.as_list()]
         if self.start_yaw is not None:

@@ -1,0 +1,224 @@
+"""LiDARs: a planar ``Lidar2D`` and a multi-ring ``Lidar3D`` with a Velodyne VLP-16 profile.
+
+Ranges are metres; a beam that returns nothing reads ``inf``. A 3D sweep is simulated column by
+column while the robot moves (each azimuth column is cast from the pose at its own time stamp),
+so a sweep taken while turning is motion-distorted exactly like a real one; points are expressed in
+the sensor frame at their capture time, with per-point ``ring``, ``azimuth`` and ``t`` (s since
+the sweep start) fields. ``organised`` range images are (rings, azimuths), ring 0 the lowest beam,
+column 0 at azimuth -π (behind), azimuth increasing counter-clockwise with time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lidarnav.errors import SensorError
+from lidarnav.pointcloud import PointCloud
+from lidarnav.robot import integrate_arc
+from lidarnav.sensors.base import Faults, Mount, Sensor
+from lidarnav.sensors.raycast import FACE_GROUND, cast_rays
+
+
+@dataclass(frozen=True)
+class LaserScan:
+    ranges: np.ndarray  # (B,) float32, inf = no return
+    angles: np.ndarray  # (B,) float32, radians in the sensor frame
+    range_min: float
+    range_max: float
+    t: float = 0.0
+
+    def points(self) -> np.ndarray:
+        """(M, 2) finite returns in the sensor frame."""
+        ok = np.isfinite(self.ranges)
+        return np.column_stack([self.ranges[ok] * np.cos(self.angles[ok]), self.ranges[ok] * np.sin(self.angles[ok])])
+
+
+@dataclass(frozen=True)
+class Lidar2DConfig:
+    fov: float = 2 * math.pi
+    n_beams: int = 360
+    max_range: float = 12.0
+    min_range: float = 0.05
+    noise_std: float = 0.0
+    dropout: float = 0.0  # probability a beam returns nothing
+    mount: Mount = field(default_factory=lambda: Mount(0.0, 0.0, 0.3, 0.0))
+    seed: int | None = 0
+
+    def __post_init__(self) -> None:
+        if self.n_beams < 1:
+            raise SensorError(f"Lidar2D needs n_beams >= 1, got {self.n_beams}")
+        if not (0 < self.fov <= 2 * math.pi + 1e-9):
+            raise SensorError(f"Lidar2D fov must be in (0, 2π], got {self.fov}")
+        if not (self.max_range > self.min_range >= 0):
+            raise SensorError(f"Lidar2D needs max_range > min_range >= 0, got {self.max_range}, {self.min_range}")
+        if self.noise_std < 0 or not 0 <= self.dropout <= 1:
+            raise SensorError("Lidar2D noise_std must be >= 0 and dropout in [0, 1]")
+
+
+def beam_angles(fov: float, n: int) -> np.ndarray:
+    if fov >= 2 * math.pi - 1e-9:
+        return -math.pi + np.arange(n) * (2 * math.pi / n)
+    if n == 1:
+        return np.zeros(1)
+    return np.linspace(-fov / 2, fov / 2, n)
+
+
+class Lidar2D(Sensor):
+    """A planar scanner at the mount height: it sees only solids that span that height."""
+
+    name = "lidar2d"
+
+    def __init__(self, config: Lidar2DConfig | None = None, faults: Faults | None = None, **kw) -> None:
+        self.config = config or Lidar2DConfig(**kw)
+        super().__init__(self.config.mount, self.config.seed, faults)
+        self.angles = beam_angles(self.config.fov, self.config.n_beams)
+        self._angles32 = self.angles.astype(np.float32)
+        self._smax = np.full(self.angles.shape, self.config.max_range)
+
+    def ranges_from(self, s: np.ndarray) -> np.ndarray:
+        """Post-process raw hit distances (S, B): noise, dropouts, max range -> float32 ranges."""
+        c = self.config
+        r = s.astype(np.float32)
+        if c.noise_std > 0:
+            finite = np.isfinite(r)
+            r[finite] = np.maximum(r[finite] + self.rng.normal(0.0, c.noise_std, finite.sum()), 0.0)
+            r[r > c.max_range] = np.inf
+        if c.dropout > 0:
+            r[self.rng.random(r.shape) < c.dropout] = np.inf
+        return r
+
+    def needs_rand(self, packed) -> bool:
+        return bool(np.any(packed.arrays.p_vis < 1.0))
+
+    def read(self, packed, scene_id: int, state) -> LaserScan:
+        origin = self.mount.world_origin(state)[None]
+        u = self.rng.random((1, self.angles.shape[0])) if self.needs_rand(packed) else None
+        s, _, _ = cast_rays(packed, scene_id, origin, self.angles, 0.0, self._smax, u)
+        r = self._corrupt(self.ranges_from(s)[0], state.t)
+        return self._freeze(
+            LaserScan(r, self._angles32, self.config.min_range, self.config.max_range, state.t), state.t
+        )
+
+
+@dataclass(frozen=True)
+class Lidar3DConfig:
+    """Defaults: Velodyne VLP-16 — 16 rings from -15° to +15°, 1800 azimuths, 10 Hz, 100 m."""
+
+    elevations_deg: tuple[float, ...] = tuple(float(e) for e in np.linspace(-15.0, 15.0, 16))
+    n_azimuth: int = 1800
+    rate_hz: float = 10.0
+    max_range: float = 100.0
+    min_range: float = 0.4
+    noise_std: float = 0.0
+    dropout: float = 0.0
+    motion_distortion: bool = True
+    mount: Mount = field(default_factory=lambda: Mount(0.0, 0.0, 0.6, 0.0))
+    seed: int | None = 0
+
+    def __post_init__(self) -> None:
+        if len(self.elevations_deg) < 1 or self.n_azimuth < 1:
+            raise SensorError("Lidar3D needs at least one ring and one azimuth")
+        if not (self.max_range > self.min_range >= 0) or self.rate_hz <= 0:
+            raise SensorError("Lidar3D needs max_range > min_range >= 0 and rate_hz > 0")
+
+
+VLP16 = Lidar3DConfig()
+
+
+@dataclass(frozen=True)
+class Lidar3DScan:
+    cloud: PointCloud  # valid returns, sensor frame at each point's capture time
+    range_image: np.ndarray  # (rings, n_azimuth) float32, inf = no return
+    elevations: np.ndarray  # (rings,) rad
+    azimuths: np.ndarray  # (n_azimuth,) rad
+    ground: np.ndarray  # (rings, n_azimuth) bool: the return is from the ground plane
+    t: float = 0.0
+
+
+class Lidar3D(Sensor):
+    name = "lidar3d"
+
+    def __init__(self, config: Lidar3DConfig | None = None, faults: Faults | None = None, **kw) -> None:
+        self.config = config or Lidar3DConfig(**kw)
+        super().__init__(self.config.mount, self.config.seed, faults)
+        c = self.config
+        self.elevations = np.deg2rad(np.asarray(c.elevations_deg, dtype=float))
+        self.azimuths = -math.pi + np.arange(c.n_azimuth) * (2 * math.pi / c.n_azimuth)
+        self._tz = np.tan(self.elevations)
+        self._cos_el = np.cos(self.elevations)
+        self._smax = c.max_range * self._cos_el
+        self.col_time = np.arange(c.n_azimuth) / c.n_azimuth / c.rate_hz
+        # unit directions in the sensor frame, (rings, az, 3)
+        ce = self._cos_el[:, None]
+        self._dirs = np.stack(
+            [
+                ce * np.cos(self.azimuths)[None],
+                ce * np.sin(self.azimuths)[None],
+                np.broadcast_to(np.sin(self.elevations)[:, None], (len(self.elevations), c.n_azimuth)),
+            ],
+            axis=-1,
+        ).astype(np.float32)
+        R, A = len(self.elevations), c.n_azimuth
+        self._ring = np.broadcast_to(np.arange(R, dtype=np.uint16)[:, None], (R, A))
+        self._az32 = np.broadcast_to(self.azimuths.astype(np.float32)[None], (R, A))
+        self._t32 = np.broadcast_to(self.col_time.astype(np.float32)[None], (R, A))
+
+    @property
+    def n_rays(self) -> int:
+        return len(self.elevations) * self.config.n_azimuth
+
+    def origins(self, state) -> np.ndarray:
+        """(n_azimuth, 4) sensor origins [x, y, z, yaw + azimuth] per column over the sweep that ends now."""
+        c = self.config
+        period = 1.0 / c.rate_hz
+        if c.motion_distortion and (state.v != 0.0 or state.omega != 0.0):
+            dts = self.col_time - period  # column times relative to now (<= 0)
+            poses = np.array([integrate_arc(state.x, state.y, state.theta, state.v, state.omega, dt) for dt in dts])
+            cth, sth = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+            m = self.mount
+            o = np.column_stack(
+                [
+                    poses[:, 0] + cth * m.x - sth * m.y,
+                    poses[:, 1] + sth * m.x + cth * m.y,
+                    np.full(len(dts), m.z),
+                    poses[:, 2] + m.yaw + self.azimuths,
+                ]
+            )
+        else:
+            o = np.repeat(self.mount.world_origin(state)[None], c.n_azimuth, axis=0)
+            o[:, 3] += self.azimuths
+        return o
+
+    def read(self, packed, scene_id: int, state) -> Lidar3DScan:
+        c = self.config
+        origins = self.origins(state)
+        R = len(self.elevations)
+        u = self.rng.random((c.n_azimuth, R)) if np.any(packed.arrays.p_vis < 1.0) else None
+        s, _, face = cast_rays(packed, scene_id, origins, np.zeros(R), self._tz, self._smax, u)
+        rng3 = (s / self._cos_el[None, :]).T.astype(np.float32)  # (R, A)
+        ground = (face.T == FACE_GROUND) & np.isfinite(rng3)
+        if c.noise_std > 0:
+            fin = np.isfinite(rng3)
+            rng3[fin] = np.maximum(rng3[fin] + self.rng.normal(0.0, c.noise_std, fin.sum()), 0.0)
+        rng3[rng3 < c.min_range] = np.inf
+        if c.dropout > 0:
+            rng3[self.rng.random(rng3.shape) < c.dropout] = np.inf
+        rng3 = self._corrupt(rng3, state.t)
+        ok = ~np.isinf(rng3)  # NaN faults stay in the cloud as NaN points, as a faulty driver would give
+        xyz = self._dirs[ok] * rng3[ok][:, None]
+        cloud = PointCloud(
+            xyz,
+            {
+                "ring": self._ring[ok],
+                "azimuth": self._az32[ok],
+                "t": self._t32[ok],
+                "intensity": np.where(ground[ok], 0.2, 0.6).astype(np.float32),
+            },
+            frame="lidar",
+            stamp=state.t,
+        )
+        scan = Lidar3DScan(cloud, rng3, self.elevations, self.azimuths, ground, state.t)
+        return self._freeze(scan, state.t)
