@@ -2,7 +2,7 @@
 
 One ray per pixel; faces are coloured by material and shaded by a fixed directional light
 (Lambert + ambient), the floor carries a 1 m checkerboard so that motion is visible, the ceiling
-is plain, and colours fade slightly with distance. Output: (H, W, 3) uint8.
+is plain, and colours fade slightly with distance. Output: (H, W, 3) uint8 and a depth image.
 """
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba as nb
 import numpy as np
 
 from lidarnav.errors import SensorError
@@ -21,7 +22,8 @@ from lidarnav.sensors.raycast import (
     FACE_GROUND,
     FACE_NONE,
     FACE_TOP,
-    cast_rays,
+    RayFan,
+    cast_fan,
 )
 
 _LIGHT = np.array([0.45, 0.30, 0.84]) / np.linalg.norm([0.45, 0.30, 0.84])
@@ -35,7 +37,7 @@ class CameraConfig:
     hfov_deg: float = 72.0
     max_range: float = 40.0
     ambient: float = 0.45
-    fog: float = 0.02  # fraction of brightness lost per metre (saturating)
+    fog: float = 0.02  # brightness lost per metre (saturating: 1 / (1 + fog * d))
     noise_std: float = 0.0  # pixel noise, in 0..255 units
     mount: Mount = field(default_factory=lambda: Mount(0.1, 0.0, 0.5, 0.0))
     seed: int | None = 0
@@ -51,6 +53,83 @@ class CameraConfig:
         return 0.5 * self.width / math.tan(math.radians(self.hfov_deg) / 2)
 
 
+@nb.njit(cache=True, _nrt=False)
+def _shade(
+    s,
+    prim,
+    face,
+    hp_nx,
+    hp_ny,
+    p_cx,
+    p_cy,
+    p_mat,
+    dirs,
+    yaw,
+    ox,
+    oy,
+    oz,
+    mat_colors,
+    ground,
+    ceil,
+    sky,
+    light,
+    ambient,
+    fog,
+    out,
+    depth,
+):
+    cy = math.cos(yaw)
+    sy = math.sin(yaw)
+    for k in range(s.shape[0]):
+        f = face[k]
+        if f == FACE_NONE:
+            out[k, 0] = sky[0]
+            out[k, 1] = sky[1]
+            out[k, 2] = sky[2]
+            depth[k] = np.inf
+            continue
+        dx = cy * dirs[k, 0] - sy * dirs[k, 1]
+        dy = sy * dirs[k, 0] + cy * dirs[k, 1]
+        dz = dirs[k, 2]
+        hn = math.sqrt(dx * dx + dy * dy)
+        dist = s[k] / hn if hn > 1e-12 else 0.0
+        hx = ox + dx * dist
+        hy = oy + dy * dist
+        nx = 0.0
+        ny = 0.0
+        nz = 0.0
+        if f >= 0:
+            nx = hp_nx[f]
+            ny = hp_ny[f]
+        elif f == FACE_CIRCLE:
+            p = prim[k]
+            nx = hx - p_cx[p]
+            ny = hy - p_cy[p]
+            nn = math.sqrt(nx * nx + ny * ny)
+            if nn > 0:
+                nx /= nn
+                ny /= nn
+        elif f == FACE_TOP or f == FACE_GROUND:
+            nz = 1.0
+        elif f == FACE_BOTTOM or f == FACE_CEILING:
+            nz = -1.0
+        if f == FACE_GROUND:
+            chk = 1.12 if (math.floor(hx) + math.floor(hy)) % 2 == 0 else 0.88
+            r, g, b = ground[0] * chk, ground[1] * chk, ground[2] * chk
+        elif f == FACE_CEILING:
+            r, g, b = ceil[0], ceil[1], ceil[2]
+        else:
+            m = p_mat[prim[k]]
+            r, g, b = mat_colors[m, 0], mat_colors[m, 1], mat_colors[m, 2]
+        lam = abs(nx * light[0] + ny * light[1] + nz * light[2])
+        k_shade = (ambient + (1.0 - ambient) * lam) / (1.0 + fog * dist)
+        out[k, 0] = min(r * k_shade, 1.0)
+        out[k, 1] = min(g * k_shade, 1.0)
+        out[k, 2] = min(b * k_shade, 1.0)
+        depth[k] = dist
+        _ = dz
+
+
 class Camera(Sensor):
     name = "camera"
 
@@ -62,13 +141,11 @@ class Camera(Sensor):
         u = (np.arange(c.width) + 0.5 - 0.5 * c.width) / f
         v = (np.arange(c.height) + 0.5 - 0.5 * c.height) / f
         U, V = np.meshgrid(u, v)  # (H, W)
-        dy, dz = -U, -V  # camera x forward, y left, z up
+        dy, dz = -U, -V  # camera body frame: x forward, y left, z up
         hn = np.sqrt(1.0 + dy * dy)
-        self._az = np.arctan2(dy, 1.0).ravel()
-        self._tz = (dz / hn).ravel()
-        self._smax = np.full(self._az.shape, c.max_range)
+        self.fan = RayFan(np.arctan2(dy, 1.0).ravel(), (dz / hn).ravel(), c.max_range)
         d = np.stack([np.ones_like(dy), dy, dz], -1).reshape(-1, 3)
-        self._dirs = d / np.linalg.norm(d, axis=1, keepdims=True)  # camera frame, unit
+        self._dirs = np.ascontiguousarray(d / np.linalg.norm(d, axis=1, keepdims=True))
 
     def intrinsics(self) -> np.ndarray:
         """K for the optical frame (x right, y down, z forward)."""
@@ -76,51 +153,42 @@ class Camera(Sensor):
         return np.array([[c.focal, 0, c.width / 2], [0, c.focal, c.height / 2], [0, 0, 1.0]])
 
     def render(self, packed, scene_id: int, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """RGB (H, W, 3) uint8 and depth along the ray (H, W) float32 from origin [x, y, z, yaw]."""
+        """RGB (H, W, 3) uint8 and ray depth (H, W) float32 (inf: sky) from origin [x, y, z, yaw]."""
         c = self.config
         A = packed.arrays
-        s, prim, face = cast_rays(packed, scene_id, origin[None], self._az, self._tz, self._smax)
-        s, prim, face = s[0], prim[0], face[0]
-        yaw = origin[3]
-        cy, sy = math.cos(yaw), math.sin(yaw)
-        d = self._dirs
-        dw = np.column_stack([cy * d[:, 0] - sy * d[:, 1], sy * d[:, 0] + cy * d[:, 1], d[:, 2]])
-        hn = np.hypot(dw[:, 0], dw[:, 1])
-        dist = np.where(np.isfinite(s), s / np.maximum(hn, 1e-12), np.inf)
-        hit = np.where(
-            np.isfinite(dist)[:, None], origin[None, :3] + dw * np.where(np.isfinite(dist), dist, 0)[:, None], 0
-        )
-        n = np.zeros((s.shape[0], 3))
-        color = np.tile(_SKY, (s.shape[0], 1))
+        s, prim, face = cast_fan(packed, scene_id, np.asarray(origin, float)[None], self.fan)
         scene = packed.scenes[scene_id]
-        mats = packed.material_colors[scene_id]
-        side = face >= 0
-        n[side, 0] = A.hp_nx[face[side]]
-        n[side, 1] = A.hp_ny[face[side]]
-        circ = face == FACE_CIRCLE
-        if circ.any():
-            p = prim[circ]
-            cx, cyy = A.p_cx[p], A.p_cy[p]
-            nn = np.column_stack([hit[circ, 0] - cx, hit[circ, 1] - cyy])
-            n[circ, :2] = nn / np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-12)
-        n[(face == FACE_TOP) | (face == FACE_GROUND)] = (0, 0, 1)
-        n[(face == FACE_BOTTOM) | (face == FACE_CEILING)] = (0, 0, -1)
-        solid = prim >= 0
-        color[solid] = mats[A.p_mat[prim[solid]]]
-        g = face == FACE_GROUND
-        if g.any():
-            checker = (np.floor(hit[g, 0]) + np.floor(hit[g, 1])) % 2 == 0
-            color[g] = np.asarray(scene.ground_color) * np.where(checker, 1.12, 0.88)[:, None]
-        color[face == FACE_CEILING] = scene.ceiling_color
-        lit = face != FACE_NONE
-        shade = c.ambient + (1 - c.ambient) * np.abs(n @ _LIGHT)
-        fade = 1.0 / (1.0 + c.fog * np.where(lit, dist, 0.0))
-        color[lit] *= (shade * fade)[lit, None]
-        img = np.clip(color * 255.0, 0, 255).reshape(c.height, c.width, 3)
+        n = s.shape[1]
+        rgb = np.empty((n, 3))
+        depth = np.empty(n)
+        _shade(
+            s[0],
+            prim[0],
+            face[0],
+            A.hp_nx,
+            A.hp_ny,
+            A.p_cx,
+            A.p_cy,
+            A.p_mat,
+            self._dirs,
+            float(origin[3]),
+            float(origin[0]),
+            float(origin[1]),
+            float(origin[2]),
+            packed.material_colors[scene_id],
+            np.asarray(scene.ground_color, float),
+            np.asarray(scene.ceiling_color, float),
+            _SKY,
+            _LIGHT,
+            c.ambient,
+            c.fog,
+            rgb,
+            depth,
+        )
+        img = (rgb * 255.0).reshape(c.height, c.width, 3)
         if c.noise_std > 0:
             img = np.clip(img + self.rng.normal(0, c.noise_std, img.shape), 0, 255)
-        depth = dist.reshape(c.height, c.width).astype(np.float32)
-        return img.astype(np.uint8), depth
+        return img.astype(np.uint8), depth.reshape(c.height, c.width).astype(np.float32)
 
     def read(self, packed, scene_id: int, state) -> np.ndarray:
         img, _ = self.render(packed, scene_id, self.mount.world_origin(state))

@@ -19,7 +19,7 @@ from lidarnav.errors import SensorError
 from lidarnav.pointcloud import PointCloud
 from lidarnav.robot import integrate_arc
 from lidarnav.sensors.base import Faults, Mount, Sensor
-from lidarnav.sensors.raycast import FACE_GROUND, cast_rays
+from lidarnav.sensors.raycast import FACE_GROUND, RayFan, cast_fan
 
 
 @dataclass(frozen=True)
@@ -76,7 +76,7 @@ class Lidar2D(Sensor):
         super().__init__(self.config.mount, self.config.seed, faults)
         self.angles = beam_angles(self.config.fov, self.config.n_beams)
         self._angles32 = self.angles.astype(np.float32)
-        self._smax = np.full(self.angles.shape, self.config.max_range)
+        self.fan = RayFan(self.angles, 0.0, self.config.max_range)
 
     def ranges_from(self, s: np.ndarray) -> np.ndarray:
         """Post-process raw hit distances (S, B): noise, dropouts, max range -> float32 ranges."""
@@ -96,7 +96,7 @@ class Lidar2D(Sensor):
     def read(self, packed, scene_id: int, state) -> LaserScan:
         origin = self.mount.world_origin(state)[None]
         u = self.rng.random((1, self.angles.shape[0])) if self.needs_rand(packed) else None
-        s, _, _ = cast_rays(packed, scene_id, origin, self.angles, 0.0, self._smax, u)
+        s, _, _ = cast_fan(packed, scene_id, origin, self.fan, u)
         r = self._corrupt(self.ranges_from(s)[0], state.t)
         return self._freeze(
             LaserScan(r, self._angles32, self.config.min_range, self.config.max_range, state.t), state.t
@@ -149,7 +149,7 @@ class Lidar3D(Sensor):
         self.azimuths = -math.pi + np.arange(c.n_azimuth) * (2 * math.pi / c.n_azimuth)
         self._tz = np.tan(self.elevations)
         self._cos_el = np.cos(self.elevations)
-        self._smax = c.max_range * self._cos_el
+        self.fan = RayFan(np.zeros(len(self.elevations)), self._tz, c.max_range * self._cos_el)
         self.col_time = np.arange(c.n_azimuth) / c.n_azimuth / c.rate_hz
         # unit directions in the sensor frame, (rings, az, 3)
         ce = self._cos_el[:, None]
@@ -197,7 +197,7 @@ class Lidar3D(Sensor):
         origins = self.origins(state)
         R = len(self.elevations)
         u = self.rng.random((c.n_azimuth, R)) if np.any(packed.arrays.p_vis < 1.0) else None
-        s, _, face = cast_rays(packed, scene_id, origins, np.zeros(R), self._tz, self._smax, u)
+        s, _, face = cast_fan(packed, scene_id, origins, self.fan, u)
         rng3 = (s / self._cos_el[None, :]).T.astype(np.float32)  # (R, A)
         ground = (face.T == FACE_GROUND) & np.isfinite(rng3)
         if c.noise_std > 0:

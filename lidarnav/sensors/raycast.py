@@ -77,7 +77,7 @@ class PackedScenes:
         self.arrays = _pack(self.scenes, cell_size)
         self.material_names = [list(s.materials) for s in self.scenes]
         self.material_colors = [
-            np.array([m.color for m in s.materials.values()], dtype=np.float32) for s in self.scenes
+            np.array([m.color for m in s.materials.values()], dtype=np.float64) for s in self.scenes
         ]
 
     @property
@@ -240,72 +240,11 @@ def _bin_kernel(ix0, iy0, ix1, iy1, nx, ny, first):
 # --------------------------------------------------------------------------------------------
 # kernels
 # --------------------------------------------------------------------------------------------
+# One function does a whole chunk of rays with the primitive tests written inline: numba passes
+# arrays between jitted functions by value, and a call per ray or per primitive costs more than
+# the geometry itself.
 @nb.njit(cache=True, _nrt=False)
-def _hit_prim(p_kind, p_cx, p_cy, p_r, p_h0, p_h1, hp_nx, hp_ny, hp_d, p_zlo, p_zhi, p, ox, oy, oz, ux, uy, tz):
-    """Entry distance s of the ray into prism p (inf if none) and the face code."""
-    if p_kind[p] == KIND_CIRCLE:
-        dx = ox - p_cx[p]
-        dy = oy - p_cy[p]
-        b = dx * ux + dy * uy
-        c = dx * dx + dy * dy - p_r[p] * p_r[p]
-        disc = b * b - c
-        if disc < 0.0:
-            return np.inf, FACE_NONE
-        sq = math.sqrt(disc)
-        t_in = -b - sq
-        t_out = -b + sq
-        face = FACE_CIRCLE
-    else:
-        t_in = -1e300
-        t_out = 1e300
-        face = FACE_NONE
-        for h in range(p_h0[p], p_h1[p]):
-            den = hp_nx[h] * ux + hp_ny[h] * uy
-            num = hp_d[h] - (hp_nx[h] * ox + hp_ny[h] * oy)
-            if den == 0.0:
-                if num < 0.0:
-                    return np.inf, FACE_NONE
-            elif den < 0.0:
-                t = num / den
-                if t > t_in:
-                    t_in = t
-                    face = h
-            else:
-                t = num / den
-                if t < t_out:
-                    t_out = t
-        if t_in > t_out:
-            return np.inf, FACE_NONE
-    zlo = p_zlo[p]
-    zhi = p_zhi[p]
-    if tz == 0.0:
-        if oz < zlo or oz > zhi:
-            return np.inf, FACE_NONE
-        z_in = -1e300
-        z_out = 1e300
-        zface = FACE_NONE
-    elif tz > 0.0:
-        z_in = (zlo - oz) / tz
-        z_out = (zhi - oz) / tz
-        zface = FACE_BOTTOM
-    else:
-        z_in = (zhi - oz) / tz
-        z_out = (zlo - oz) / tz
-        zface = FACE_TOP
-    enter = t_in
-    if z_in > enter:
-        enter = z_in
-        face = zface
-    ex = t_out if t_out < z_out else z_out
-    if enter < 0.0:
-        enter = 0.0
-    if enter > ex:
-        return np.inf, FACE_NONE
-    return enter, face
-
-
-@nb.njit(cache=True, _nrt=False)
-def _cast_arrays(
+def _cast_chunk(
     p_kind,
     p_zlo,
     p_zhi,
@@ -328,207 +267,206 @@ def _cast_arrays(
     g_ceil,
     cell_ptr,
     cell_items,
-    s,
-    ox,
-    oy,
-    oz,
-    ux,
-    uy,
-    tz,
-    smax,
+    scene_ids,
+    origins,
+    caz,
+    saz,
+    tzs,
+    smaxs,
     urand,
+    has_u,
+    out_s,
+    out_p,
+    out_f,
+    k0,
+    k1,
 ):
-    """Cast one ray in scene s. Returns (s_hit, prim, face); s_hit = inf when nothing within smax."""
-    best = np.inf
-    best_p = -1
-    best_f = FACE_NONE
-    lim = smax
-    if tz < 0.0:
-        sg = (oz - g_ground[s]) / (-tz)
-        if sg <= lim:
-            lim = sg
-            best = sg
-            best_f = FACE_GROUND
-    elif tz > 0.0 and not math.isnan(g_ceil[s]):
-        sc = (g_ceil[s] - oz) / tz
-        if sc <= lim:
-            lim = sc
-            best = sc
-            best_f = FACE_CEILING
-    x0 = g_x0[s]
-    y0 = g_y0[s]
-    cs = g_cs[s]
-    nx = g_nx[s]
-    ny = g_ny[s]
-    off = g_off[s]
-    # clip the ray to the grid rectangle
-    t0 = 0.0
-    t1 = lim
-    gx1 = x0 + nx * cs
-    gy1 = y0 + ny * cs
-    if ux == 0.0:
-        if ox < x0 or ox > gx1:
-            return best, best_p, best_f
-    else:
-        ta = (x0 - ox) / ux
-        tb = (gx1 - ox) / ux
-        if ta > tb:
-            ta, tb = tb, ta
-        t0 = max(t0, ta)
-        t1 = min(t1, tb)
-    if uy == 0.0:
-        if oy < y0 or oy > gy1:
-            return best, best_p, best_f
-    else:
-        ta = (y0 - oy) / uy
-        tb = (gy1 - oy) / uy
-        if ta > tb:
-            ta, tb = tb, ta
-        t0 = max(t0, ta)
-        t1 = min(t1, tb)
-    if t0 > t1:
-        return best, best_p, best_f
-    px = ox + ux * t0
-    py = oy + uy * t0
-    ix = min(max(int((px - x0) / cs), 0), nx - 1)
-    iy = min(max(int((py - y0) / cs), 0), ny - 1)
-    if ux > 0.0:
-        stepx = 1
-        tnx = (x0 + (ix + 1) * cs - ox) / ux
-        tdx = cs / ux
-    elif ux < 0.0:
-        stepx = -1
-        tnx = (x0 + ix * cs - ox) / ux
-        tdx = -cs / ux
-    else:
-        stepx = 0
-        tnx = np.inf
-        tdx = np.inf
-    if uy > 0.0:
-        stepy = 1
-        tny = (y0 + (iy + 1) * cs - oy) / uy
-        tdy = cs / uy
-    elif uy < 0.0:
-        stepy = -1
-        tny = (y0 + iy * cs - oy) / uy
-        tdy = -cs / uy
-    else:
-        stepy = 0
-        tny = np.inf
-        tdy = np.inf
-    while True:
-        c = off + iy * nx + ix
-        for k in range(cell_ptr[c], cell_ptr[c + 1]):
-            p = cell_items[k]
-            v = p_vis[p]
-            if v < 1.0 and urand >= v:
-                continue
-            sh, fh = _hit_prim(
-                p_kind,
-                p_cx,
-                p_cy,
-                p_r,
-                p_h0,
-                p_h1,
-                hp_nx,
-                hp_ny,
-                hp_d,
-                p_zlo,
-                p_zhi,
-                p,
-                ox,
-                oy,
-                oz,
-                ux,
-                uy,
-                tz,
-            )
-            if sh < best and sh <= lim:
-                best = sh
-                best_p = p
-                best_f = fh
-        t_exit = tnx if tnx < tny else tny
-        if best <= t_exit or t_exit > t1:
-            break
-        if tnx < tny:
-            ix += stepx
-            if ix < 0 or ix >= nx:
-                break
-            tnx += tdx
+    nb_rays = caz.shape[0]
+    last_i = -1
+    cyaw = 1.0
+    syaw = 0.0
+    for k in range(k0, k1):
+        i = k // nb_rays
+        j = k - i * nb_rays
+        s = scene_ids[i]
+        ox = origins[i, 0]
+        oy = origins[i, 1]
+        oz = origins[i, 2]
+        if i != last_i:
+            cyaw = math.cos(origins[i, 3])
+            syaw = math.sin(origins[i, 3])
+            last_i = i
+        ux = cyaw * caz[j] - syaw * saz[j]
+        uy = syaw * caz[j] + cyaw * saz[j]
+        tz = tzs[j]
+        urnd = urand[i, j] if has_u else 0.0
+        best = np.inf
+        best_p = -1
+        best_f = FACE_NONE
+        lim = smaxs[j]
+        if tz < 0.0:
+            sg = (oz - g_ground[s]) / (-tz)
+            if sg <= lim:
+                lim = sg
+                best = sg
+                best_f = FACE_GROUND
+        elif tz > 0.0 and not math.isnan(g_ceil[s]):
+            sc = (g_ceil[s] - oz) / tz
+            if sc <= lim:
+                lim = sc
+                best = sc
+                best_f = FACE_CEILING
+        x0 = g_x0[s]
+        y0 = g_y0[s]
+        cs = g_cs[s]
+        nx = g_nx[s]
+        ny = g_ny[s]
+        off = g_off[s]
+        # clip the ray to the grid rectangle
+        t0 = 0.0
+        t1 = lim
+        inside = True
+        if ux == 0.0:
+            if ox < x0 or ox > x0 + nx * cs:
+                inside = False
         else:
-            iy += stepy
-            if iy < 0 or iy >= ny:
-                break
-            tny += tdy
-    return best, best_p, best_f
+            ta = (x0 - ox) / ux
+            tb = (x0 + nx * cs - ox) / ux
+            if ta > tb:
+                ta, tb = tb, ta
+            t0 = max(t0, ta)
+            t1 = min(t1, tb)
+        if uy == 0.0:
+            if oy < y0 or oy > y0 + ny * cs:
+                inside = False
+        else:
+            ta = (y0 - oy) / uy
+            tb = (y0 + ny * cs - oy) / uy
+            if ta > tb:
+                ta, tb = tb, ta
+            t0 = max(t0, ta)
+            t1 = min(t1, tb)
+        if inside and t0 <= t1:
+            ix = min(max(int((ox + ux * t0 - x0) / cs), 0), nx - 1)
+            iy = min(max(int((oy + uy * t0 - y0) / cs), 0), ny - 1)
+            if ux > 0.0:
+                stepx = 1
+                tnx = (x0 + (ix + 1) * cs - ox) / ux
+                tdx = cs / ux
+            elif ux < 0.0:
+                stepx = -1
+                tnx = (x0 + ix * cs - ox) / ux
+                tdx = -cs / ux
+            else:
+                stepx = 0
+                tnx = np.inf
+                tdx = np.inf
+            if uy > 0.0:
+                stepy = 1
+                tny = (y0 + (iy + 1) * cs - oy) / uy
+                tdy = cs / uy
+            elif uy < 0.0:
+                stepy = -1
+                tny = (y0 + iy * cs - oy) / uy
+                tdy = -cs / uy
+            else:
+                stepy = 0
+                tny = np.inf
+                tdy = np.inf
+            while True:
+                c = off + iy * nx + ix
+                for kk in range(cell_ptr[c], cell_ptr[c + 1]):
+                    p = cell_items[kk]
+                    vis = p_vis[p]
+                    if vis < 1.0 and urnd >= vis:
+                        continue
+                    # --- ray vs convex prism p: footprint interval [t_in, t_out], then z interval
+                    face = FACE_NONE
+                    if p_kind[p] == KIND_CIRCLE:
+                        dx = ox - p_cx[p]
+                        dy = oy - p_cy[p]
+                        b = dx * ux + dy * uy
+                        disc = b * b - (dx * dx + dy * dy - p_r[p] * p_r[p])
+                        if disc < 0.0:
+                            continue
+                        sq = math.sqrt(disc)
+                        t_in = -b - sq
+                        t_out = -b + sq
+                        face = FACE_CIRCLE
+                    else:
+                        t_in = -1e300
+                        t_out = 1e300
+                        miss = False
+                        for h in range(p_h0[p], p_h1[p]):
+                            den = hp_nx[h] * ux + hp_ny[h] * uy
+                            num = hp_d[h] - (hp_nx[h] * ox + hp_ny[h] * oy)
+                            if den == 0.0:
+                                if num < 0.0:
+                                    miss = True
+                                    break
+                            elif den < 0.0:
+                                t = num / den
+                                if t > t_in:
+                                    t_in = t
+                                    face = h
+                            else:
+                                t = num / den
+                                if t < t_out:
+                                    t_out = t
+                        if miss or t_in > t_out:
+                            continue
+                    zlo = p_zlo[p]
+                    zhi = p_zhi[p]
+                    if tz == 0.0:
+                        if oz < zlo or oz > zhi:
+                            continue
+                        z_in = -1e300
+                        z_out = 1e300
+                        zface = FACE_NONE
+                    elif tz > 0.0:
+                        z_in = (zlo - oz) / tz
+                        z_out = (zhi - oz) / tz
+                        zface = FACE_BOTTOM
+                    else:
+                        z_in = (zhi - oz) / tz
+                        z_out = (zlo - oz) / tz
+                        zface = FACE_TOP
+                    enter = t_in
+                    if z_in > enter:
+                        enter = z_in
+                        face = zface
+                    ex = t_out if t_out < z_out else z_out
+                    if enter < 0.0:
+                        enter = 0.0
+                    if enter <= ex and enter < best and enter <= lim:
+                        best = enter
+                        best_p = p
+                        best_f = face
+                t_exit = tnx if tnx < tny else tny
+                if best <= t_exit or t_exit > t1:
+                    break
+                if tnx < tny:
+                    ix += stepx
+                    if ix < 0 or ix >= nx:
+                        break
+                    tnx += tdx
+                else:
+                    iy += stepy
+                    if iy < 0 or iy >= ny:
+                        break
+                    tny += tdy
+        out_s[i, j] = best
+        out_p[i, j] = best_p
+        out_f[i, j] = best_f
 
 
-@nb.njit(cache=True, _nrt=False)
-def cast_one(A, s, ox, oy, oz, ux, uy, tz, smax, urand):
-    """Cast one ray in scene s. Returns (s_hit, prim, face); s_hit = inf when nothing within smax."""
-    return _cast_arrays(
-        A.p_kind,
-        A.p_zlo,
-        A.p_zhi,
-        A.p_vis,
-        A.p_cx,
-        A.p_cy,
-        A.p_r,
-        A.p_h0,
-        A.p_h1,
-        A.hp_nx,
-        A.hp_ny,
-        A.hp_d,
-        A.g_x0,
-        A.g_y0,
-        A.g_cs,
-        A.g_nx,
-        A.g_ny,
-        A.g_off,
-        A.g_ground,
-        A.g_ceil,
-        A.cell_ptr,
-        A.cell_items,
-        s,
-        ox,
-        oy,
-        oz,
-        ux,
-        uy,
-        tz,
-        smax,
-        urand,
-    )
+CHUNK = 256
 
 
 @nb.njit(cache=True, _nrt=False)
 def _cast_serial(A, scene_ids, origins, caz, saz, tz, smax, urand, out_s, out_p, out_f):
-    nb_rays = caz.shape[0]
-    has_u = urand.shape[0] > 0
-    (
-        p_kind,
-        p_zlo,
-        p_zhi,
-        p_vis,
-        p_cx,
-        p_cy,
-        p_r,
-        p_h0,
-        p_h1,
-        hp_nx,
-        hp_ny,
-        hp_d,
-        g_x0,
-        g_y0,
-        g_cs,
-        g_nx,
-        g_ny,
-        g_off,
-        g_ground,
-        g_ceil,
-        cell_ptr,
-        cell_items,
-    ) = (
+    n = origins.shape[0] * caz.shape[0]
+    _cast_chunk(
         A.p_kind,
         A.p_zlo,
         A.p_zhi,
@@ -551,153 +489,101 @@ def _cast_serial(A, scene_ids, origins, caz, saz, tz, smax, urand, out_s, out_p,
         A.g_ceil,
         A.cell_ptr,
         A.cell_items,
+        scene_ids,
+        origins,
+        caz,
+        saz,
+        tz,
+        smax,
+        urand,
+        urand.shape[0] > 0,
+        out_s,
+        out_p,
+        out_f,
+        0,
+        n,
     )
-    for k in range(origins.shape[0] * nb_rays):
-        i = k // nb_rays
-        j = k - i * nb_rays
-        cy_ = math.cos(origins[i, 3])
-        sy_ = math.sin(origins[i, 3])
-        ux = cy_ * caz[j] - sy_ * saz[j]
-        uy = sy_ * caz[j] + cy_ * saz[j]
-        u = urand[i, j] if has_u else 0.0
-        sh, ph, fh = _cast_arrays(
-            p_kind,
-            p_zlo,
-            p_zhi,
-            p_vis,
-            p_cx,
-            p_cy,
-            p_r,
-            p_h0,
-            p_h1,
-            hp_nx,
-            hp_ny,
-            hp_d,
-            g_x0,
-            g_y0,
-            g_cs,
-            g_nx,
-            g_ny,
-            g_off,
-            g_ground,
-            g_ceil,
-            cell_ptr,
-            cell_items,
-            scene_ids[i],
-            origins[i, 0],
-            origins[i, 1],
-            origins[i, 2],
-            ux,
-            uy,
-            tz[j],
-            smax[j],
-            u,
-        )
-        out_s[i, j] = sh
-        out_p[i, j] = ph
-        out_f[i, j] = fh
 
 
 @nb.njit(cache=True, parallel=True, _nrt=False)
 def _cast_parallel(A, scene_ids, origins, caz, saz, tz, smax, urand, out_s, out_p, out_f):
-    nb_rays = caz.shape[0]
-    has_u = urand.shape[0] > 0
-    (
-        p_kind,
-        p_zlo,
-        p_zhi,
-        p_vis,
-        p_cx,
-        p_cy,
-        p_r,
-        p_h0,
-        p_h1,
-        hp_nx,
-        hp_ny,
-        hp_d,
-        g_x0,
-        g_y0,
-        g_cs,
-        g_nx,
-        g_ny,
-        g_off,
-        g_ground,
-        g_ceil,
-        cell_ptr,
-        cell_items,
-    ) = (
-        A.p_kind,
-        A.p_zlo,
-        A.p_zhi,
-        A.p_vis,
-        A.p_cx,
-        A.p_cy,
-        A.p_r,
-        A.p_h0,
-        A.p_h1,
-        A.hp_nx,
-        A.hp_ny,
-        A.hp_d,
-        A.g_x0,
-        A.g_y0,
-        A.g_cs,
-        A.g_nx,
-        A.g_ny,
-        A.g_off,
-        A.g_ground,
-        A.g_ceil,
-        A.cell_ptr,
-        A.cell_items,
-    )
-    for k in nb.prange(origins.shape[0] * nb_rays):
-        i = k // nb_rays
-        j = k - i * nb_rays
-        cy_ = math.cos(origins[i, 3])
-        sy_ = math.sin(origins[i, 3])
-        ux = cy_ * caz[j] - sy_ * saz[j]
-        uy = sy_ * caz[j] + cy_ * saz[j]
-        u = urand[i, j] if has_u else 0.0
-        sh, ph, fh = _cast_arrays(
-            p_kind,
-            p_zlo,
-            p_zhi,
-            p_vis,
-            p_cx,
-            p_cy,
-            p_r,
-            p_h0,
-            p_h1,
-            hp_nx,
-            hp_ny,
-            hp_d,
-            g_x0,
-            g_y0,
-            g_cs,
-            g_nx,
-            g_ny,
-            g_off,
-            g_ground,
-            g_ceil,
-            cell_ptr,
-            cell_items,
-            scene_ids[i],
-            origins[i, 0],
-            origins[i, 1],
-            origins[i, 2],
-            ux,
-            uy,
-            tz[j],
-            smax[j],
-            u,
+    n = origins.shape[0] * caz.shape[0]
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    for c in nb.prange(n_chunks):
+        _cast_chunk(
+            A.p_kind,
+            A.p_zlo,
+            A.p_zhi,
+            A.p_vis,
+            A.p_cx,
+            A.p_cy,
+            A.p_r,
+            A.p_h0,
+            A.p_h1,
+            A.hp_nx,
+            A.hp_ny,
+            A.hp_d,
+            A.g_x0,
+            A.g_y0,
+            A.g_cs,
+            A.g_nx,
+            A.g_ny,
+            A.g_off,
+            A.g_ground,
+            A.g_ceil,
+            A.cell_ptr,
+            A.cell_items,
+            scene_ids,
+            origins,
+            caz,
+            saz,
+            tz,
+            smax,
+            urand,
+            urand.shape[0] > 0,
+            out_s,
+            out_p,
+            out_f,
+            c * CHUNK,
+            min(n, (c + 1) * CHUNK),
         )
-        out_s[i, j] = sh
-        out_p[i, j] = ph
-        out_f[i, j] = fh
 
 
-def cast_rays(
-    packed: PackedScenes | Packed, scene_ids, origins, az, tz, smax, urand=None, parallel: bool | None = None
-):
+class RayFan:
+    """A fixed bundle of B rays in a sensor frame, precomputed once: azimuth cos/sin, tan(elevation), limits."""
+
+    def __init__(self, az, tz, smax) -> None:
+        az = np.ascontiguousarray(az, dtype=np.float64).ravel()
+        self.az = az
+        self.caz = np.cos(az)
+        self.saz = np.sin(az)
+        self.tz = np.ascontiguousarray(np.broadcast_to(tz, az.shape), dtype=np.float64)
+        self.smax = np.ascontiguousarray(np.broadcast_to(smax, az.shape), dtype=np.float64)
+
+    def __len__(self) -> int:
+        return self.az.shape[0]
+
+
+def cast_fan(packed, scene_ids, origins, fan: RayFan, urand=None, parallel: bool | None = None, out=None):
+    """Cast ``fan`` from each of S origins (S, 4) [x, y, z, yaw]; see :func:`cast_rays`."""
+    A = packed.arrays if isinstance(packed, PackedScenes) else packed
+    if origins.dtype != np.float64 or not origins.flags.c_contiguous or origins.ndim != 2:
+        origins = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 4)
+    S, B = origins.shape[0], len(fan)
+    if isinstance(scene_ids, int | np.integer):
+        sids = np.full(S, scene_ids, dtype=np.int64)
+    else:
+        sids = np.ascontiguousarray(scene_ids, dtype=np.int64)
+    if out is None:
+        out = (np.empty((S, B)), np.empty((S, B), np.int32), np.empty((S, B), np.int32))
+    if parallel is None:
+        parallel = S * B >= PARALLEL_MIN_RAYS
+    fn = _cast_parallel if parallel else _cast_serial
+    fn(A, sids, origins, fan.caz, fan.saz, fan.tz, fan.smax, _NO_RAND if urand is None else urand, *out)
+    return out
+
+
+def cast_rays(packed, scene_ids, origins, az, tz, smax, urand=None, parallel: bool | None = None):
     """Cast a fan of B rays from each of S origins.
 
     origins: (S, 4) [x, y, z, yaw] in the world frame; az (B,) ray azimuths relative to yaw;
@@ -705,23 +591,9 @@ def cast_rays(
     deciding which partly-visible surfaces (glass) return (None: all surfaces are seen).
     Returns s (S, B) horizontal hit distances (inf: none), prim (S, B), face (S, B).
     """
-    A = packed.arrays if isinstance(packed, PackedScenes) else packed
-    origins = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 4)
-    az = np.ascontiguousarray(az, dtype=np.float64).ravel()
-    tz = np.ascontiguousarray(np.broadcast_to(tz, az.shape), dtype=np.float64)
-    smax = np.ascontiguousarray(np.broadcast_to(smax, az.shape), dtype=np.float64)
-    sids = np.ascontiguousarray(np.broadcast_to(scene_ids, (origins.shape[0],)), dtype=np.int64)
-    S, B = origins.shape[0], az.shape[0]
-    if urand is None:
-        urand = _NO_RAND
-    out_s = np.empty((S, B))
-    out_p = np.empty((S, B), np.int32)
-    out_f = np.empty((S, B), np.int32)
-    if parallel is None:
-        parallel = S * B >= PARALLEL_MIN_RAYS
-    fn = _cast_parallel if parallel else _cast_serial
-    fn(A, sids, origins, np.cos(az), np.sin(az), tz, smax, urand, out_s, out_p, out_f)
-    return out_s, out_p, out_f
+    return cast_fan(
+        packed, scene_ids, np.asarray(origins, dtype=np.float64).reshape(-1, 4), RayFan(az, tz, smax), urand, parallel
+    )
 
 
 _NO_RAND = np.zeros((0, 0))
