@@ -47,7 +47,7 @@ class Packed(NamedTuple):
     p_vis: np.ndarray  # LiDAR visibility in [0, 1]
     p_mat: np.ndarray  # int32 index into the scene's material list
     p_solid: np.ndarray  # int32 index of the solid in its scene
-    p_cx: np.ndarray  # circle centre / radius
+    p_cx: np.ndarray  # circle centre / radius (for a polygon: its bounding circle)
     p_cy: np.ndarray
     p_r: np.ndarray
     p_h0: np.ndarray  # int32 half-plane range [h0, h1) of a polygon
@@ -138,9 +138,10 @@ def _pack(scenes, cell_size) -> Packed:
                 h1.append(n_h)
             else:
                 n, d = s.halfplanes()
-                cx.append(0.0)
-                cy.append(0.0)
-                cr.append(0.0)
+                centre = s.vertices.mean(axis=0)
+                cx.append(float(centre[0]))
+                cy.append(float(centre[1]))
+                cr.append(float(np.max(np.hypot(*(s.vertices - centre).T))) * (1 + 1e-9) + 1e-9)
                 h0.append(n_h)
                 n_h += n.shape[0]
                 h1.append(n_h)
@@ -285,9 +286,13 @@ def _cast_chunk(
     last_i = -1
     cyaw = 1.0
     syaw = 0.0
-    for k in range(k0, k1):
-        i = k // nb_rays
-        j = k - i * nb_rays
+    i = k0 // nb_rays
+    j = k0 - i * nb_rays - 1
+    for _k in range(k0, k1):
+        j += 1
+        if j == nb_rays:
+            j = 0
+            i += 1
         s = scene_ids[i]
         ox = origins[i, 0]
         oy = origins[i, 1]
@@ -326,12 +331,14 @@ def _cast_chunk(
         t0 = 0.0
         t1 = lim
         inside = True
+        iux = 1.0 / ux if ux != 0.0 else 0.0
+        iuy = 1.0 / uy if uy != 0.0 else 0.0
         if ux == 0.0:
             if ox < x0 or ox > x0 + nx * cs:
                 inside = False
         else:
-            ta = (x0 - ox) / ux
-            tb = (x0 + nx * cs - ox) / ux
+            ta = (x0 - ox) * iux
+            tb = (x0 + nx * cs - ox) * iux
             if ta > tb:
                 ta, tb = tb, ta
             t0 = max(t0, ta)
@@ -340,35 +347,36 @@ def _cast_chunk(
             if oy < y0 or oy > y0 + ny * cs:
                 inside = False
         else:
-            ta = (y0 - oy) / uy
-            tb = (y0 + ny * cs - oy) / uy
+            ta = (y0 - oy) * iuy
+            tb = (y0 + ny * cs - oy) * iuy
             if ta > tb:
                 ta, tb = tb, ta
             t0 = max(t0, ta)
             t1 = min(t1, tb)
         if inside and t0 <= t1:
-            ix = min(max(int((ox + ux * t0 - x0) / cs), 0), nx - 1)
-            iy = min(max(int((oy + uy * t0 - y0) / cs), 0), ny - 1)
+            ics = 1.0 / cs
+            ix = min(max(int((ox + ux * t0 - x0) * ics), 0), nx - 1)
+            iy = min(max(int((oy + uy * t0 - y0) * ics), 0), ny - 1)
             if ux > 0.0:
                 stepx = 1
-                tnx = (x0 + (ix + 1) * cs - ox) / ux
-                tdx = cs / ux
+                tnx = (x0 + (ix + 1) * cs - ox) * iux
+                tdx = cs * iux
             elif ux < 0.0:
                 stepx = -1
-                tnx = (x0 + ix * cs - ox) / ux
-                tdx = -cs / ux
+                tnx = (x0 + ix * cs - ox) * iux
+                tdx = -cs * iux
             else:
                 stepx = 0
                 tnx = np.inf
                 tdx = np.inf
             if uy > 0.0:
                 stepy = 1
-                tny = (y0 + (iy + 1) * cs - oy) / uy
-                tdy = cs / uy
+                tny = (y0 + (iy + 1) * cs - oy) * iuy
+                tdy = cs * iuy
             elif uy < 0.0:
                 stepy = -1
-                tny = (y0 + iy * cs - oy) / uy
-                tdy = -cs / uy
+                tny = (y0 + iy * cs - oy) * iuy
+                tdy = -cs * iuy
             else:
                 stepy = 0
                 tny = np.inf
@@ -380,22 +388,27 @@ def _cast_chunk(
                     vis = p_vis[p]
                     if vis < 1.0 and urnd >= vis:
                         continue
-                    # --- ray vs convex prism p: footprint interval [t_in, t_out], then z interval
+                    # --- ray vs convex prism p: bounding circle, footprint interval [t_in, t_out], z interval
+                    dx = ox - p_cx[p]
+                    dy = oy - p_cy[p]
+                    b = dx * ux + dy * uy
+                    disc = b * b - (dx * dx + dy * dy - p_r[p] * p_r[p])
+                    if disc < 0.0:
+                        continue
+                    sq = math.sqrt(disc)
+                    if -b - sq > best or -b + sq < 0.0:
+                        continue
                     face = FACE_NONE
                     if p_kind[p] == KIND_CIRCLE:
-                        dx = ox - p_cx[p]
-                        dy = oy - p_cy[p]
-                        b = dx * ux + dy * uy
-                        disc = b * b - (dx * dx + dy * dy - p_r[p] * p_r[p])
-                        if disc < 0.0:
-                            continue
-                        sq = math.sqrt(disc)
                         t_in = -b - sq
                         t_out = -b + sq
                         face = FACE_CIRCLE
                     else:
-                        t_in = -1e300
-                        t_out = 1e300
+                        # entering/leaving parameters kept as fractions num/den (no division per edge)
+                        n_in = -1.0
+                        d_in = 0.0  # t_in = -inf
+                        n_out = 1.0
+                        d_out = 0.0  # t_out = +inf
                         miss = False
                         for h in range(p_h0[p], p_h1[p]):
                             den = hp_nx[h] * ux + hp_ny[h] * uy
@@ -405,15 +418,19 @@ def _cast_chunk(
                                     miss = True
                                     break
                             elif den < 0.0:
-                                t = num / den
-                                if t > t_in:
-                                    t_in = t
+                                # t = num / den > n_in / d_in  (both dens < 0, or t_in still -inf)
+                                if d_in == 0.0 or num * d_in > n_in * den:
+                                    n_in = num
+                                    d_in = den
                                     face = h
-                            else:
-                                t = num / den
-                                if t < t_out:
-                                    t_out = t
-                        if miss or t_in > t_out:
+                            elif d_out == 0.0 or num * d_out < n_out * den:
+                                n_out = num
+                                d_out = den
+                        if miss:
+                            continue
+                        t_in = n_in / d_in if d_in != 0.0 else -1e300
+                        t_out = n_out / d_out if d_out != 0.0 else 1e300
+                        if t_in > t_out:
                             continue
                     zlo = p_zlo[p]
                     zhi = p_zhi[p]
