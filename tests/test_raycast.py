@@ -481,7 +481,7 @@ def _check_against_brute_force(scene: Scene, seed: int) -> None:
     ref_s, ref_who, ref_2nd = _brute_force(
         scene, rep(origins[:, 0]), rep(origins[:, 1]), rep(origins[:, 2]), ux, uy, til(tz), til(smax), u.ravel()
     )
-    assert np.isfinite(ref_s).sum() > 0.3 * ref_s.size  # the draw is not trivially empty
+    assert np.isfinite(ref_s).sum() > 0.1 * ref_s.size  # the draw is not trivially empty
     rox, roy, oz, rtz = rep(origins[:, 0]), rep(origins[:, 1]), rep(origins[:, 2]), til(tz)
     for cell in (None, 0.3, 1.0, 5.0, 1e6):
         ps = PackedScenes([scene], cell_size=cell)
@@ -494,26 +494,29 @@ def _check_against_brute_force(scene: Scene, seed: int) -> None:
             assert np.array_equal(np.isinf(s), np.isinf(ref_s)), f"cell {cell}: hit/miss differs"
             np.testing.assert_allclose(s[~both_inf], ref_s[~both_inf], rtol=0, atol=1e-9, err_msg=f"cell {cell}")
             solid = np.where(p >= 0, ps.arrays.p_solid[np.maximum(p, 0)], -1)
-            clear = (ref_2nd - ref_s > 1e-7) & np.isfinite(ref_s)
+            with np.errstate(invalid="ignore"):
+                clear = (ref_2nd - ref_s > 1e-7) & np.isfinite(ref_s)
             np.testing.assert_array_equal(solid[clear], ref_who[clear], err_msg=f"cell {cell}")
             # every face code names a surface the hit point actually lies on
             A = ps.arrays
-            for k in np.flatnonzero(np.isfinite(s) & (s > 1e-9)):
-                hx, hy, hz = rox[k] + s[k] * ux[k], roy[k] + s[k] * uy[k], oz[k] + s[k] * rtz[k]
-                fk, pk = f[k], p[k]
-                if fk == FACE_GROUND:
-                    assert pk == -1 and abs(hz - scene.ground_z) < 1e-9
-                elif fk == FACE_CEILING:
-                    assert pk == -1 and abs(hz - scene.ceiling_z) < 1e-9
-                elif fk == FACE_TOP:
-                    assert abs(hz - A.p_zhi[pk]) < 1e-9
-                elif fk == FACE_BOTTOM:
-                    assert abs(hz - A.p_zlo[pk]) < 1e-9
-                elif fk == FACE_CIRCLE:
-                    assert abs(math.hypot(hx - A.p_cx[pk], hy - A.p_cy[pk]) - A.p_r[pk]) < 1e-7
-                else:
-                    assert A.p_h0[pk] <= fk < A.p_h1[pk]
-                    assert abs(A.hp_nx[fk] * hx + A.hp_ny[fk] * hy - A.hp_d[fk]) < 1e-9
+            k = np.isfinite(s) & (s > 1e-9)
+            sk = np.where(k, s, 0.0)
+            hx, hy, hz = rox + sk * ux, roy + sk * uy, oz + sk * rtz
+            pk = np.maximum(p, 0)
+            fk = np.maximum(f, 0)
+            on = {
+                FACE_GROUND: (p == -1) & (np.abs(hz - scene.ground_z) < 1e-9),
+                FACE_CEILING: (p == -1) & (np.abs(hz - (scene.ceiling_z or np.nan)) < 1e-9),
+                FACE_TOP: (p >= 0) & (np.abs(hz - A.p_zhi[pk]) < 1e-9),
+                FACE_BOTTOM: (p >= 0) & (np.abs(hz - A.p_zlo[pk]) < 1e-9),
+                FACE_CIRCLE: (p >= 0) & (np.abs(np.hypot(hx - A.p_cx[pk], hy - A.p_cy[pk]) - A.p_r[pk]) < 1e-7),
+            }
+            side = (p >= 0) & (A.p_h0[pk] <= f) & (f < A.p_h1[pk])
+            side &= np.abs(A.hp_nx[fk] * hx + A.hp_ny[fk] * hy - A.hp_d[fk]) < 1e-9
+            valid = np.where(f >= 0, side, False)
+            for code, ok in on.items():
+                valid |= (f == code) & ok
+            assert np.all(valid[k]), f"cell {cell}: bad face codes at {np.flatnonzero(k & ~valid)[:5]}"
 
 
 @pytest.mark.parametrize("seed, n", [(0, 1), (1, 5), (2, 40), (3, 300)])

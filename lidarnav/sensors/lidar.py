@@ -13,11 +13,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba as nb
 import numpy as np
 
 from lidarnav.errors import SensorError
 from lidarnav.pointcloud import PointCloud
-from lidarnav.robot import integrate_arc
 from lidarnav.sensors.base import Faults, Mount, Sensor
 from lidarnav.sensors.raycast import FACE_GROUND, RayFan, cast_fan
 
@@ -90,17 +90,35 @@ class Lidar2D(Sensor):
             r[self.rng.random(r.shape) < c.dropout] = np.inf
         return r
 
-    def needs_rand(self, packed) -> bool:
-        return bool(np.any(packed.arrays.p_vis < 1.0))
-
     def read(self, packed, scene_id: int, state) -> LaserScan:
         origin = self.mount.world_origin(state)[None]
-        u = self.rng.random((1, self.angles.shape[0])) if self.needs_rand(packed) else None
+        u = self.rng.random((1, self.angles.shape[0])) if packed.has_partial else None
         s, _, _ = cast_fan(packed, scene_id, origin, self.fan, u)
         r = self._corrupt(self.ranges_from(s)[0], state.t)
         return self._freeze(
             LaserScan(r, self._angles32, self.config.min_range, self.config.max_range, state.t), state.t
         )
+
+
+@nb.njit(cache=True)
+def _assemble(rng, ground, dirs, azimuths, col_time, min_range, xyz, ring, az, tt, inten):
+    """Valid returns of an (A, R) range array into flat point arrays, in firing order; returns the count.
+    NaN readings (faults) are kept as NaN points; inf and below-min_range readings are dropped."""
+    m = 0
+    for a in range(rng.shape[0]):
+        for r in range(rng.shape[1]):
+            v = rng[a, r]
+            if np.isinf(v) or v < min_range:
+                continue
+            xyz[m, 0] = dirs[a, r, 0] * v
+            xyz[m, 1] = dirs[a, r, 1] * v
+            xyz[m, 2] = dirs[a, r, 2] * v
+            ring[m] = r
+            az[m] = azimuths[a]
+            tt[m] = col_time[a]
+            inten[m] = 0.2 if ground[a, r] else 0.6
+            m += 1
+    return m
 
 
 @dataclass(frozen=True)
@@ -162,6 +180,8 @@ class Lidar3D(Sensor):
             axis=-1,
         ).astype(np.float32)
         R, A = len(self.elevations), c.n_azimuth
+        self._inv_cos = 1.0 / self._cos_el
+        self._dirs_ar = np.ascontiguousarray(self._dirs.transpose(1, 0, 2))  # (A, R, 3)
         self._ring = np.broadcast_to(np.arange(R, dtype=np.uint16)[:, None], (R, A))
         self._az32 = np.broadcast_to(self.azimuths.astype(np.float32)[None], (R, A))
         self._t32 = np.broadcast_to(self.col_time.astype(np.float32)[None], (R, A))
@@ -176,17 +196,21 @@ class Lidar3D(Sensor):
         period = 1.0 / c.rate_hz
         if c.motion_distortion and (state.v != 0.0 or state.omega != 0.0):
             dts = self.col_time - period  # column times relative to now (<= 0)
-            poses = np.array([integrate_arc(state.x, state.y, state.theta, state.v, state.omega, dt) for dt in dts])
-            cth, sth = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+            th = state.theta + state.omega * dts
+            if abs(state.omega) < 1e-9:
+                px = state.x + state.v * dts * math.cos(state.theta)
+                py = state.y + state.v * dts * math.sin(state.theta)
+            else:
+                R = state.v / state.omega
+                px = state.x + R * (np.sin(th) - math.sin(state.theta))
+                py = state.y - R * (np.cos(th) - math.cos(state.theta))
+            cth, sth = np.cos(th), np.sin(th)
             m = self.mount
-            o = np.column_stack(
-                [
-                    poses[:, 0] + cth * m.x - sth * m.y,
-                    poses[:, 1] + sth * m.x + cth * m.y,
-                    np.full(len(dts), m.z),
-                    poses[:, 2] + m.yaw + self.azimuths,
-                ]
-            )
+            o = np.empty((c.n_azimuth, 4))
+            o[:, 0] = px + cth * m.x - sth * m.y
+            o[:, 1] = py + sth * m.x + cth * m.y
+            o[:, 2] = m.z
+            o[:, 3] = th + m.yaw + self.azimuths
         else:
             o = np.repeat(self.mount.world_origin(state)[None], c.n_azimuth, axis=0)
             o[:, 3] += self.azimuths
@@ -196,29 +220,31 @@ class Lidar3D(Sensor):
         c = self.config
         origins = self.origins(state)
         R = len(self.elevations)
-        u = self.rng.random((c.n_azimuth, R)) if np.any(packed.arrays.p_vis < 1.0) else None
+        u = self.rng.random((c.n_azimuth, R)) if packed.has_partial else None
         s, _, face = cast_fan(packed, scene_id, origins, self.fan, u)
-        rng3 = (s / self._cos_el[None, :]).T.astype(np.float32)  # (R, A)
-        ground = (face.T == FACE_GROUND) & np.isfinite(rng3)
+        rng = (s * self._inv_cos[None, :]).astype(np.float32)  # (A, R): column (firing) order
+        ground = face == FACE_GROUND
         if c.noise_std > 0:
-            fin = np.isfinite(rng3)
-            rng3[fin] = np.maximum(rng3[fin] + self.rng.normal(0.0, c.noise_std, fin.sum()), 0.0)
-        rng3[rng3 < c.min_range] = np.inf
+            fin = np.isfinite(rng)
+            rng[fin] = np.maximum(rng[fin] + self.rng.normal(0.0, c.noise_std, fin.sum()), 0.0)
         if c.dropout > 0:
-            rng3[self.rng.random(rng3.shape) < c.dropout] = np.inf
-        rng3 = self._corrupt(rng3, state.t)
-        ok = ~np.isinf(rng3)  # NaN faults stay in the cloud as NaN points, as a faulty driver would give
-        xyz = self._dirs[ok] * rng3[ok][:, None]
+            rng[self.rng.random(rng.shape) < c.dropout] = np.inf
+        rng = self._corrupt(rng, state.t)
+        n = rng.size
+        xyz = np.empty((n, 3), np.float32)
+        ring = np.empty(n, np.uint16)
+        az = np.empty(n, np.float32)
+        tt = np.empty(n, np.float32)
+        inten = np.empty(n, np.float32)
+        m = _assemble(rng, ground, self._dirs_ar, self.azimuths, self.col_time, c.min_range, xyz, ring, az, tt, inten)
         cloud = PointCloud(
-            xyz,
-            {
-                "ring": self._ring[ok],
-                "azimuth": self._az32[ok],
-                "t": self._t32[ok],
-                "intensity": np.where(ground[ok], 0.2, 0.6).astype(np.float32),
-            },
+            xyz[:m],
+            {"ring": ring[:m], "azimuth": az[:m], "t": tt[:m], "intensity": inten[:m]},
             frame="lidar",
             stamp=state.t,
         )
+        rng3 = np.ascontiguousarray(rng.T)
+        rng3[(rng3 < c.min_range)] = np.inf
+        ground = np.ascontiguousarray(ground.T) & np.isfinite(rng3)
         scan = Lidar3DScan(cloud, rng3, self.elevations, self.azimuths, ground, state.t)
         return self._freeze(scan, state.t)

@@ -65,6 +65,7 @@ class Packed(NamedTuple):
     g_off: np.ndarray
     g_ground: np.ndarray  # ground z per scene
     g_ceil: np.ndarray  # ceiling z per scene (nan: none)
+    g_zmax: np.ndarray  # highest solid top per scene: a rising ray above it can hit nothing more
     cell_ptr: np.ndarray  # int64 (total_cells + 1,)
     cell_items: np.ndarray  # int32
 
@@ -76,6 +77,7 @@ class PackedScenes:
         self.scenes = list(scenes)
         self.arrays = _pack(self.scenes, cell_size)
         self.material_names = [list(s.materials) for s in self.scenes]
+        self.has_partial = bool(np.any(self.arrays.p_vis < 1.0))  # glass-like surfaces need random draws
         self.material_colors = [
             np.array([m.color for m in s.materials.values()], dtype=np.float64) for s in self.scenes
         ]
@@ -114,7 +116,7 @@ def _pack(scenes, cell_size) -> Packed:
     kinds, zlo, zhi, vis, mat, sid = [], [], [], [], [], []
     cx, cy, cr, h0, h1 = [], [], [], [], []
     hnx, hny, hd, vx, vy = [], [], [], [], []
-    gx0, gy0, gcs, gnx, gny, goff, gground, gceil = [], [], [], [], [], [], [], []
+    gx0, gy0, gcs, gnx, gny, goff, gground, gceil, gzmax = [], [], [], [], [], [], [], [], []
     ptr_parts, item_parts = [], []
     n_h = 0
     n_cells = 0
@@ -173,6 +175,7 @@ def _pack(scenes, cell_size) -> Packed:
         n_cells += nx * ny
         gground.append(scene.ground_z)
         gceil.append(np.nan if scene.ceiling_z is None else scene.ceiling_z)
+        gzmax.append(max((so.z_max for so in scene.solids), default=scene.ground_z))
     cell_ptr = np.concatenate(ptr_parts + [np.array([n_items])]).astype(np.int64)
     f = lambda a: np.asarray(a, dtype=np.float64)  # noqa: E731
     i32 = lambda a: np.asarray(a, dtype=np.int32)  # noqa: E731
@@ -202,6 +205,7 @@ def _pack(scenes, cell_size) -> Packed:
         i64(goff),
         f(gground),
         f(gceil),
+        f(gzmax),
         cell_ptr,
         np.concatenate(item_parts).astype(np.int32) if item_parts else np.zeros(0, np.int32),
     )
@@ -266,6 +270,7 @@ def _cast_chunk(
     g_off,
     g_ground,
     g_ceil,
+    g_zmax,
     cell_ptr,
     cell_items,
     scene_ids,
@@ -315,12 +320,17 @@ def _cast_chunk(
                 lim = sg
                 best = sg
                 best_f = FACE_GROUND
-        elif tz > 0.0 and not math.isnan(g_ceil[s]):
-            sc = (g_ceil[s] - oz) / tz
-            if sc <= lim:
-                lim = sc
-                best = sc
-                best_f = FACE_CEILING
+        elif tz > 0.0:
+            if not math.isnan(g_ceil[s]):
+                sc = (g_ceil[s] - oz) / tz
+                if sc <= lim:
+                    lim = sc
+                    best = sc
+                    best_f = FACE_CEILING
+            if oz < g_zmax[s]:
+                lim = min(lim, (g_zmax[s] - oz) / tz)  # above the highest top nothing can be hit
+            elif best_f == FACE_NONE:
+                lim = -1.0
         x0 = g_x0[s]
         y0 = g_y0[s]
         cs = g_cs[s]
@@ -504,6 +514,7 @@ def _cast_serial(A, scene_ids, origins, caz, saz, tz, smax, urand, out_s, out_p,
         A.g_off,
         A.g_ground,
         A.g_ceil,
+        A.g_zmax,
         A.cell_ptr,
         A.cell_items,
         scene_ids,
@@ -548,6 +559,7 @@ def _cast_parallel(A, scene_ids, origins, caz, saz, tz, smax, urand, out_s, out_
             A.g_off,
             A.g_ground,
             A.g_ceil,
+            A.g_zmax,
             A.cell_ptr,
             A.cell_items,
             scene_ids,
@@ -584,13 +596,15 @@ class RayFan:
 def cast_fan(packed, scene_ids, origins, fan: RayFan, urand=None, parallel: bool | None = None, out=None):
     """Cast ``fan`` from each of S origins (S, 4) [x, y, z, yaw]; see :func:`cast_rays`."""
     A = packed.arrays if isinstance(packed, PackedScenes) else packed
-    if origins.dtype != np.float64 or not origins.flags.c_contiguous or origins.ndim != 2:
+    if origins.dtype != np.float64 or origins.ndim != 2 or not origins.flags.c_contiguous:
         origins = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 4)
     S, B = origins.shape[0], len(fan)
-    if isinstance(scene_ids, int | np.integer):
-        sids = np.full(S, scene_ids, dtype=np.int64)
+    if isinstance(scene_ids, np.ndarray) and scene_ids.dtype == np.int64 and scene_ids.shape == (S,):
+        sids = scene_ids
+    elif isinstance(scene_ids, int | np.integer):
+        sids = _SID0 if (S == 1 and scene_ids == 0) else np.full(S, scene_ids, dtype=np.int64)
     else:
-        sids = np.ascontiguousarray(scene_ids, dtype=np.int64)
+        sids = np.ascontiguousarray(np.broadcast_to(scene_ids, (S,)), dtype=np.int64)
     if out is None:
         out = (np.empty((S, B)), np.empty((S, B), np.int32), np.empty((S, B), np.int32))
     if parallel is None:
@@ -598,6 +612,9 @@ def cast_fan(packed, scene_ids, origins, fan: RayFan, urand=None, parallel: bool
     fn = _cast_parallel if parallel else _cast_serial
     fn(A, sids, origins, fan.caz, fan.saz, fan.tz, fan.smax, _NO_RAND if urand is None else urand, *out)
     return out
+
+
+_SID0 = np.zeros(1, dtype=np.int64)
 
 
 def cast_rays(packed, scene_ids, origins, az, tz, smax, urand=None, parallel: bool | None = None):

@@ -81,7 +81,9 @@ class NavEnv(gym.Env):
                     seed=None,
                 )
             )
-            self._sims[i] = Simulator(self.scenes[i], c.robot, {"scan": lidar}, c.dt, c.goal_radius, record=False)
+            self._sims[i] = Simulator(
+                self.scenes[i], c.robot_config, {"scan": lidar}, c.dt, c.goal_radius, record=False
+            )
             self._samplers[i] = StartGoalSampler(self.scenes[i], self._sims[i].robot, c.clearance)
         return self._sims[i]
 

@@ -74,13 +74,16 @@ class Simulator:
         self._traj: list[tuple] = []
         self.collided = False
         self.packed = packed_for(scene)
+        self._packed_version = scene._version
         r = self.robot
         self._fp = (0, r.radius, 0.0, 0.0) if r.footprint == "circle" else (1, 0.0, 0.5 * r.length, 0.5 * r.width)
 
     # -- queries ------------------------------------------------------------------------------
     def collides(self, x: float, y: float, theta: float, margin: float = 0.0) -> int:
         """Index of the solid the footprint at (x, y, theta) touches, or -1."""
-        self.packed = packed_for(self.scene)
+        if self._packed_version != self.scene._version:
+            self.packed = packed_for(self.scene)
+            self._packed_version = self.scene._version
         A = self.packed.arrays
         kind, rad, hl, hw = self._fp
         p = footprint_hit(A, 0, x, y, theta, kind, rad, hl, hw, self.collision_band[0], self.collision_band[1], margin)

@@ -23,7 +23,7 @@ TEST_WORLD_SEED = 1_000_000
 
 @dataclass(frozen=True)
 class NavTaskConfig:
-    robot: str = "p3dx"
+    robot: str | RobotConfig = "p3dx"
     v_max: float = 0.5  # action a0 in [-1, 1] maps to v in [0, v_max] (paper 003 scales tanh outputs)
     omega_max: float = 1.0  # action a1 in [-1, 1] maps to ω in [-omega_max, omega_max]
     dt: float = 0.1
@@ -58,7 +58,7 @@ class NavTaskConfig:
 
     @property
     def robot_config(self) -> RobotConfig:
-        return preset(self.robot)
+        return self.robot if isinstance(self.robot, RobotConfig) else preset(self.robot)
 
     @property
     def obs_dim(self) -> int:
@@ -67,6 +67,8 @@ class NavTaskConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["world_kinds"] = list(self.world_kinds)
+        if isinstance(self.robot, RobotConfig):
+            d["robot"] = self.robot.to_dict()
         return d
 
 

@@ -25,9 +25,7 @@ from lidarnav.sim.task import (
     StartGoalSampler,
     action_to_twist,
     bin_edges,
-    polar_goal,
     reward,
-    scan_bins,
     world_pool,
 )
 
@@ -78,6 +76,26 @@ def _step_all(A, scene_ids, state, cmd, lim, dt, fp_kind, rad, hl, hw, zlo, zhi,
         state[i, 4] = wn
 
 
+@nb.njit(cache=True)
+def _fill_obs(s, edges, n_beams, max_range, state, goal, goal_norm, out):
+    """out[:, :n_bins] = per-bin minimum range / max_range (no return = max_range); out[:, -2:] = polar goal."""
+    nbins = edges.shape[0]
+    for i in range(s.shape[0]):
+        for b in range(nbins):
+            e1 = edges[b + 1] if b + 1 < nbins else n_beams
+            m = max_range
+            for k in range(edges[b], e1):
+                v = s[i, k]
+                if v < m:
+                    m = v
+            out[i, b] = m / max_range
+        dx = goal[i, 0] - state[i, 0]
+        dy = goal[i, 1] - state[i, 1]
+        out[i, nbins] = min(math.sqrt(dx * dx + dy * dy) / goal_norm, 1.0)
+        a = math.atan2(dy, dx) - state[i, 2]
+        out[i, nbins + 1] = ((a + math.pi) % (2 * math.pi) - math.pi) / math.pi
+
+
 class VecSim:
     """``num_envs`` goal-reaching environments over a pool of worlds (see :class:`NavTaskConfig`)."""
 
@@ -107,7 +125,7 @@ class VecSim:
         self._fp = (0, r.radius, 0.0, 0.0) if r.footprint == "circle" else (1, 0.0, 0.5 * r.length, 0.5 * r.width)
         g = min(s.ground_z for s in self.scenes)
         self._band = (g + 0.02, g + r.height)
-        self._glass = bool(np.any(self.packed.arrays.p_vis < 1.0))
+        self._glass = self.packed.has_partial
         n = self.num_envs
         self.state = np.zeros((n, 5))
         self.goal = np.zeros((n, 2))
@@ -117,7 +135,7 @@ class VecSim:
         self._collided = np.zeros(n, bool)
         self._origins = np.zeros((n, 4))
         self.rng = np.random.default_rng(seed)
-        self.last_ranges = np.zeros((n, c.n_beams), np.float32)
+        self.last_ranges = np.zeros((n, c.n_beams))
 
     @property
     def obs_dim(self) -> int:
@@ -147,15 +165,12 @@ class VecSim:
         if c.range_noise > 0:
             s = s + self.rng.normal(0.0, c.range_noise, s.shape)
         if idx is None:
-            self.last_ranges[:] = s
+            self.last_ranges = s
         else:
             self.last_ranges[idx] = s
         obs = np.empty((st.shape[0], c.obs_dim), np.float32)
-        obs[:, : c.n_bins] = scan_bins(s, self.edges, c.max_range)
         g = self.goal if idx is None else self.goal[idx]
-        d, a = polar_goal(st[:, 0], st[:, 1], st[:, 2], g[:, 0], g[:, 1], c.goal_norm)
-        obs[:, -2] = d
-        obs[:, -1] = a
+        _fill_obs(s, self.edges, c.n_beams, c.max_range, st, g, c.goal_norm, obs)
         return obs
 
     def reset(self, seed: int | None = None) -> np.ndarray:

@@ -59,8 +59,19 @@ from lidarnav.errors import ConfigError, GeometryError
 from lidarnav.world.grid import OccupancyGrid, rasterize
 from lidarnav.world.scene import Region, Scene, Solid
 
-__all__ = ["CONNECTIVITY_BAND", "CONNECTIVITY_RESOLUTION", "GENERATORS", "corridor", "cluttered", "generate",
-           "hall", "is_connected", "maze", "office", "warehouse"]
+__all__ = [
+    "CONNECTIVITY_BAND",
+    "CONNECTIVITY_RESOLUTION",
+    "GENERATORS",
+    "corridor",
+    "cluttered",
+    "generate",
+    "hall",
+    "is_connected",
+    "maze",
+    "office",
+    "warehouse",
+]
 
 CONNECTIVITY_RESOLUTION = 0.05
 """Cell size (m) of the grid the connectivity guarantee is stated on."""
@@ -288,8 +299,8 @@ class _World:
         self.structure.append(s)
         c = self._cells(s)
         if c is not None:
-            self.touch[c.j0:c.j1, c.i0:c.i1] |= c.touch
-            self.center[c.j0:c.j1, c.i0:c.i1] |= c.center
+            self.touch[c.j0 : c.j1, c.i0 : c.i1] |= c.touch
+            self.center[c.j0 : c.j1, c.i0 : c.i1] |= c.center
 
     def path(self, points: Sequence[tuple[float, float]]) -> None:
         """Mark a polyline of the skeleton: random items keep ``robot_radius`` + margin away from it."""
@@ -324,8 +335,14 @@ class _World:
         return self.keep
 
     # -- random items -------------------------------------------------------------------------------
-    def place(self, s: Solid, *, overlap: bool = False, keep: bool = True,
-              within: tuple[float, float, float, float] | None = None) -> int:
+    def place(
+        self,
+        s: Solid,
+        *,
+        overlap: bool = False,
+        keep: bool = True,
+        within: tuple[float, float, float, float] | None = None,
+    ) -> int:
         """Add a random item unless it leaves ``within`` (default: the bounds), touches the kept area
         (when ``keep``) or overlaps another solid (unless ``overlap``). Returns its index or -1."""
         kept = self._freeze()
@@ -356,7 +373,7 @@ class _World:
         occ = base.copy()
         for _, c in self.items[lo:hi]:
             if c is not None:
-                occ[c.j0:c.j1, c.i0:c.i1] |= c.touch
+                occ[c.j0 : c.j1, c.i0 : c.i1] |= c.touch
         return occ
 
     def _repair(self, base: np.ndarray, a: tuple[float, float], b: tuple[float, float]) -> list[int]:
@@ -381,22 +398,31 @@ class _World:
             pos = hi  # item hi - 1 is the first breaker: dropped
         return kept
 
-    def finish(self, kind: str, seed: int, params: dict, start: Region, goal: Region, start_yaw: float,
-               ceiling_z: float | None) -> Scene:
+    def finish(
+        self, kind: str, seed: int, params: dict, start: Region, goal: Region, start_yaw: float, ceiling_z: float | None
+    ) -> Scene:
         """Verify connectivity (dropping breakers if needed) and assemble the Scene."""
         a, b = start.center, goal.center
         kept = list(range(len(self.items)))
         if not self._connected(self.touch, a, b):
             base = self.touch if self.struct_touch is None else self.struct_touch
             if not self._connected(base, a, b):
-                raise GeometryError(f"{kind} (seed {seed}): the layout itself does not connect start and goal "
-                                    f"for robot_radius={self.r}; use a smaller radius or wider passages")
+                raise GeometryError(
+                    f"{kind} (seed {seed}): the layout itself does not connect start and goal "
+                    f"for robot_radius={self.r}; use a smaller radius or wider passages"
+                )
             kept = self._repair(base, a, b)
         alive = np.zeros(len(self.items), bool)
         alive[kept] = True
-        scene = Scene(bounds=self.bounds, ceiling_z=ceiling_z, start=start, goal=goal,
-                      start_yaw=float(start_yaw), name=kind,
-                      meta={"generator": kind, "seed": int(seed), "params": _plain(params)})
+        scene = Scene(
+            bounds=self.bounds,
+            ceiling_z=ceiling_z,
+            start=start,
+            goal=goal,
+            start_yaw=float(start_yaw),
+            name=kind,
+            meta={"generator": kind, "seed": int(seed), "params": _plain(params)},
+        )
         scene.extend(self.structure)
         scene.extend(s for k, (s, _) in enumerate(self.items) if alive[k])
         scene.extend(s for s, host in self.extras if alive[host])
@@ -406,8 +432,12 @@ class _World:
 def _outer_walls(world: _World, t: float, height: float, skip: Sequence[str] = ()) -> None:
     """Four walls of thickness ``t`` lining the inside of the bounds (``skip`` names sides left out)."""
     x0, y0, x1, y1 = world.bounds
-    rects = {"S": (x0, y0, x1, y0 + t), "N": (x0, y1 - t, x1, y1),
-             "W": (x0, y0 + t, x0 + t, y1 - t), "E": (x1 - t, y0 + t, x1, y1 - t)}
+    rects = {
+        "S": (x0, y0, x1, y0 + t),
+        "N": (x0, y1 - t, x1, y1),
+        "W": (x0, y0 + t, x0 + t, y1 - t),
+        "E": (x1 - t, y0 + t, x1, y1 - t),
+    }
     for side in ("S", "N", "W", "E"):
         if side not in skip:
             world.add_structure(Solid.rect(*rects[side], 0.0, height, "wall", world.name("outer_wall")))
@@ -422,8 +452,11 @@ def _perfect_maze(nx: int, ny: int, rng: np.random.Generator) -> tuple[np.ndarra
     stack = [(0, 0)]
     while stack:
         x, y = stack[-1]
-        options = [(x + dx, y + dy) for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1))
-                   if 0 <= x + dx < nx and 0 <= y + dy < ny and not visited[y + dy, x + dx]]
+        options = [
+            (x + dx, y + dy)
+            for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1))
+            if 0 <= x + dx < nx and 0 <= y + dy < ny and not visited[y + dy, x + dx]
+        ]
         if not options:
             stack.pop()
             continue
@@ -437,8 +470,9 @@ def _perfect_maze(nx: int, ny: int, rng: np.random.Generator) -> tuple[np.ndarra
     return east, north
 
 
-def _maze_route(east: np.ndarray, north: np.ndarray, start: tuple[int, int],
-                goal: tuple[int, int]) -> list[tuple[int, int]]:
+def _maze_route(
+    east: np.ndarray, north: np.ndarray, start: tuple[int, int], goal: tuple[int, int]
+) -> list[tuple[int, int]]:
     """Cells of the path from ``start`` to ``goal`` through open passages (breadth-first)."""
     ny, nx = north.shape[0] + 1, east.shape[1] + 1
     prev = -np.ones((ny, nx, 2), int)
@@ -448,8 +482,12 @@ def _maze_route(east: np.ndarray, north: np.ndarray, start: tuple[int, int],
         x, y = queue.popleft()
         if (x, y) == goal:
             break
-        steps = ((x + 1, y, x + 1 < nx and east[y, x]), (x - 1, y, x > 0 and east[y, x - 1]),
-                 (x, y + 1, y + 1 < ny and north[y, x]), (x, y - 1, y > 0 and north[y - 1, x]))
+        steps = (
+            (x + 1, y, x + 1 < nx and east[y, x]),
+            (x - 1, y, x > 0 and east[y, x - 1]),
+            (x, y + 1, y + 1 < ny and north[y, x]),
+            (x, y - 1, y > 0 and north[y - 1, x]),
+        )
         for cx, cy, ok in steps:
             if ok and prev[cy, cx, 0] < 0:
                 prev[cy, cx] = (x, y)
@@ -484,32 +522,33 @@ class _Run:
         return (lo, p0, hi, p1) if self.axis == "v" else (p0, lo, p1, hi)
 
 
-def _corridor_tiles(layout: str, n: int,
-                    rng: np.random.Generator) -> tuple[np.ndarray, tuple[int, int], tuple[int, int]]:
+def _corridor_tiles(
+    layout: str, n: int, rng: np.random.Generator
+) -> tuple[np.ndarray, tuple[int, int], tuple[int, int]]:
     """Free tiles (rows = y) inside a ring of blocked ones, and the start and goal tiles (x, y)."""
     if layout == "straight":
         free = np.zeros((3, n + 2), bool)
-        free[1, 1:n + 1] = True
+        free[1, 1 : n + 1] = True
         return free, (1, 1), (n, 1)
     if layout == "L":
         b = max(3, int(round(n * rng.uniform(0.5, 1.0))))
         free = np.zeros((b + 2, n + 2), bool)
-        free[1, 1:n + 1] = True
-        free[1:b + 1, n] = True
+        free[1, 1 : n + 1] = True
+        free[1 : b + 1, n] = True
         return free, (1, 1), (n, b)
     if layout == "T":
         b = max(3, int(round(n * rng.uniform(0.4, 0.8))))
         free = np.zeros((b + 2, n + 2), bool)
         c = 1 + n // 2
-        free[b, 1:n + 1] = True
-        free[1:b + 1, c] = True
+        free[b, 1 : n + 1] = True
+        free[1 : b + 1, c] = True
         return free, (c, 1), ((1, b) if rng.random() < 0.5 else (n, b))
     if layout == "U":
         top = int(rng.integers(1, 3)) + 2
         free = np.zeros((top + 2, n + 2), bool)
-        free[1, 1:n + 1] = True
-        free[top, 1:n + 1] = True
-        free[1:top + 1, n] = True
+        free[1, 1 : n + 1] = True
+        free[top, 1 : n + 1] = True
+        free[1 : top + 1, n] = True
         return free, (1, 1), (1, top)
     # network: corridors every k tiles, a spanning tree of them plus random loops
     k, mx, my = 3, (4 if n >= 5 else 3), 3
@@ -523,9 +562,9 @@ def _corridor_tiles(layout: str, n: int,
             tx, ty = 1 + p * k, 1 + q * k
             free[ty, tx] = True
             if p < mx - 1 and east[q, p]:
-                free[ty, tx:tx + k + 1] = True
+                free[ty, tx : tx + k + 1] = True
             if q < my - 1 and north[q, p]:
-                free[ty:ty + k + 1, tx] = True
+                free[ty : ty + k + 1, tx] = True
     return free, (1, 1), (w, h)
 
 
@@ -546,10 +585,20 @@ def _tile_runs(free: np.ndarray, o: float, s: float) -> list[_Run]:
     return runs
 
 
-def corridor(seed: int, *, layout: str | None = None, width: float | None = None,
-             wall_thickness: float | None = None, wall_height: float = 2.5, arm_length: float | None = None,
-             n_doors: int | None = None, door_width: float | None = None, open_door_fraction: float = 0.3,
-             n_clutter: int | None = None, robot_radius: float = 0.3) -> Scene:
+def corridor(
+    seed: int,
+    *,
+    layout: str | None = None,
+    width: float | None = None,
+    wall_thickness: float | None = None,
+    wall_height: float = 2.5,
+    arm_length: float | None = None,
+    n_doors: int | None = None,
+    door_width: float | None = None,
+    open_door_fraction: float = 0.3,
+    n_clutter: int | None = None,
+    robot_radius: float = 0.3,
+) -> Scene:
     """A corridor network (straight, L, T, U or a small street grid) with doors and bins.
 
     The corridors are a tile lattice of tile size ``width + wall_thickness`` with walls on the edges
@@ -618,28 +667,53 @@ def corridor(seed: int, *, layout: str | None = None, width: float | None = None
     for run, run_doors in zip(runs, doors, strict=True):
         cur = -0.5 * t
         for u, dw, depth, closet_w in sorted(run_doors):
-            world.add_structure(Solid.rect(*run.rect(cur, u - 0.5 * dw, -0.5 * t, 0.5 * t), 0.0, height, "wall",
-                                           world.name("wall")))
+            world.add_structure(
+                Solid.rect(*run.rect(cur, u - 0.5 * dw, -0.5 * t, 0.5 * t), 0.0, height, "wall", world.name("wall"))
+            )
             cur = u + 0.5 * dw
             if height > DOOR_HEIGHT:
-                world.add_structure(Solid.rect(*run.rect(u - 0.5 * dw, u + 0.5 * dw, -0.5 * t, 0.5 * t),
-                                               DOOR_HEIGHT, height, "wall", world.name("lintel")))
+                world.add_structure(
+                    Solid.rect(
+                        *run.rect(u - 0.5 * dw, u + 0.5 * dw, -0.5 * t, 0.5 * t),
+                        DOOR_HEIGHT,
+                        height,
+                        "wall",
+                        world.name("lintel"),
+                    )
+                )
             if closet_w is None:  # a door set back in a recess: two jambs and the door panel
                 back = -(0.5 * t + depth + tp)
                 for a0, a1 in ((u - 0.5 * dw - t, u - 0.5 * dw), (u + 0.5 * dw, u + 0.5 * dw + t)):
-                    world.add_structure(Solid.rect(*run.rect(a0, a1, back, -0.5 * t), 0.0, height, "wall",
-                                                   world.name("jamb")))
-                world.add_structure(Solid.rect(*run.rect(u - 0.5 * dw, u + 0.5 * dw, back, back + tp), 0.0,
-                                               DOOR_HEIGHT, "door", world.name("door")))
+                    world.add_structure(
+                        Solid.rect(*run.rect(a0, a1, back, -0.5 * t), 0.0, height, "wall", world.name("jamb"))
+                    )
+                world.add_structure(
+                    Solid.rect(
+                        *run.rect(u - 0.5 * dw, u + 0.5 * dw, back, back + tp),
+                        0.0,
+                        DOOR_HEIGHT,
+                        "door",
+                        world.name("door"),
+                    )
+                )
             else:  # an open doorway into a closet behind the wall
                 cw2, back = 0.5 * closet_w, -(0.5 * t + depth)
                 for a0, a1 in ((u - cw2 - t, u - cw2), (u + cw2, u + cw2 + t)):
-                    world.add_structure(Solid.rect(*run.rect(a0, a1, back, -0.5 * t), 0.0, height, "wall",
-                                                   world.name("closet_wall")))
-                world.add_structure(Solid.rect(*run.rect(u - cw2 - t, u + cw2 + t, back - t, back), 0.0, height,
-                                               "wall", world.name("closet_wall")))
-        world.add_structure(Solid.rect(*run.rect(cur, run.length + 0.5 * t, -0.5 * t, 0.5 * t), 0.0, height,
-                                       "wall", world.name("wall")))
+                    world.add_structure(
+                        Solid.rect(*run.rect(a0, a1, back, -0.5 * t), 0.0, height, "wall", world.name("closet_wall"))
+                    )
+                world.add_structure(
+                    Solid.rect(
+                        *run.rect(u - cw2 - t, u + cw2 + t, back - t, back),
+                        0.0,
+                        height,
+                        "wall",
+                        world.name("closet_wall"),
+                    )
+                )
+        world.add_structure(
+            Solid.rect(*run.rect(cur, run.length + 0.5 * t, -0.5 * t, 0.5 * t), 0.0, height, "wall", world.name("wall"))
+        )
     _outer_walls(world, t, height)
 
     for ty, tx in np.argwhere(free):
@@ -683,11 +757,19 @@ def corridor(seed: int, *, layout: str | None = None, width: float | None = None
 
     sx, sy = start_tile
     nxt = next((sx + dx, sy + dy) for dx, dy in ((1, 0), (0, 1), (-1, 0), (0, -1)) if free[sy + dy, sx + dx])
-    params = {"layout": lay, "width": w, "wall_thickness": t, "wall_height": height, "arm_length": arm,
-              "n_doors": n_doors, "door_width": door_width, "open_door_fraction": open_frac, "n_clutter": n_bins,
-              "robot_radius": r}
-    return world.finish("corridor", seed, params, start, goal, _yaw(start_c, tile_center(*nxt)),
-                        max(3.0, height + 0.5))
+    params = {
+        "layout": lay,
+        "width": w,
+        "wall_thickness": t,
+        "wall_height": height,
+        "arm_length": arm,
+        "n_doors": n_doors,
+        "door_width": door_width,
+        "open_door_fraction": open_frac,
+        "n_clutter": n_bins,
+        "robot_radius": r,
+    }
+    return world.finish("corridor", seed, params, start, goal, _yaw(start_c, tile_center(*nxt)), max(3.0, height + 0.5))
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -723,8 +805,9 @@ _LOW = tuple(f for f in _FURNITURE if f.height[1] < 0.5)
 _SMALL_MATERIALS = ("unknown", "metal", "wood", "furniture", "bin")
 
 
-def _against_wall(rng: np.random.Generator, rect: tuple[float, float, float, float], along: float,
-                  depth: float, gap: float = 0.02) -> tuple[float, float, float, float, int] | None:
+def _against_wall(
+    rng: np.random.Generator, rect: tuple[float, float, float, float], along: float, depth: float, gap: float = 0.02
+) -> tuple[float, float, float, float, int] | None:
     """Centre and world sizes of a footprint flush with one wall of ``rect``, and the wall index
     (0 south, 1 north, 2 west, 3 east); None when it does not fit."""
     rx0, ry0, rx1, ry1 = rect
@@ -742,16 +825,18 @@ def _against_wall(rng: np.random.Generator, rect: tuple[float, float, float, flo
     return cx, cy, depth, along, side
 
 
-def _free_spot(rng: np.random.Generator, rect: tuple[float, float, float, float],
-               extent: float) -> tuple[float, float] | None:
+def _free_spot(
+    rng: np.random.Generator, rect: tuple[float, float, float, float], extent: float
+) -> tuple[float, float] | None:
     rx0, ry0, rx1, ry1 = rect
     if rx1 - rx0 < 2 * extent or ry1 - ry0 < 2 * extent:
         return None
     return rng.uniform(rx0 + extent, rx1 - extent), rng.uniform(ry0 + extent, ry1 - extent)
 
 
-def _place_furniture(world: _World, rng: np.random.Generator, f: _Furniture,
-                     rect: tuple[float, float, float, float], hosts: list[_Host]) -> bool:
+def _place_furniture(
+    world: _World, rng: np.random.Generator, f: _Furniture, rect: tuple[float, float, float, float], hosts: list[_Host]
+) -> bool:
     """Try once to put one piece of ``f`` in room ``rect``; a desk against a wall gets a chair."""
     h = rng.uniform(*f.height)
     mat = f.materials[int(rng.integers(len(f.materials)))]
@@ -789,8 +874,12 @@ def _place_furniture(world: _World, rng: np.random.Generator, f: _Furniture,
         dist = 0.5 * (sy if side < 2 else sx) + 0.12 + 0.5 * cs
         ccx = cx + front[0] * dist + front[1] * off
         ccy = cy + front[1] * dist + front[0] * off
-        world.place(Solid.box(ccx, ccy, cs, cs, rng.uniform(-0.3, 0.3), 0.0, rng.uniform(0.44, 0.48), "furniture",
-                              world.name("chair")), within=rect)
+        world.place(
+            Solid.box(
+                ccx, ccy, cs, cs, rng.uniform(-0.3, 0.3), 0.0, rng.uniform(0.44, 0.48), "furniture", world.name("chair")
+            ),
+            within=rect,
+        )
     return True
 
 
@@ -807,25 +896,38 @@ def _top_item(world: _World, rng: np.random.Generator, host: _Host) -> Solid:
             ox = rng.uniform(-1.0, 1.0) * max(0.0, 0.5 * host.sx - ri - 0.03)
             oy = rng.uniform(-1.0, 1.0) * max(0.0, 0.5 * host.sy - ri - 0.03)
             c, s = math.cos(host.yaw), math.sin(host.yaw)
-            return Solid.circle(host.cx + c * ox - s * oy, host.cy + s * ox + c * oy, ri, host.z_top,
-                                host.z_top + h, mat, name)
+            return Solid.circle(
+                host.cx + c * ox - s * oy, host.cy + s * ox + c * oy, ri, host.z_top, host.z_top + h, mat, name
+            )
         rho = rng.uniform(0.0, max(0.0, host.radius - ri - 0.03))
         ang = rng.uniform(0.0, 2 * math.pi)
-        return Solid.circle(host.cx + rho * math.cos(ang), host.cy + rho * math.sin(ang), ri, host.z_top,
-                            host.z_top + h, mat, name)
+        return Solid.circle(
+            host.cx + rho * math.cos(ang), host.cy + rho * math.sin(ang), ri, host.z_top, host.z_top + h, mat, name
+        )
     ax = min(rng.uniform(0.05, max(0.06, 0.35 * host.sx)), host.sx - 0.06)
     ay = min(rng.uniform(0.05, max(0.06, 0.35 * host.sy)), host.sy - 0.06)
     ox = rng.uniform(-1.0, 1.0) * max(0.0, 0.5 * (host.sx - ax) - 0.03)
     oy = rng.uniform(-1.0, 1.0) * max(0.0, 0.5 * (host.sy - ay) - 0.03)
     c, s = math.cos(host.yaw), math.sin(host.yaw)
-    return Solid.box(host.cx + c * ox - s * oy, host.cy + s * ox + c * oy, ax, ay, host.yaw, host.z_top,
-                     host.z_top + h, mat, name)
+    return Solid.box(
+        host.cx + c * ox - s * oy, host.cy + s * ox + c * oy, ax, ay, host.yaw, host.z_top, host.z_top + h, mat, name
+    )
 
 
-def office(seed: int, *, size: Sequence[float] | None = None, corridor_width: float | None = None,
-           wall_thickness: float | None = None, wall_height: float = 2.5, door_width: float | None = None,
-           glass_fraction: float = 0.2, n_furniture: int | None = None, n_corridor_items: int | None = None,
-           min_solids: int = 0, robot_radius: float = 0.3) -> Scene:
+def office(
+    seed: int,
+    *,
+    size: Sequence[float] | None = None,
+    corridor_width: float | None = None,
+    wall_thickness: float | None = None,
+    wall_height: float = 2.5,
+    door_width: float | None = None,
+    glass_fraction: float = 0.2,
+    n_furniture: int | None = None,
+    n_corridor_items: int | None = None,
+    min_solids: int = 0,
+    robot_radius: float = 0.3,
+) -> Scene:
     """An office floor: rooms on both sides of a central corridor, each entered through a door gap.
 
     Corridor-wall segments and partitions are glass with probability ``glass_fraction``; some
@@ -867,11 +969,22 @@ def office(seed: int, *, size: Sequence[float] | None = None, corridor_width: fl
             u = rng.uniform(rx0 + 0.3 + 0.5 * dw, rx1 - 0.3 - 0.5 * dw)
             mat = "glass" if rng.random() < glass else "wall"
             for a0, a1 in ((xs[k], u - 0.5 * dw), (u + 0.5 * dw, xs[k + 1])):
-                world.add_structure(Solid.rect(a0, wall_y - 0.5 * t, a1, wall_y + 0.5 * t, 0.0, height, mat,
-                                               world.name("wall")))
+                world.add_structure(
+                    Solid.rect(a0, wall_y - 0.5 * t, a1, wall_y + 0.5 * t, 0.0, height, mat, world.name("wall"))
+                )
             if height > DOOR_HEIGHT:
-                world.add_structure(Solid.rect(u - 0.5 * dw, wall_y - 0.5 * t, u + 0.5 * dw, wall_y + 0.5 * t,
-                                               DOOR_HEIGHT, height, "wall", world.name("lintel")))
+                world.add_structure(
+                    Solid.rect(
+                        u - 0.5 * dw,
+                        wall_y - 0.5 * t,
+                        u + 0.5 * dw,
+                        wall_y + 0.5 * t,
+                        DOOR_HEIGHT,
+                        height,
+                        "wall",
+                        world.name("lintel"),
+                    )
+                )
             face = ry1 if side == "S" else ry0
             inward = -1.0 if side == "S" else 1.0
             rooms.append({"rect": (rx0, ry0, rx1, ry1), "side": side, "door": u, "entry": (u, face + inward)})
@@ -884,11 +997,22 @@ def office(seed: int, *, size: Sequence[float] | None = None, corridor_width: fl
                 v = rng.uniform(ry0 + 0.4 + 0.5 * dw, ry1 - 0.4 - 0.5 * dw)
                 pieces = [(ry0, v - 0.5 * dw), (v + 0.5 * dw, ry1)]
                 if height > DOOR_HEIGHT:
-                    world.add_structure(Solid.rect(x - 0.5 * t, v - 0.5 * dw, x + 0.5 * t, v + 0.5 * dw,
-                                                   DOOR_HEIGHT, height, "wall", world.name("lintel")))
+                    world.add_structure(
+                        Solid.rect(
+                            x - 0.5 * t,
+                            v - 0.5 * dw,
+                            x + 0.5 * t,
+                            v + 0.5 * dw,
+                            DOOR_HEIGHT,
+                            height,
+                            "wall",
+                            world.name("lintel"),
+                        )
+                    )
             for b0, b1 in pieces:
-                world.add_structure(Solid.rect(x - 0.5 * t, b0, x + 0.5 * t, b1, 0.0, height, mat,
-                                               world.name("partition")))
+                world.add_structure(
+                    Solid.rect(x - 0.5 * t, b0, x + 0.5 * t, b1, 0.0, height, mat, world.name("partition"))
+                )
 
     south = [rm for rm in rooms if rm["side"] == "S"]
     north = [rm for rm in rooms if rm["side"] == "N"]
@@ -914,7 +1038,7 @@ def office(seed: int, *, size: Sequence[float] | None = None, corridor_width: fl
     share = n_furn * areas / areas.sum()
     counts = np.floor(share).astype(int)
     order = np.argsort(-(share - counts), kind="stable")
-    counts[order[:n_furn - int(counts.sum())]] += 1
+    counts[order[: n_furn - int(counts.sum())]] += 1
     weights = [f.weight for f in _FURNITURE]
     hosts: list[_Host] = []
     for rm, count in zip(rooms, counts, strict=True):
@@ -963,15 +1087,26 @@ def office(seed: int, *, size: Sequence[float] | None = None, corridor_width: fl
                 world.add_on(host.item, _top_item(world, rng, host))
             else:  # no flat tops: ceiling lights, above the connectivity band
                 x, y = rng.uniform(t + 0.5, lx - t - 0.5), rng.uniform(t + 0.5, ly - t - 0.5)
-                world.place(Solid.rect(x - 0.3, y - 0.3, x + 0.3, y + 0.3, 2.92, 2.98, "metal",
-                                       world.name("light")), keep=False, overlap=True)
+                world.place(
+                    Solid.rect(x - 0.3, y - 0.3, x + 0.3, y + 0.3, 2.92, 2.98, "metal", world.name("light")),
+                    keep=False,
+                    overlap=True,
+                )
             k += 1
 
-    params = {"size": [lx, ly], "corridor_width": cw, "wall_thickness": t, "wall_height": height,
-              "door_width": door_width, "glass_fraction": glass, "n_furniture": n_furn, "n_corridor_items": n_corr,
-              "min_solids": min_solids, "robot_radius": r}
-    return world.finish("office", seed, params, start, goal, _yaw(start_c, start_room["entry"]),
-                        max(3.0, height + 0.5))
+    params = {
+        "size": [lx, ly],
+        "corridor_width": cw,
+        "wall_thickness": t,
+        "wall_height": height,
+        "door_width": door_width,
+        "glass_fraction": glass,
+        "n_furniture": n_furn,
+        "n_corridor_items": n_corr,
+        "min_solids": min_solids,
+        "robot_radius": r,
+    }
+    return world.finish("office", seed, params, start, goal, _yaw(start_c, start_room["entry"]), max(3.0, height + 0.5))
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -981,18 +1116,45 @@ def _clutter_item(world: _World, rng: np.random.Generator, x: float, y: float) -
     """A random box, bin or low item for halls and staging areas."""
     kind = _weighted(rng, [0.45, 0.3, 0.25])
     if kind == 0:
-        return Solid.box(x, y, rng.uniform(0.4, 1.2), rng.uniform(0.4, 1.2), rng.uniform(0, math.pi), 0.0,
-                         rng.uniform(0.5, 1.5), "obstacle" if rng.random() < 0.5 else "wood", world.name("box"))
+        return Solid.box(
+            x,
+            y,
+            rng.uniform(0.4, 1.2),
+            rng.uniform(0.4, 1.2),
+            rng.uniform(0, math.pi),
+            0.0,
+            rng.uniform(0.5, 1.5),
+            "obstacle" if rng.random() < 0.5 else "wood",
+            world.name("box"),
+        )
     if kind == 1:
         return Solid.circle(x, y, rng.uniform(0.2, 0.3), 0.0, rng.uniform(0.5, 0.9), "bin", world.name("bin"))
-    return Solid.box(x, y, rng.uniform(0.3, 0.8), rng.uniform(0.3, 0.8), rng.uniform(0, math.pi), 0.0,
-                     rng.uniform(0.15, 0.4), "obstacle", world.name("low_item"))
+    return Solid.box(
+        x,
+        y,
+        rng.uniform(0.3, 0.8),
+        rng.uniform(0.3, 0.8),
+        rng.uniform(0, math.pi),
+        0.0,
+        rng.uniform(0.15, 0.4),
+        "obstacle",
+        world.name("low_item"),
+    )
 
 
-def hall(seed: int, *, size: Sequence[float] | None = None, pillar_spacing: float | None = None,
-         pillar_shape: str | None = None, glass_facade: bool | None = None, n_glass: int | None = None,
-         n_clutter: int | None = None, wall_thickness: float = 0.2, wall_height: float = 4.0,
-         robot_radius: float = 0.3) -> Scene:
+def hall(
+    seed: int,
+    *,
+    size: Sequence[float] | None = None,
+    pillar_spacing: float | None = None,
+    pillar_shape: str | None = None,
+    glass_facade: bool | None = None,
+    n_glass: int | None = None,
+    n_clutter: int | None = None,
+    wall_thickness: float = 0.2,
+    wall_height: float = 4.0,
+    robot_radius: float = 0.3,
+) -> Scene:
     """A large open hall: a regular grid of pillars, glass panes (between pillars or free-standing), an
     optional glass curtain wall on the north side, and clutter (boxes, bins, low items)."""
     rng = _rng(seed)
@@ -1017,8 +1179,7 @@ def hall(seed: int, *, size: Sequence[float] | None = None, pillar_spacing: floa
         for a0, a1 in zip(edges[:-1], edges[1:], strict=True):
             world.add_structure(Solid.rect(a0, ly - t, a1, ly, 0.0, height, "glass", world.name("facade")))
         for x in edges[1:-1]:
-            world.add_structure(Solid.rect(x - 0.05, ly - t, x + 0.05, ly, 0.0, height, "metal",
-                                           world.name("mullion")))
+            world.add_structure(Solid.rect(x - 0.05, ly - t, x + 0.05, ly, 0.0, height, "metal", world.name("mullion")))
 
     ncx, nry = max(1, int(round(lx / sp)) - 1), max(1, int(round(ly / sp)) - 1)
     px = [lx * (i + 1) / (ncx + 1) for i in range(ncx)]
@@ -1028,8 +1189,9 @@ def hall(seed: int, *, size: Sequence[float] | None = None, pillar_spacing: floa
             if shape == "circle":
                 world.add_structure(Solid.circle(x, y, pillar_size, 0.0, height, "pillar", world.name("pillar")))
             else:
-                world.add_structure(Solid.box(x, y, pillar_size, pillar_size, 0.0, 0.0, height, "pillar",
-                                              world.name("pillar")))
+                world.add_structure(
+                    Solid.box(x, y, pillar_size, pillar_size, 0.0, 0.0, height, "pillar", world.name("pillar"))
+                )
 
     aisles_y = [ly * (j + 0.5) / (nry + 1) for j in range(nry + 1)]
     gaps_x = [lx * (i + 0.5) / (ncx + 1) for i in range(1, ncx + 1)]
@@ -1074,19 +1236,38 @@ def hall(seed: int, *, size: Sequence[float] | None = None, pillar_spacing: floa
         x, y = rng.uniform(t + 0.3, lx - t - 0.3), rng.uniform(t + 0.3, ly - t - 0.3)
         done += world.place(_clutter_item(world, rng, x, y), within=inner) >= 0
 
-    params = {"size": [lx, ly], "pillar_spacing": sp, "pillar_shape": shape, "glass_facade": facade,
-              "n_glass": n_glass, "n_clutter": n_clutter, "wall_thickness": t, "wall_height": height,
-              "robot_radius": r}
+    params = {
+        "size": [lx, ly],
+        "pillar_spacing": sp,
+        "pillar_shape": shape,
+        "glass_facade": facade,
+        "n_glass": n_glass,
+        "n_clutter": n_clutter,
+        "wall_thickness": t,
+        "wall_height": height,
+        "robot_radius": r,
+    }
     return world.finish("hall", seed, params, start, goal, _yaw(start_c, (xm, ys)), height)
 
 
 # ---------------------------------------------------------------------------------------------------------
 # warehouse
 # ---------------------------------------------------------------------------------------------------------
-def warehouse(seed: int, *, size: Sequence[float] | None = None, aisle_width: float | None = None,
-              shelf_depth: float | None = None, shelf_height: float | None = None, n_blocks: int | None = None,
-              n_pallets: int | None = None, loaded_fraction: float = 0.3, n_clutter: int | None = None,
-              wall_thickness: float = 0.2, wall_height: float = 5.0, robot_radius: float = 0.3) -> Scene:
+def warehouse(
+    seed: int,
+    *,
+    size: Sequence[float] | None = None,
+    aisle_width: float | None = None,
+    shelf_depth: float | None = None,
+    shelf_height: float | None = None,
+    n_blocks: int | None = None,
+    n_pallets: int | None = None,
+    loaded_fraction: float = 0.3,
+    n_clutter: int | None = None,
+    wall_thickness: float = 0.2,
+    wall_height: float = 5.0,
+    robot_radius: float = 0.3,
+) -> Scene:
     """Shelf rows along x separated by aisles, a staging area in the west, a cross aisle in the east (and
     one in the middle when ``n_blocks`` is 2), pallets (0.12-0.15 m high, some loaded with a crate) against
     the shelves and in the open areas, and a little clutter. Each aisle keeps a lane of at least
@@ -1175,15 +1356,28 @@ def warehouse(seed: int, *, size: Sequence[float] | None = None, aisle_width: fl
                 continue
             px, py = spot
             sx, sy = (plen, pdep) if rng.random() < 0.5 else (pdep, plen)
-        k = world.place(Solid.rect(px - 0.5 * sx, py - 0.5 * sy, px + 0.5 * sx, py + 0.5 * sy, 0.0, ph, "pallet",
-                                   world.name("pallet")))
+        k = world.place(
+            Solid.rect(
+                px - 0.5 * sx, py - 0.5 * sy, px + 0.5 * sx, py + 0.5 * sy, 0.0, ph, "pallet", world.name("pallet")
+            )
+        )
         if k < 0:
             continue
         placed += 1
         if is_loaded:
-            world.add_on(k, Solid.rect(px - 0.5 * sx + 0.03, py - 0.5 * sy + 0.03, px + 0.5 * sx - 0.03,
-                                       py + 0.5 * sy - 0.03, ph, ph + rng.uniform(0.4, 1.4), "wood",
-                                       world.name("crate")))
+            world.add_on(
+                k,
+                Solid.rect(
+                    px - 0.5 * sx + 0.03,
+                    py - 0.5 * sy + 0.03,
+                    px + 0.5 * sx - 0.03,
+                    py + 0.5 * sy - 0.03,
+                    ph,
+                    ph + rng.uniform(0.4, 1.4),
+                    "wood",
+                    world.name("crate"),
+                ),
+            )
 
     done = 0
     for _ in range(20 * n_clutter):
@@ -1195,9 +1389,19 @@ def warehouse(seed: int, *, size: Sequence[float] | None = None, aisle_width: fl
             continue
         done += world.place(_clutter_item(world, rng, *spot), within=zone) >= 0
 
-    params = {"size": [lx, ly], "aisle_width": aw, "shelf_depth": sd, "shelf_height": sh, "n_blocks": nb,
-              "n_pallets": n_pal, "loaded_fraction": loaded, "n_clutter": n_clutter, "wall_thickness": t,
-              "wall_height": height, "robot_radius": r}
+    params = {
+        "size": [lx, ly],
+        "aisle_width": aw,
+        "shelf_depth": sd,
+        "shelf_height": sh,
+        "n_blocks": nb,
+        "n_pallets": n_pal,
+        "loaded_fraction": loaded,
+        "n_clutter": n_clutter,
+        "wall_thickness": t,
+        "wall_height": height,
+        "robot_radius": r,
+    }
     first = (x_w, lines[int(np.argmin([abs(v - ys) for v in lines]))])
     yaw = _yaw(start_c, first) if abs(first[1] - ys) > 1e-6 else 0.0
     return world.finish("warehouse", seed, params, start, goal, yaw, height)
@@ -1206,11 +1410,21 @@ def warehouse(seed: int, *, size: Sequence[float] | None = None, aisle_width: fl
 # ---------------------------------------------------------------------------------------------------------
 # cluttered (BARN-like)
 # ---------------------------------------------------------------------------------------------------------
-def cluttered(seed: int, *, size: Sequence[float] = (10.0, 10.0), density: float | None = None,
-              n_obstacles: int | None = None, obstacle_size: Sequence[float] = (0.1, 0.5),
-              height_range: Sequence[float] = (0.3, 2.0), circle_fraction: float = 0.5, low_fraction: float = 0.1,
-              n_waypoints: int | None = None, wall_thickness: float = 0.1, wall_height: float = 1.0,
-              robot_radius: float = 0.3) -> Scene:
+def cluttered(
+    seed: int,
+    *,
+    size: Sequence[float] = (10.0, 10.0),
+    density: float | None = None,
+    n_obstacles: int | None = None,
+    obstacle_size: Sequence[float] = (0.1, 0.5),
+    height_range: Sequence[float] = (0.3, 2.0),
+    circle_fraction: float = 0.5,
+    low_fraction: float = 0.1,
+    n_waypoints: int | None = None,
+    wall_thickness: float = 0.1,
+    wall_height: float = 1.0,
+    robot_radius: float = 0.3,
+) -> Scene:
     """An obstacle course in the spirit of BARN: a walled field of random circles and (rotated) boxes.
 
     ``obstacle_size`` is the range of circle radii and box half-extents; ``density`` the approximate
@@ -1239,8 +1453,10 @@ def cluttered(seed: int, *, size: Sequence[float] = (10.0, 10.0), density: float
     margin = t + 0.8
     start_c = (t + 1.0, rng.uniform(margin + 0.5, ly - margin - 0.5))
     goal_c = (lx - t - 1.0, rng.uniform(margin + 0.5, ly - margin - 0.5))
-    waypoints = [(start_c[0] + (goal_c[0] - start_c[0]) * (i + 1) / (n_wp + 1), rng.uniform(margin, ly - margin))
-                 for i in range(n_wp)]
+    waypoints = [
+        (start_c[0] + (goal_c[0] - start_c[0]) * (i + 1) / (n_wp + 1), rng.uniform(margin, ly - margin))
+        for i in range(n_wp)
+    ]
     world.path([start_c, *waypoints, goal_c])
     start, goal = _region(*start_c), _region(*goal_c)
     world.keep_rect(start)
@@ -1257,13 +1473,32 @@ def cluttered(seed: int, *, size: Sequence[float] = (10.0, 10.0), density: float
         if rng.random() < circ:
             solid = Solid.circle(x, y, rng.uniform(s_lo, s_hi), 0.0, hz, "obstacle", name)
         else:
-            solid = Solid.box(x, y, 2 * rng.uniform(s_lo, s_hi), 2 * rng.uniform(s_lo, s_hi),
-                              rng.uniform(0.0, math.pi), 0.0, hz, "obstacle", name)
+            solid = Solid.box(
+                x,
+                y,
+                2 * rng.uniform(s_lo, s_hi),
+                2 * rng.uniform(s_lo, s_hi),
+                rng.uniform(0.0, math.pi),
+                0.0,
+                hz,
+                "obstacle",
+                name,
+            )
         done += world.place(solid, overlap=True, within=inner) >= 0
 
-    params = {"size": [lx, ly], "density": dens, "n_obstacles": n_obs, "obstacle_size": [s_lo, s_hi],
-              "height_range": [h_lo, h_hi], "circle_fraction": circ, "low_fraction": low, "n_waypoints": n_wp,
-              "wall_thickness": t, "wall_height": height, "robot_radius": r}
+    params = {
+        "size": [lx, ly],
+        "density": dens,
+        "n_obstacles": n_obs,
+        "obstacle_size": [s_lo, s_hi],
+        "height_range": [h_lo, h_hi],
+        "circle_fraction": circ,
+        "low_fraction": low,
+        "n_waypoints": n_wp,
+        "wall_thickness": t,
+        "wall_height": height,
+        "robot_radius": r,
+    }
     nxt = waypoints[0] if waypoints else goal_c
     return world.finish("cluttered", seed, params, start, goal, _yaw(start_c, nxt), None)
 
@@ -1271,9 +1506,16 @@ def cluttered(seed: int, *, size: Sequence[float] = (10.0, 10.0), density: float
 # ---------------------------------------------------------------------------------------------------------
 # maze
 # ---------------------------------------------------------------------------------------------------------
-def maze(seed: int, *, cells: Sequence[int] | None = None, cell_size: float | None = None,
-         wall_thickness: float | None = None, wall_height: float = 2.5, n_clutter: int = 0,
-         robot_radius: float = 0.3) -> Scene:
+def maze(
+    seed: int,
+    *,
+    cells: Sequence[int] | None = None,
+    cell_size: float | None = None,
+    wall_thickness: float | None = None,
+    wall_height: float = 2.5,
+    n_clutter: int = 0,
+    robot_radius: float = 0.3,
+) -> Scene:
     """A perfect maze (recursive backtracker) of ``cells`` = (nx, ny) square cells; start in the
     south-west cell, goal in the north-east one. Collinear wall pieces are merged into long boxes.
     ``n_clutter`` bins may stand anywhere off the solution path (they can close dead ends)."""
@@ -1297,13 +1539,15 @@ def maze(seed: int, *, cells: Sequence[int] | None = None, cell_size: float | No
     for i in range(1, nx):
         x = o + i * cs
         for j0, j1 in _runs(~east[:, i - 1]):
-            world.add_structure(Solid.rect(x - o, o + j0 * cs - o, x + o, o + j1 * cs + o, 0.0, height, "wall",
-                                           world.name("wall")))
+            world.add_structure(
+                Solid.rect(x - o, o + j0 * cs - o, x + o, o + j1 * cs + o, 0.0, height, "wall", world.name("wall"))
+            )
     for j in range(1, ny):
         y = o + j * cs
         for i0, i1 in _runs(~north[j - 1, :]):
-            world.add_structure(Solid.rect(o + i0 * cs - o, y - o, o + i1 * cs + o, y + o, 0.0, height, "wall",
-                                           world.name("wall")))
+            world.add_structure(
+                Solid.rect(o + i0 * cs - o, y - o, o + i1 * cs + o, y + o, 0.0, height, "wall", world.name("wall"))
+            )
     _outer_walls(world, t, height)
 
     def cell_center(c: tuple[int, int]) -> tuple[float, float]:
@@ -1323,13 +1567,22 @@ def maze(seed: int, *, cells: Sequence[int] | None = None, cell_size: float | No
         cx, cy = cell_center(c)
         lim = 0.5 * (cs - t) - 0.3
         x, y = cx + rng.uniform(-lim, lim), cy + rng.uniform(-lim, lim)
-        done += world.place(Solid.circle(x, y, rng.uniform(0.15, 0.25), 0.0, rng.uniform(0.5, 0.9), "bin",
-                                         world.name("bin"))) >= 0
+        done += (
+            world.place(
+                Solid.circle(x, y, rng.uniform(0.15, 0.25), 0.0, rng.uniform(0.5, 0.9), "bin", world.name("bin"))
+            )
+            >= 0
+        )
 
-    params = {"cells": [nx, ny], "cell_size": cs, "wall_thickness": t, "wall_height": height,
-              "n_clutter": n_bins, "robot_radius": r}
-    return world.finish("maze", seed, params, start, goal, _yaw(start_c, cell_center(route[1])),
-                        max(3.0, height + 0.5))
+    params = {
+        "cells": [nx, ny],
+        "cell_size": cs,
+        "wall_thickness": t,
+        "wall_height": height,
+        "n_clutter": n_bins,
+        "robot_radius": r,
+    }
+    return world.finish("maze", seed, params, start, goal, _yaw(start_c, cell_center(route[1])), max(3.0, height + 0.5))
 
 
 # ---------------------------------------------------------------------------------------------------------

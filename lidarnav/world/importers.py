@@ -37,10 +37,22 @@ from lidarnav.world.io import load_scene
 from lidarnav.world.scene import Region, Scene, Solid
 
 __all__ = [
-    "BARN_GOAL", "BARN_GOAL_TOLERANCE", "BARN_START", "BARN_START_YAW", "barn_reference_length",
-    "import_world", "load_barn_path", "load_barn_world", "load_movingai_grid", "load_movingai_map",
-    "load_movingai_scen", "load_ros_map", "movingai_cell_to_world", "movingai_world_to_cell",
-    "save_movingai_map", "save_ros_map",
+    "BARN_GOAL",
+    "BARN_GOAL_TOLERANCE",
+    "BARN_START",
+    "BARN_START_YAW",
+    "barn_reference_length",
+    "import_world",
+    "load_barn_path",
+    "load_barn_world",
+    "load_movingai_grid",
+    "load_movingai_map",
+    "load_movingai_scen",
+    "load_ros_map",
+    "movingai_cell_to_world",
+    "movingai_world_to_cell",
+    "save_movingai_map",
+    "save_ros_map",
 ]
 
 # -- shared helpers ----------------------------------------------------------------------------
@@ -55,8 +67,9 @@ def _read_bytes(path: Path) -> bytes:
         raise WorldFileError(path, "<file>", f"cannot read: {e.strerror or e}") from e
 
 
-def _rect_solids(mask: np.ndarray, origin: tuple[float, float], cell: float, z_max: float,
-                 material: str) -> list[Solid]:
+def _rect_solids(
+    mask: np.ndarray, origin: tuple[float, float], cell: float, z_max: float, material: str
+) -> list[Solid]:
     """Solids covering the True cells of ``mask`` (row 0 = smallest y) exactly, as merged rectangles.
 
     Large maps make tens of thousands of rectangles, and validating each through numpy costs far
@@ -130,8 +143,9 @@ def _check_upright(path: Path, field: str, pose: list[float]) -> None:
         raise WorldFileError(path, field, "tilted (roll/pitch != 0) geometry has no 2.5D equivalent")
 
 
-def _geometry_solid(path: Path, field: str, geom: ET.Element, pose: list[float], name: str,
-                    ground_z: float) -> Solid | None | Literal[False]:
+def _geometry_solid(
+    path: Path, field: str, geom: ET.Element, pose: list[float], name: str, ground_z: float
+) -> Solid | None | Literal[False]:
     """The solid of one SDF <geometry>; None for a ground plane, False for a shape we do not import."""
     cyl, box = geom.find("cylinder"), geom.find("box")
     if geom.find("plane") is not None:
@@ -155,8 +169,7 @@ def _geometry_solid(path: Path, field: str, geom: ET.Element, pose: list[float],
     try:
         if make == "circle":
             return Solid.circle(pose[0], pose[1], radius, z_lo, z_hi, material="obstacle", name=name)
-        return Solid.box(pose[0], pose[1], size[0], size[1], pose[5], z_lo, z_hi, material="obstacle",
-                         name=name)
+        return Solid.box(pose[0], pose[1], size[0], size[1], pose[5], z_lo, z_hi, material="obstacle", name=name)
     except GeometryError as e:
         raise WorldFileError(path, field, str(e)) from e
 
@@ -218,8 +231,9 @@ def load_barn_world(path, margin: float = 1.5) -> Scene:
             h = 0.5 * BARN_CYLINDER_LENGTH
             _check_upright(path, f"{field}/pose", model_pose)
             x, y, z = model_pose[:3]
-            solids.append(Solid.circle(x, y, BARN_CYLINDER_RADIUS, max(0.0, z - h), z + h,
-                                       material="obstacle", name=mname))
+            solids.append(
+                Solid.circle(x, y, BARN_CYLINDER_RADIUS, max(0.0, z - h), z + h, material="obstacle", name=mname)
+            )
         if len(solids) > n_before and model.find("pose") is None:  # an obstacle must say where it is
             raise WorldFileError(path, f"{field}/pose", "missing <pose>")
     if len({s.name for s in solids}) != len(solids):  # a model with several shapes: name each part
@@ -236,8 +250,12 @@ def load_barn_world(path, margin: float = 1.5) -> Scene:
     lo_x, lo_y = min(b[0] for b in boxes) - margin, min(b[1] for b in boxes) - margin
     hi_x, hi_y = max(b[2] for b in boxes) + margin, max(b[3] for b in boxes) + margin
     q = BARN_LATTICE
-    bounds = (round(math.floor(lo_x / q + 1e-9) * q, 9), round(math.floor(lo_y / q + 1e-9) * q, 9),
-              round(math.ceil(hi_x / q - 1e-9) * q, 9), round(math.ceil(hi_y / q - 1e-9) * q, 9))
+    bounds = (
+        round(math.floor(lo_x / q + 1e-9) * q, 9),
+        round(math.floor(lo_y / q + 1e-9) * q, 9),
+        round(math.ceil(hi_x / q - 1e-9) * q, 9),
+        round(math.ceil(hi_y / q - 1e-9) * q, 9),
+    )
     m = re.search(r"world_(\d+)\.world", path.name)
     meta: dict = {"source": "barn"}
     if m:
@@ -264,18 +282,20 @@ def load_barn_path(path) -> np.ndarray:
     except (OSError, ValueError, EOFError) as e:
         raise WorldFileError(path, "<npy>", f"not a readable .npy array: {e}") from e
     if cells.ndim != 2 or cells.shape[1] != 2 or not np.issubdtype(cells.dtype, np.number):
-        raise WorldFileError(path, "<npy>", f"expected a numeric (K, 2) array, got {cells.dtype} "
-                                            f"{cells.shape}")
+        raise WorldFileError(path, "<npy>", f"expected a numeric (K, 2) array, got {cells.dtype} {cells.shape}")
     cells = cells.astype(float)
-    return np.column_stack([cells[:, 0] * BARN_LATTICE + _BARN_PATH_SHIFT[0],
-                            cells[:, 1] * BARN_LATTICE + _BARN_PATH_SHIFT[1]])
+    return np.column_stack(
+        [cells[:, 0] * BARN_LATTICE + _BARN_PATH_SHIFT[0], cells[:, 1] * BARN_LATTICE + _BARN_PATH_SHIFT[1]]
+    )
 
 
-def barn_reference_length(path_xy: np.ndarray, start: tuple[float, float] = BARN_START,
-                          goal: tuple[float, float] = BARN_GOAL) -> float:
+def barn_reference_length(
+    path_xy: np.ndarray, start: tuple[float, float] = BARN_START, goal: tuple[float, float] = BARN_GOAL
+) -> float:
     """Length of start -> path points -> goal (the README's reference path length)."""
-    pts = np.vstack([np.asarray(start, float)[None], np.asarray(path_xy, float).reshape(-1, 2),
-                     np.asarray(goal, float)[None]])
+    pts = np.vstack(
+        [np.asarray(start, float)[None], np.asarray(path_xy, float).reshape(-1, 2), np.asarray(goal, float)[None]]
+    )
     return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
 
 
@@ -336,7 +356,7 @@ def _read_pgm(path: Path) -> tuple[np.ndarray, int]:
             raise WorldFileError(path, "header.maxval", "expected one whitespace byte before the raster")
         dtype = np.dtype(">u2") if maxval > 255 else np.dtype(np.uint8)
         need = w * h * dtype.itemsize
-        raster = data[end + 1:end + 1 + need]
+        raster = data[end + 1 : end + 1 + need]
         if len(raster) < need:
             raise WorldFileError(path, "raster", f"truncated: {len(raster)} of {need} bytes")
         img = np.frombuffer(raster, dtype=dtype).reshape(h, w).astype(np.int64)
@@ -345,7 +365,7 @@ def _read_pgm(path: Path) -> tuple[np.ndarray, int]:
         if len(body) < w * h:
             raise WorldFileError(path, "raster", f"truncated: {len(body)} of {w * h} samples")
         try:
-            img = np.array([int(t) for t in body[:w * h]], dtype=np.int64).reshape(h, w)
+            img = np.array([int(t) for t in body[: w * h]], dtype=np.int64).reshape(h, w)
         except ValueError as e:
             raise WorldFileError(path, "raster", "non-integer sample") from e
     if img.size and int(img.max()) > maxval:
@@ -388,8 +408,9 @@ def _num_field(path: Path, d: dict, key: str, default: float | None = None) -> f
     return float(v)
 
 
-def load_ros_map(yaml_path, wall_height: float = 2.0,
-                 unknown_as: Literal["unknown", "occupied", "free"] = "unknown") -> Scene:
+def load_ros_map(
+    yaml_path, wall_height: float = 2.0, unknown_as: Literal["unknown", "occupied", "free"] = "unknown"
+) -> Scene:
     """A ROS map_server map (YAML + PGM/PNG image) as a Scene of wall rectangles.
 
     Pixels become occupancy probabilities as map_server does: p = (maxval - v) / maxval
@@ -413,8 +434,11 @@ def load_ros_map(yaml_path, wall_height: float = 2.0,
     if res <= 0:
         raise WorldFileError(path, "resolution", f"must be > 0, got {res}")
     origin = d.get("origin")
-    if (not isinstance(origin, list) or len(origin) not in (2, 3) or not all(
-            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in origin)):
+    if (
+        not isinstance(origin, list)
+        or len(origin) not in (2, 3)
+        or not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in origin)
+    ):
         raise WorldFileError(path, "origin", f"expected [x, y, yaw], got {origin!r}")
     if len(origin) == 3 and origin[2] != 0:
         raise WorldFileError(path, "origin", f"non-zero yaw {origin[2]} is not supported (rotated maps)")
@@ -424,8 +448,9 @@ def load_ros_map(yaml_path, wall_height: float = 2.0,
     occ_th = _num_field(path, d, "occupied_thresh", 0.65)
     free_th = _num_field(path, d, "free_thresh", 0.196)
     if not 0.0 <= free_th <= occ_th <= 1.0:
-        raise WorldFileError(path, "free_thresh", f"need 0 <= free_thresh <= occupied_thresh <= 1, "
-                                                  f"got {free_th}, {occ_th}")
+        raise WorldFileError(
+            path, "free_thresh", f"need 0 <= free_thresh <= occupied_thresh <= 1, got {free_th}, {occ_th}"
+        )
     mode = d.get("mode", "trinary")
     if mode not in ("trinary", "scale", "raw"):
         raise WorldFileError(path, "mode", f"expected trinary, scale or raw, got {mode!r}")
@@ -445,16 +470,18 @@ def load_ros_map(yaml_path, wall_height: float = 2.0,
         occupied, unknown = occupied | unknown, np.zeros_like(unknown)
     ox, oy = float(origin[0]), float(origin[1])
     h, w = img.shape
-    scene = Scene(bounds=(ox, oy, ox + w * res, oy + h * res), name=path.stem,
-                  meta={"source": "ros_map", "resolution": res})
+    scene = Scene(
+        bounds=(ox, oy, ox + w * res, oy + h * res), name=path.stem, meta={"source": "ros_map", "resolution": res}
+    )
     scene.extend(_rect_solids(occupied, (ox, oy), res, wall_height, "wall"))
     if unknown_as == "unknown":
         scene.extend(_rect_solids(unknown, (ox, oy), res, wall_height, "unknown"))
     return scene
 
 
-def save_ros_map(scene: Scene, yaml_path, resolution: float = 0.05,
-                 z_band: tuple[float, float] = (0.0, 2.0)) -> tuple[Path, Path]:
+def save_ros_map(
+    scene: Scene, yaml_path, resolution: float = 0.05, z_band: tuple[float, float] = (0.0, 2.0)
+) -> tuple[Path, Path]:
     """Write ``scene`` as a map_server map: a P5 PGM beside ``yaml_path`` and the YAML; returns both paths.
 
     Cells are rasterised by centre; occupied cells are 0, free 254, and cells of "unknown"
@@ -472,9 +499,15 @@ def save_ros_map(scene: Scene, yaml_path, resolution: float = 0.05,
     h, w = pixels.shape
     header = f"P5\n# lidarnav save_ros_map\n{w} {h}\n255\n".encode("ascii")
     atomic_write_bytes(pgm_path, header + np.flipud(pixels).tobytes())
-    meta = {"image": pgm_path.name, "resolution": float(resolution),
-            "origin": [float(occ.origin[0]), float(occ.origin[1]), 0.0], "negate": 0,
-            "occupied_thresh": 0.65, "free_thresh": 0.196, "mode": "trinary"}
+    meta = {
+        "image": pgm_path.name,
+        "resolution": float(resolution),
+        "origin": [float(occ.origin[0]), float(occ.origin[1]), 0.0],
+        "negate": 0,
+        "occupied_thresh": 0.65,
+        "free_thresh": 0.196,
+        "mode": "trinary",
+    }
     atomic_write_text(yaml_path, yaml.safe_dump(meta, sort_keys=False, default_flow_style=None))
     return yaml_path, pgm_path
 
@@ -492,8 +525,10 @@ def movingai_cell_to_world(x, y, height: int, cell_size: float = 1.0):
 
 def movingai_world_to_cell(wx, wy, height: int, cell_size: float = 1.0):
     """MovingAI cell (x = column, y = row from the top) holding world point (wx, wy)."""
-    return (np.floor(np.asarray(wx) / cell_size).astype(int),
-            height - 1 - np.floor(np.asarray(wy) / cell_size).astype(int))
+    return (
+        np.floor(np.asarray(wx) / cell_size).astype(int),
+        height - 1 - np.floor(np.asarray(wy) / cell_size).astype(int),
+    )
 
 
 def _text_lines(path: Path) -> list[str]:
@@ -501,7 +536,7 @@ def _text_lines(path: Path) -> list[str]:
     try:
         text = raw.decode("ascii")
     except UnicodeDecodeError as e:
-        line = raw[:e.start].count(b"\n") + 1
+        line = raw[: e.start].count(b"\n") + 1
         raise WorldFileError(path, f"line {line}", f"non-ASCII byte 0x{raw[e.start]:02x}") from e
     return [ln.rstrip("\r") for ln in text.split("\n")]
 
@@ -521,21 +556,20 @@ def load_movingai_grid(path) -> np.ndarray:
     for n in (2, 3):
         parts = lines[n - 1].split()
         if len(parts) != 2 or parts[0] not in ("height", "width") or not parts[1].isdigit():
-            raise WorldFileError(path, f"line {n}",
-                                 f"expected 'height H' / 'width W', got {lines[n - 1][:40]!r}")
+            raise WorldFileError(path, f"line {n}", f"expected 'height H' / 'width W', got {lines[n - 1][:40]!r}")
         dims[parts[0]] = int(parts[1])
     if set(dims) != {"height", "width"} or min(dims.values()) <= 0:
         raise WorldFileError(path, "line 3", "need one positive 'height' and one positive 'width'")
     if lines[3].strip() != "map":
         raise WorldFileError(path, "line 4", f"expected 'map', got {lines[3][:40]!r}")
     h, w = dims["height"], dims["width"]
-    rows = lines[4:4 + h]
+    rows = lines[4 : 4 + h]
     if len(rows) < h:
         raise WorldFileError(path, f"line {4 + len(rows) + 1}", f"file ends after {len(rows)} of {h} rows")
     for r, row in enumerate(rows):
         if len(row) != w:
             raise WorldFileError(path, f"line {5 + r}", f"row has {len(row)} characters, expected {w}")
-    extra = [i for i, ln in enumerate(lines[4 + h:]) if ln.strip()]
+    extra = [i for i, ln in enumerate(lines[4 + h :]) if ln.strip()]
     if extra:
         raise WorldFileError(path, f"line {5 + h + extra[0]}", f"more than the {h} rows the header declares")
     cells = np.frombuffer("".join(rows).encode("ascii"), dtype=np.uint8).reshape(h, w)
@@ -546,8 +580,7 @@ def load_movingai_grid(path) -> np.ndarray:
     bad = np.argwhere(kind == 2)
     if bad.size:
         r, c = (int(v) for v in bad[0])
-        raise WorldFileError(path, f"line {5 + r}",
-                             f"unexpected character {chr(cells[r, c])!r} at column {c + 1}")
+        raise WorldFileError(path, f"line {5 + r}", f"unexpected character {chr(cells[r, c])!r} at column {c + 1}")
     return kind == 1
 
 
@@ -563,14 +596,16 @@ def load_movingai_map(path, cell_size: float = 1.0, wall_height: float = 2.0) ->
         raise ConfigError(f"wall_height must be > 0, got {wall_height}")
     blocked = load_movingai_grid(path)
     h, w = blocked.shape
-    scene = Scene(bounds=(0.0, 0.0, w * cell_size, h * cell_size), name=path.stem,
-                  meta={"source": "movingai", "cell_size": float(cell_size), "width": w, "height": h})
+    scene = Scene(
+        bounds=(0.0, 0.0, w * cell_size, h * cell_size),
+        name=path.stem,
+        meta={"source": "movingai", "cell_size": float(cell_size), "width": w, "height": h},
+    )
     scene.extend(_rect_solids(np.flipud(blocked), (0.0, 0.0), cell_size, wall_height, "wall"))
     return scene
 
 
-def save_movingai_map(scene: Scene, path, cell_size: float = 1.0,
-                      z_band: tuple[float, float] = (0.0, 2.0)) -> Path:
+def save_movingai_map(scene: Scene, path, cell_size: float = 1.0, z_band: tuple[float, float] = (0.0, 2.0)) -> Path:
     """Rasterise ``scene`` (by cell centre) over its bounds and write it as a MovingAI ``.map``.
 
     The top row of the bounds becomes the file's first row; blocked cells are '@', free '.'.
@@ -608,8 +643,19 @@ def load_movingai_scen(path) -> list[dict]:
             raise WorldFileError(path, f"line {n}", f"start/goal outside the {width} x {height} map")
         if not (math.isfinite(length) and length >= 0):
             raise WorldFileError(path, f"line {n}", f"optimal length must be >= 0, got {parts[8]!r}")
-        out.append({"bucket": bucket, "map": parts[1], "width": width, "height": height,
-                    "sx": sx, "sy": sy, "gx": gx, "gy": gy, "optimal_length": length})
+        out.append(
+            {
+                "bucket": bucket,
+                "map": parts[1],
+                "width": width,
+                "height": height,
+                "sx": sx,
+                "sy": sy,
+                "gx": gx,
+                "gy": gy,
+                "optimal_length": length,
+            }
+        )
     return out
 
 
@@ -632,12 +678,10 @@ def import_world(path, **kw) -> Scene:
             return _load_scene_noopts(path, kw)
         if isinstance(d, dict) and "image" in d:
             return load_ros_map(path, **kw)
-        raise WorldFileError(path, "<root>",
-                             "neither a lidarnav scene ('lidarnav_scene') nor a ROS map ('image')")
+        raise WorldFileError(path, "<root>", "neither a lidarnav scene ('lidarnav_scene') nor a ROS map ('image')")
     if name.endswith(".json"):
         return _load_scene_noopts(path, kw)
-    raise WorldFileError(path, "<suffix>",
-                         "unknown world format (expected .world[.gz], .yaml, .yml, .map, .json)")
+    raise WorldFileError(path, "<suffix>", "unknown world format (expected .world[.gz], .yaml, .yml, .map, .json)")
 
 
 def _load_scene_noopts(path: Path, kw: dict) -> Scene:

@@ -1,0 +1,1 @@
+"""Evaluation: benchmark suites, peers, metrics and reports."""
