@@ -11,7 +11,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from lidarnav.robot import PRESETS
-from lidarnav.world.scene import Material, Scene, Solid
 from lidarnav.sensors.raycast import (
     FACE_BOTTOM,
     FACE_CEILING,
@@ -27,6 +26,7 @@ from lidarnav.sensors.raycast import (
     footprint_hit,
     packed_for,
 )
+from lidarnav.world.scene import Material, Scene, Solid
 
 INF = math.inf
 
@@ -380,8 +380,11 @@ def _random_scene(seed: int, n: int) -> Scene:
         try:
             if kind < 0.4:
                 sx, sy = rng.uniform(0.05, 3.0, 2)
-                sc.add(Solid.box(cx, cy, sx, sy, yaw=float(rng.uniform(-math.pi, math.pi)), z_min=z0, z_max=z1,
-                                 material=mat))
+                sc.add(
+                    Solid.box(
+                        cx, cy, sx, sy, yaw=float(rng.uniform(-math.pi, math.pi)), z_min=z0, z_max=z1, material=mat
+                    )
+                )
             elif kind < 0.55:
                 sc.add(Solid.rect(cx, cy, cx + rng.uniform(0.05, 3), cy + rng.uniform(0.05, 3), z0, z1, mat))
             elif kind < 0.8:
@@ -553,8 +556,9 @@ def test_multi_scene_packing_equals_separate_casts():
     az = rng.uniform(-math.pi, math.pi, B)
     tz = np.where(rng.random(B) < 0.5, 0.0, rng.normal(0, 0.3, B))
     fan = RayFan(az, tz, 30.0)
-    origins = np.column_stack([rng.uniform(0, 20, 6), rng.uniform(0, 20, 6), rng.uniform(0.1, 2, 6),
-                               rng.uniform(-3, 3, 6)])
+    origins = np.column_stack(
+        [rng.uniform(0, 20, 6), rng.uniform(0, 20, 6), rng.uniform(0.1, 2, 6), rng.uniform(-3, 3, 6)]
+    )
     ids = np.array([0, 1, 1, 0, 1, 0])
     s, p, f = cast_fan(both, ids, origins, fan)
     for row, sid in enumerate(ids):
@@ -654,8 +658,9 @@ def test_rect_footprint_sat_vs_sampling(target):
         "box": Solid.rect(0.0, 0.0, 1.0, 0.6),
         "diamond": Solid.box(0.5, 0.3, 0.7, 0.7, yaw=math.pi / 4),
         "circle": Solid.circle(0.5, 0.3, 0.35),
-        "hexagon": Solid.polygon([[0.5 + 0.4 * math.cos(a), 0.3 + 0.4 * math.sin(a)]
-                                  for a in np.arange(6) * math.pi / 3]),
+        "hexagon": Solid.polygon(
+            [[0.5 + 0.4 * math.cos(a), 0.3 + 0.4 * math.sin(a)] for a in np.arange(6) * math.pi / 3]
+        ),
     }[target]
     sc = _scene(solid)
     n = 41

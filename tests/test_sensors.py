@@ -49,7 +49,7 @@ def _room_s(ox, oy, phi, w, h):
 
 
 def _binom_tol(p, n, k=4.5):
-    return k * math.sqrt(p * (1 - p) / n)
+    return k * math.sqrt(max(p * (1 - p), 0.0) / n)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -174,7 +174,7 @@ def test_lidar2d_sees_glass_partly():
     r = np.concatenate(scans).astype(float)
     ang = np.tile(lid.angles, 3)
     on_glass = np.isclose(r, 2.0 / np.cos(ang), atol=1e-5)
-    on_wall = np.isclose(r, 4.0 / np.cos(ang), atol=1e-5)
+    on_wall = np.isclose(r, _room_s(2.0, 2.0, ang, 6.0, 4.0), atol=1e-5)
     assert np.all(on_glass | on_wall)
     assert abs(on_glass.mean() - 0.3) < _binom_tol(0.3, r.size)
 
@@ -196,11 +196,17 @@ def test_planar_lidar_misses_pallet_that_vlp16_sees():
     xyz = s3.cloud.xyz.astype(float)
     z_world = xyz[:, 2] + VLP16.mount.z
     on_pallet = (
-        (xyz[:, 0] > 1.5 - 1e-4) & (xyz[:, 0] < 2.3 + 1e-4) & (np.abs(xyz[:, 1]) < 0.4 + 1e-4) & (z_world < 0.15 + 1e-4)
+        (xyz[:, 0] > 1.5 - 1e-4)
+        & (xyz[:, 0] < 2.3 + 1e-4)
+        & (np.abs(xyz[:, 1]) < 0.4 + 1e-4)
+        & (z_world < 0.15 + 1e-4)
         & (z_world > 1e-3)
     )
     assert on_pallet.sum() > 20
-    assert not np.any(s3.ground.ravel()[np.flatnonzero(np.isfinite(s3.range_image.ravel()))][on_pallet])
+    ring = s3.cloud.ring.astype(int)
+    col = np.rint((s3.cloud.azimuth.astype(float) + math.pi) / (2 * math.pi / 1800)).astype(int)
+    assert not np.any(s3.ground[ring, col][on_pallet])
+    assert np.all(s3.ground[ring, col][np.abs(z_world) < 1e-4])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -286,13 +292,22 @@ def _analytic_room_hit(ox, oy, oz, phi, el, w, h, top):
     tz = np.tan(el)
     with np.errstate(divide="ignore"):
         s_plane = np.where(tz < 0, oz / -tz, np.where(tz > 0, (top - oz) / tz, np.inf))
+    floor = (tz < 0) & (s_plane < s)
     s = np.minimum(s, s_plane)
-    return np.column_stack([ox + s * np.cos(phi), oy + s * np.sin(phi), oz + s * tz])
+    return np.column_stack([ox + s * np.cos(phi), oy + s * np.sin(phi), oz + s * tz]), floor
 
 
 def _surface_error(p, w, h, top):
-    d = np.minimum.reduce([np.abs(p[:, 0]), np.abs(p[:, 0] - w), np.abs(p[:, 1]), np.abs(p[:, 1] - h),
-                           np.abs(p[:, 2]), np.abs(p[:, 2] - top)])
+    d = np.minimum.reduce(
+        [
+            np.abs(p[:, 0]),
+            np.abs(p[:, 0] - w),
+            np.abs(p[:, 1]),
+            np.abs(p[:, 1] - h),
+            np.abs(p[:, 2]),
+            np.abs(p[:, 2] - top),
+        ]
+    )
     outside = np.maximum.reduce([-p[:, 0], p[:, 0] - w, -p[:, 1], p[:, 1] - h, -p[:, 2], p[:, 2] - top, 0 * d])
     return np.maximum(d, outside)
 
@@ -304,7 +319,9 @@ def _to_world(cloud, poses_per_point, mount):
     oy = y + np.sin(th) * mount.x + np.cos(th) * mount.y
     yaw = th + mount.yaw
     c, s = np.cos(yaw), np.sin(yaw)
-    world = np.column_stack([ox + c * xyz[:, 0] - s * xyz[:, 1], oy + s * xyz[:, 0] + c * xyz[:, 1], mount.z + xyz[:, 2]])
+    world = np.column_stack(
+        [ox + c * xyz[:, 0] - s * xyz[:, 1], oy + s * xyz[:, 0] + c * xyz[:, 1], mount.z + xyz[:, 2]]
+    )
     return world, ox, oy, yaw
 
 
@@ -337,7 +354,7 @@ def test_lidar3d_motion_distortion_and_deskew():
     # ... lies on the room's surfaces, exactly where the static world puts that ray's hit
     assert _surface_error(world, w, h, top).max() < 1e-3
     el = np.deg2rad(np.asarray(cfg.elevations_deg))[cloud.ring.astype(int)]
-    expect = _analytic_room_hit(ox, oy, mount.z, yaw + cloud.azimuth.astype(float), el, w, h, top)
+    expect, floor = _analytic_room_hit(ox, oy, mount.z, yaw + cloud.azimuth.astype(float), el, w, h, top)
     assert np.abs(world - expect).max() < 1e-3
     # the static sweep satisfies the same with the one pose
     st_world, *_ = _to_world(s_static.cloud, np.tile([x, y, th], (len(s_static.cloud), 1)), mount)
@@ -347,7 +364,8 @@ def test_lidar3d_motion_distortion_and_deskew():
     assert _surface_error(naive, w, h, top).max() > 0.05
     # the ground flags follow the points on the floor
     g = s_moving.ground[cloud.ring.astype(int), col]
-    np.testing.assert_array_equal(g, np.abs(world[:, 2]) < 1e-3)
+    np.testing.assert_array_equal(g, floor)
+    assert 0 < floor.sum() < len(cloud)
 
 
 def test_lidar3d_faults_blackout_and_drop():
@@ -365,8 +383,9 @@ def test_lidar3d_faults_blackout_and_drop():
 # ---------------------------------------------------------------------------------------------
 # Camera
 # ---------------------------------------------------------------------------------------------
-def _expected_view(cfg: CameraConfig, cam, yaw, wall_d, wall_color, wall_normal, ground_color, ceiling=None,
-                   ceiling_color=None):
+def _expected_view(
+    cfg: CameraConfig, cam, yaw, wall_d, wall_color, wall_normal, ground_color, ceiling=None, ceiling_color=None
+):
     """Pinhole rays against one wall perpendicular to the heading at distance wall_d (tall enough), the
     floor (z = 0, 1 m checkerboard) and an optional ceiling. Returns uint8 image, depth, surface id, hit."""
     W, H = cfg.width, cfg.height
@@ -431,8 +450,9 @@ def test_camera_facing_wall(yaw, material):
     np.testing.assert_array_equal(cam.read(packed_for(sc), 0, state), img)
     d = d_face - cfg.mount.x  # the camera sits 0.1 m ahead of the base
     normal = np.array([-math.cos(yaw), -math.sin(yaw), 0.0])
-    exp_img, exp_depth, which, amb = _expected_view(cfg, origin[:3], yaw, d, sc.materials[material].color, normal,
-                                                    sc.ground_color)
+    exp_img, exp_depth, which, amb = _expected_view(
+        cfg, origin[:3], yaw, d, sc.materials[material].color, normal, sc.ground_color
+    )
     assert (which == 0).sum() > 0.5 * which.size and (which == 1).sum() > 0.1 * which.size
     np.testing.assert_allclose(depth, exp_depth, rtol=1e-5)
     bad = (np.abs(img.astype(int) - exp_img.astype(int)).max(axis=-1) > 1) & ~amb
@@ -467,7 +487,14 @@ def test_camera_ceiling_and_floor():
     origin = cam.mount.world_origin(RobotState())
     img, depth = cam.render(packed_for(sc), 0, origin)
     exp_img, exp_depth, which, amb = _expected_view(
-        cfg, origin[:3], 0.0, 5.9, sc.materials["wall"].color, np.array([-1.0, 0.0, 0.0]), sc.ground_color, 2.0,
+        cfg,
+        origin[:3],
+        0.0,
+        5.9,
+        sc.materials["wall"].color,
+        np.array([-1.0, 0.0, 0.0]),
+        sc.ground_color,
+        2.0,
         sc.ceiling_color,
     )
     # the upper rows see the ceiling, the lower rows the floor
@@ -510,8 +537,7 @@ def test_camera_blackout_and_bad_config():
 def _fault_fractions(faults, reads=5, n=2000):
     sc = _room(6.0, 4.0)
     lid = Lidar2D(n_beams=n, faults=faults, seed=3)
-    r = np.concatenate([lid.read(packed_for(sc), 0, RobotState(3.0, 2.0, 0.0, t=0.1 * i)).ranges
-                        for i in range(reads)])
+    r = np.concatenate([lid.read(packed_for(sc), 0, RobotState(3.0, 2.0, 0.0, t=0.1 * i)).ranges for i in range(reads)])
     return np.isnan(r).mean(), np.isposinf(r).mean(), r.size
 
 
@@ -531,8 +557,10 @@ def test_fault_probabilities(drop, nan, inf):
 def test_fault_time_window():
     sc = _room(6.0, 4.0)
     lid = Lidar2D(n_beams=100, faults=Faults(drop_prob=1.0, t_start=1.0, t_end=2.0))
-    finite = [np.isfinite(lid.read(packed_for(sc), 0, RobotState(3.0, 2.0, 0.0, t=t)).ranges).all()
-              for t in (0.0, 0.99, 1.0, 1.5, 1.99, 2.0, 3.0)]
+    finite = [
+        np.isfinite(lid.read(packed_for(sc), 0, RobotState(3.0, 2.0, 0.0, t=t)).ranges).all()
+        for t in (0.0, 0.99, 1.0, 1.5, 1.99, 2.0, 3.0)
+    ]
     assert finite == [True, True, False, False, False, True, True]
     assert Faults(t_start=1.0, t_end=2.0).active(1.0) and not Faults(t_start=1.0, t_end=2.0).active(2.0)
     assert not Faults().any and Faults(frozen=True).any
@@ -665,7 +693,7 @@ def test_wheel_odometry_radius_calibration_error_scales_distance():
 def test_wheel_odometry_drifts_with_distance_and_is_seeded():
     errs = []
     for seed in range(16):
-        truth, est, dist = _run_odometry(WheelOdometry(slip_std=0.05, seed=seed), n=500)
+        truth, est, dist = _run_odometry(WheelOdometry(slip_std=0.05, seed=seed), n=640)
         errs.append(np.hypot(*(est[:, :2] - truth[:, :2]).T))
     errs = np.array(errs)
     i5 = np.searchsorted(dist, 5.0)

@@ -118,8 +118,7 @@ class NavEnv(gym.Env):
         else:
             c = self.config
             start, goal = self._samplers[self.world_index].sample(rng, c.min_goal_dist, c.max_goal_dist)
-        self.sim.sensors["scan"].reset(int(rng.integers(2**31)))
-        obs = self.sim.reset(start, goal)
+        obs = self.sim.reset(start, goal, seed=int(rng.integers(2**31)))
         self.steps = 0
         return self._obs(obs["scan"]), self._info()
 

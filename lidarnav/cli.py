@@ -1,0 +1,247 @@
+"""The ``lidarnav`` command line: one typer app, one sub-app per stage.
+
+Examples::
+
+    lidarnav world generate --kind office --seed 3 -o office.yaml
+    lidarnav world show office.yaml -o office.png
+    lidarnav world import ../shared/data/barn/worlds/world_1.world.gz -o barn1.yaml
+    lidarnav sim --world office --seed 3 --gif run.gif -o run.png
+    lidarnav bench sim --json
+    lidarnav demo --out out
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import typer
+
+from lidarnav.errors import LidarnavError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="lidarnav: LiDAR navigation stack and simulator.")
+world_app = typer.Typer(no_args_is_help=True, help="Generate, import, export and show worlds.")
+bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks (JSON + table).")
+app.add_typer(world_app, name="world")
+app.add_typer(bench_app, name="bench")
+
+
+def _fail(e: Exception) -> None:
+    typer.secho(f"error: {e}", fg="red", err=True)
+    raise typer.Exit(2)
+
+
+def _parse_params(items: list[str]) -> dict:
+    import yaml
+
+    out = {}
+    for it in items:
+        if "=" not in it:
+            raise typer.BadParameter(f"--param expects key=value, got {it!r}")
+        k, v = it.split("=", 1)
+        out[k] = yaml.safe_load(v)
+    return out
+
+
+def _load_world(world: str, seed: int, params: dict | None = None):
+    """A world file (YAML/JSON scene, BARN .world(.gz), ROS map .yaml, MovingAI .map) or a generator kind."""
+    from lidarnav.world.generators import GENERATORS, generate
+    from lidarnav.world.importers import import_world
+
+    if world in GENERATORS:
+        return generate(world, seed, **(params or {}))
+    return import_world(world)
+
+
+@world_app.command("generate")
+def world_generate(
+    kind: str = typer.Option(..., "--kind", help="corridor | office | hall | warehouse | cluttered | maze"),
+    seed: int = typer.Option(0, "--seed"),
+    out: Path = typer.Option(..., "-o", "--out", help="output .yaml or .json"),
+    param: list[str] = typer.Option([], "--param", help="generator parameter key=value (repeatable)"),
+) -> None:
+    """Generate a seeded world; the same seed writes the same file byte for byte."""
+    from lidarnav.world.generators import generate
+
+    try:
+        scene = generate(kind, seed, **_parse_params(param))
+        scene.save(out)
+    except LidarnavError as e:
+        _fail(e)
+    typer.echo(f"{out}: {kind} seed {seed}, {len(scene)} solids, bounds {scene.bounds}")
+
+
+@world_app.command("show")
+def world_show(
+    file: str = typer.Argument(..., help="world file or generator kind"),
+    out: Path = typer.Option(..., "-o", "--out", help="output PNG"),
+    seed: int = typer.Option(0, "--seed", help="seed when FILE is a generator kind"),
+    robot: str = typer.Option("p3dx", "--robot"),
+) -> None:
+    """Picture: map, robot and a 2D scan; a VLP-16 sweep coloured by height; its range image; a camera frame."""
+    from lidarnav.sim.show import render_world
+
+    try:
+        info = render_world(_load_world(file, seed), out, robot)
+    except LidarnavError as e:
+        _fail(e)
+    typer.echo(f"{out}: {info}")
+
+
+@world_app.command("import")
+def world_import(
+    file: Path = typer.Argument(..., help="BARN .world/.world.gz, ROS map .yaml, MovingAI .map"),
+    out: Path = typer.Option(..., "-o", "--out"),
+) -> None:
+    """Import a BARN / ROS map_server / MovingAI world into a lidarnav scene file."""
+    from lidarnav.world.importers import import_world
+
+    try:
+        scene = import_world(file)
+        scene.save(out)
+    except LidarnavError as e:
+        _fail(e)
+    typer.echo(f"{out}: {len(scene)} solids, bounds {scene.bounds}")
+
+
+@world_app.command("export")
+def world_export(
+    file: str = typer.Argument(..., help="world file or generator kind"),
+    out: Path = typer.Option(..., "-o", "--out", help="ROS map .yaml (writes .pgm beside it) or MovingAI .map"),
+    resolution: float = typer.Option(0.05, "--resolution"),
+    seed: int = typer.Option(0, "--seed"),
+) -> None:
+    """Export a world as a ROS map_server map (for Nav2) or a MovingAI grid."""
+    from lidarnav.world.importers import save_movingai_map, save_ros_map
+
+    try:
+        scene = _load_world(file, seed)
+        if out.suffix == ".map":
+            save_movingai_map(scene, out, cell_size=resolution)
+        else:
+            save_ros_map(scene, out, resolution=resolution)
+    except LidarnavError as e:
+        _fail(e)
+    typer.echo(f"{out}: written at {resolution} m")
+
+
+@app.command("sim")
+def sim_cmd(
+    world: str = typer.Option("office", "--world", help="world file or generator kind"),
+    seed: int = typer.Option(0, "--seed"),
+    robot: str = typer.Option("p3dx", "--robot"),
+    steps: int = typer.Option(1500, "--steps"),
+    out: Path = typer.Option(Path("out/sim.png"), "-o", "--out", help="trajectory picture"),
+    gif: Path | None = typer.Option(None, "--gif", help="write an animated GIF of the run"),
+    json_out: Path | None = typer.Option(None, "--json", help="write the run record as JSON"),
+) -> None:
+    """Drive a keyboard-free demo route (reactive gap follower) from the world's start to its goal."""
+    try:
+        rec = run_demo_route(_load_world(world, seed), robot, steps, out, gif, seed)
+    except LidarnavError as e:
+        _fail(e)
+    if json_out:
+        from lidarnav.fileio import atomic_write_text
+
+        atomic_write_text(json_out, json.dumps(rec, indent=1))
+    typer.echo(json.dumps(rec))
+
+
+def run_demo_route(scene, robot: str, steps: int, out_png: Path, gif: Path | None, seed: int = 0) -> dict:
+    import numpy as np
+    from PIL import Image
+
+    from lidarnav.fileio import atomic_write_bytes
+    from lidarnav.robot import preset
+    from lidarnav.sensors import Imu, Lidar2D, Mount, WheelOdometry
+    from lidarnav.sensors.proprio import WheelOdometryConfig
+    from lidarnav.sim.render import render_episode_frame
+    from lidarnav.sim.scripted import RouteFollower, drive, grid_route
+    from lidarnav.sim.simulator import Simulator
+
+    rc = preset(robot)
+    sensors = {
+        "scan": Lidar2D(
+            fov=2 * np.pi, n_beams=360, max_range=12.0, noise_std=0.01, mount=Mount(0, 0, 0.3, 0), seed=seed
+        ),
+        "imu": Imu(seed=seed),
+        "odom": WheelOdometry(WheelOdometryConfig(robot=rc, seed=seed)),
+    }
+    sim = Simulator(scene, rc, sensors, dt=0.1, goal_tolerance=0.4)
+    sim.reset()
+    frames: list = [] if gif else None
+    t0 = time.perf_counter()
+    st = sim.state
+    route = grid_route(scene, rc, (st.x, st.y), sim.goal)
+    ctrl = RouteFollower(v_max=min(0.8, rc.max_v), robot_radius=rc.bounding_radius, route=route)
+    rec = drive(sim, ctrl, sim.goal, steps, frames=frames)
+    rec["wall_s"] = round(time.perf_counter() - t0, 3)
+    odo = sim.sensors["odom"].pose
+    rec["odometry_drift_m"] = round(float(np.hypot(odo[0] - sim.state.x, odo[1] - sim.state.y)), 3)
+    rec["world"] = scene.name
+    rec["solids"] = len(scene)
+    img = Image.fromarray(render_episode_frame(sim, sim.observe()["scan"]))
+    import io
+
+    buf = io.BytesIO()
+    img.save(buf, format="PNG")
+    atomic_write_bytes(out_png, buf.getvalue())
+    if gif and frames:
+        buf = io.BytesIO()
+        ims = [Image.fromarray(f) for f in frames]
+        ims[0].save(buf, format="GIF", save_all=True, append_images=ims[1:], duration=100, loop=0)
+        atomic_write_bytes(gif, buf.getvalue())
+    return rec
+
+
+@bench_app.command("sim")
+def bench_sim(
+    json_only: bool = typer.Option(False, "--json", help="print only the JSON object"),
+    quick: bool = typer.Option(False, "--quick", help="fewer steps (about 4x faster, noisier)"),
+    no_irsim: bool = typer.Option(False, "--no-irsim", help="skip the IR-SIM peer"),
+) -> None:
+    """Simulator speed vs the targets, with IR-SIM measured in the same run; the last line is JSON."""
+    from lidarnav.eval.bench_sim import main as bench_main
+
+    bench_main(json_only=json_only, quick=quick, with_irsim=not no_irsim)
+
+
+@app.command("demo")
+def demo(out: Path = typer.Option(Path("out"), "--out"), seed: int = typer.Option(2026, "--seed")) -> None:
+    """Generate never-seen worlds of several kinds, show each, drive a demo route, print a table."""
+    from lidarnav.sim.show import render_world
+    from lidarnav.world.generators import generate
+
+    rows = []
+    for kind in ("office", "warehouse", "hall", "corridor", "cluttered"):
+        scene = generate(kind, seed)
+        render_world(scene, out / f"{kind}_world.png")
+        rec = run_demo_route(scene, "p3dx", 1500, out / f"{kind}_run.png", None, seed)
+        rows.append((kind, rec))
+    hdr = (
+        f"{'world':<10} {'solids':>6} {'reached':>8} {'collided':>8} {'time s':>7} {'path m':>7} "
+        f"{'goal err m':>10} {'odo drift m':>11}"
+    )
+    typer.echo(hdr)
+    for kind, r in rows:
+        typer.echo(
+            f"{kind:<10} {r['solids']:>6} {str(r['reached_goal']):>8} {str(r['collided']):>8} {r['time_s']:>7} "
+            f"{r['path_length_m']:>7} {r['goal_error_m']:>10} {r['odometry_drift_m']:>11}"
+        )
+    typer.echo(
+        f"pictures in {out}/ (seed {seed}; routes: grid shortest path + reactive follower, not yet the planners)"
+    )
+
+
+def main() -> None:
+    try:
+        app()
+    except LidarnavError as e:  # pragma: no cover - last resort
+        typer.secho(f"error: {e}", fg="red", err=True)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()
