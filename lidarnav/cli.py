@@ -201,11 +201,13 @@ def bench_sim(
     json_only: bool = typer.Option(False, "--json", help="print only the JSON object"),
     quick: bool = typer.Option(False, "--quick", help="fewer steps (about 4x faster, noisier)"),
     no_irsim: bool = typer.Option(False, "--no-irsim", help="skip the IR-SIM peer"),
+    scale: float | None = typer.Option(None, "--scale", help="multiply all step counts (smoke runs)"),
+    no_scaling: bool = typer.Option(False, "--no-scaling", help="skip the 50/300/2000-solid scaling table"),
 ) -> None:
     """Simulator speed vs the targets, with IR-SIM measured in the same run; the last line is JSON."""
     from lidarnav.eval.bench_sim import main as bench_main
 
-    bench_main(json_only=json_only, quick=quick, with_irsim=not no_irsim)
+    bench_main(json_only=json_only, quick=quick, with_irsim=not no_irsim, scale=scale, scaling=not no_scaling)
 
 
 @app.command("demo")

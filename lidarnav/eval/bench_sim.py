@@ -78,7 +78,7 @@ def single_env_steps_per_s(n_steps: int = 20000, repeats: int = 5, seed: int = 0
     rng = np.random.default_rng(seed)
     cmds = [
         Command(float(v), float(w))
-        for v, w in zip(rng.uniform(0, 1, n_steps), rng.uniform(-1, 1, n_steps), strict=True)
+        for v, w in zip(rng.uniform(0, 1, max(n_steps, 200)), rng.uniform(-1, 1, max(n_steps, 200)), strict=True)
     ]
     start = peer.ROBOT_START
 
@@ -116,7 +116,7 @@ def gym_env_steps_per_s(n_steps: int = 10000, repeats: int = 3, seed: int = 0) -
         omega_max=peer.W_MAX,
         max_steps=peer.EPISODE_STEPS,
     )
-    acts = np.random.default_rng(seed).uniform(-1, 1, (n_steps, 2)).astype(np.float32)
+    acts = np.random.default_rng(seed).uniform(-1, 1, (max(n_steps, 200), 2)).astype(np.float32)
 
     def run(n):
         env.reset(seed=seed)
@@ -145,7 +145,7 @@ def vec_env_steps_per_s(num_envs: int = 64, n_steps: int = 400, repeats: int = 5
         omega_max=peer.W_MAX,
         max_steps=peer.EPISODE_STEPS,
     )
-    acts = np.random.default_rng(seed).uniform(-1, 1, (n_steps, num_envs, 2))
+    acts = np.random.default_rng(seed).uniform(-1, 1, (max(n_steps, 20), num_envs, 2))
     vs.reset(seed)
 
     def run(n):
@@ -187,10 +187,11 @@ def sensor_times_ms(scene: Scene, repeats: int = 15) -> tuple[float, float]:
     return float(np.median(tl) * 1e3), float(np.median(tc) * 1e3)
 
 
-def run_all(quick: bool = False, with_irsim: bool = True) -> dict:
+def run_all(quick: bool = False, with_irsim: bool = True, scale: float | None = None, scaling: bool = True) -> dict:
+    """All figures as one dict. ``scale`` multiplies every step count (quick = 0.25)."""
     import numba
 
-    k = 0.25 if quick else 1.0
+    k = scale if scale is not None else (0.25 if quick else 1.0)
     res: dict = {
         "command": "lidarnav bench sim" + (" --quick" if quick else ""),
         "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
@@ -207,16 +208,16 @@ def run_all(quick: bool = False, with_irsim: bool = True) -> dict:
     office = _scene_with("office", 300)
     res["office_solids"] = len(office)
     res["vlp16_scan_ms"], res["camera_frame_ms"] = (round(v, 3) for v in sensor_times_ms(office))
-    scaling = []
-    for kind in ("cluttered", "office"):
+    rows = []
+    for kind in ("cluttered", "office") if scaling else ():
         for n in (50, 300, 2000):
             sc = _scene_with(kind, n)
             vl, cm = sensor_times_ms(sc, repeats=7 if quick else 15)
             scaling.append(
                 {"world": kind, "solids": len(sc), "vlp16_scan_ms": round(vl, 3), "camera_frame_ms": round(cm, 3)}
             )
-    res["scaling"] = scaling
-    irs = peer.irsim_steps_per_s(n_steps=int(2000 * k) if not quick else 300, repeats=3) if with_irsim else None
+    res["scaling"] = rows
+    irs = peer.irsim_steps_per_s(n_steps=max(50, int(2000 * k)), repeats=3) if with_irsim else None
     res["irsim_steps_per_s"] = None if irs is None else round(irs, 1)
     res["irsim_version"] = peer.irsim_version() if irs is not None else None
     res["single_env_vs_irsim"] = None if irs is None else round(res["single_env_steps_per_s"] / irs, 1)
@@ -245,8 +246,14 @@ def table(res: dict) -> str:
     return "\n".join(out)
 
 
-def main(json_only: bool = False, quick: bool = False, with_irsim: bool = True) -> dict:
-    res = run_all(quick, with_irsim)
+def main(
+    json_only: bool = False,
+    quick: bool = False,
+    with_irsim: bool = True,
+    scale: float | None = None,
+    scaling: bool = True,
+) -> dict:
+    res = run_all(quick, with_irsim, scale, scaling)
     if not json_only:
         print(table(res))
     print(json.dumps(res))
