@@ -1,0 +1,1 @@
+"""Readers and writers of recorded data: point clouds (PCD, PLY, KITTI .bin, .npy)."""

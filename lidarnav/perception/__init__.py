@@ -1,0 +1,1 @@
+"""Point-cloud perception: filters, ground segmentation, clustering, projections, deskew, features."""
