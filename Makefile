@@ -4,9 +4,15 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench clean sysdeps
 
-$(STAMP): pyproject.toml
+# Open3D (the perception peer in the tests) needs libusb from Debian: a system step, skipped when present.
+sysdeps:
+	@dpkg -s libusb-1.0-0 >/dev/null 2>&1 || { command -v apt-get >/dev/null && \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0 >/dev/null) || \
+	  echo "warning: libusb-1.0-0 not installed; Open3D peer tests will be skipped"; }
+
+$(STAMP): pyproject.toml | sysdeps
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV) || python3 -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'

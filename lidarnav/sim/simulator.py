@@ -114,7 +114,10 @@ class Simulator:
             x, y = sc.start.center
             pose = Pose2(x, y, sc.start_yaw or 0.0)
         elif not isinstance(pose, Pose2):
-            pose = Pose2(*pose)
+            try:
+                pose = Pose2(*pose)
+            except (TypeError, ValueError) as e:
+                raise SpawnError(f"start pose must be 3 finite numbers (x, y, theta), got {pose!r}") from e
         if goal is None and sc.goal is not None:
             goal = sc.goal.center
         x0, y0, x1, y1 = sc.bounds
@@ -148,9 +151,10 @@ class Simulator:
         if not isinstance(command, Command):
             try:
                 v, w = command
+                v, w = float(v), float(w)
             except (TypeError, ValueError) as e:
                 raise InvalidCommandError(f"command must be a Command or a (v, omega) pair, got {command!r}") from e
-            command = Command(float(v), float(w))
+            command = Command(v, w)
         st = self.state
         contact = -1
         if self.collided:  # stays in contact until reset
