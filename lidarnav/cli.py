@@ -196,6 +196,51 @@ def run_demo_route(scene, robot: str, steps: int, out_png: Path, gif: Path | Non
     return rec
 
 
+@app.command("perceive")
+def perceive(
+    cloud: Path = typer.Argument(..., help="point cloud: .pcd, .ply, .bin (KITTI) or .npy"),
+    pipeline: str = typer.Option("paper004", "--pipeline", help="preset (paper000, paper004) or a YAML file"),
+    out: Path | None = typer.Option(None, "-o", "--out", help="write the processed cloud (.pcd/.ply/.npy/.bin)"),
+    png: Path | None = typer.Option(None, "--png", help="before/after picture"),
+    json_only: bool = typer.Option(False, "--json", help="print one JSON object as the last line"),
+    dump_config: bool = typer.Option(False, "--dump-config", help="print the pipeline's stages as YAML and exit"),
+) -> None:
+    """Run a point-cloud pipeline on a file, with per-stage timing and point counts."""
+    import yaml
+
+    from lidarnav.io.pointcloud_io import read_cloud, write_cloud
+    from lidarnav.perception.pipeline import Pipeline
+
+    try:
+        pipe = Pipeline.resolve(pipeline)
+        if dump_config:
+            typer.echo(yaml.safe_dump(pipe.to_config(), sort_keys=False))
+            return
+        src = read_cloud(cloud)
+        res, report = pipe.run(src)
+        if out is not None:
+            write_cloud(out, res)
+        if png is not None:
+            from lidarnav.perception.show import before_after_png
+
+            before_after_png(src, res, png, title=f"{cloud.name}: {pipe.name}")
+    except LidarnavError as e:
+        _fail(e)
+    rec = {
+        "cloud": str(cloud),
+        "pipeline": pipe.name,
+        "points_in": len(src),
+        "points_out": len(res),
+        "ms_total": round(sum(r.ms for r in report), 3),
+        "stages": [r.to_dict() for r in report],
+    }
+    if not json_only:
+        typer.echo(f"{'stage':<22} {'points in':>10} {'points out':>10} {'ms':>9}")
+        for r in report:
+            typer.echo(f"{r.name:<22} {r.points_in:>10} {r.points_out:>10} {r.ms:>9.3f}")
+    typer.echo(json.dumps(rec))
+
+
 @bench_app.command("sim")
 def bench_sim(
     json_only: bool = typer.Option(False, "--json", help="print only the JSON object"),
@@ -235,6 +280,21 @@ def demo(out: Path = typer.Option(Path("out"), "--out"), seed: int = typer.Optio
     typer.echo(
         f"pictures in {out}/ (seed {seed}; routes: grid shortest path + reactive follower, not yet the planners)"
     )
+
+
+@bench_app.command("perception")
+def bench_perception(
+    json_only: bool = typer.Option(False, "--json", help="print only the JSON object"),
+    repeats: int = typer.Option(7, "--repeats"),
+    no_scaling: bool = typer.Option(False, "--no-scaling", help="skip the 10k/100k/1M scaling rows"),
+) -> None:
+    """Our filters vs Open3D on a KITTI frame, ground segmentation, projections, paper pipelines; last line JSON."""
+    from lidarnav.eval.bench_perception import main as bench_main
+
+    try:
+        bench_main(json_only=json_only, repeats=repeats, scaling=not no_scaling)
+    except LidarnavError as e:
+        _fail(e)
 
 
 def main() -> None:
