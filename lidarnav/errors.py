@@ -24,6 +24,20 @@ class WorldFileError(LidarnavError, ValueError):
         super().__init__(f"{self.path}: {field}: {message}")
 
 
+class CloudFileError(LidarnavError, ValueError):
+    """A point cloud file (PCD, PLY, KITTI .bin, .npy) is missing, truncated or malformed.
+
+    ``path`` is the file, ``where`` the header field (``"POINTS"``, ``"property intensity"``, ...) or
+    ``"byte offset N"`` where the problem was found.
+    """
+
+    def __init__(self, path: object, where: str, message: str) -> None:
+        self.path = str(path)
+        self.where = where
+        self.message = message
+        super().__init__(f"{self.path}: {where}: {message}")
+
+
 class GeometryError(LidarnavError, ValueError):
     """A shape is degenerate (non-convex polygon, zero radius, z_max <= z_min, ...)."""
 
