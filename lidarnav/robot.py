@@ -202,6 +202,8 @@ class DiffDrive:
         return v_n, w_n
 
     def step(self, state: RobotState, cmd: Command, dt: float) -> RobotState:
+        if not dt > 0:
+            raise ConfigError(f"dt must be > 0, got {dt}")
         v_n, w_n = self.limit(cmd.v, cmd.omega, state.v, state.omega, dt)
         x, y, th = integrate_arc(state.x, state.y, state.theta, v_n, w_n, dt)
         return RobotState(x, y, th, v_n, w_n, (v_n - state.v) / dt, (w_n - state.omega) / dt, state.t + dt)

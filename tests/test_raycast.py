@@ -215,6 +215,21 @@ def test_max_range_cut_off():
     assert s[1] == pytest.approx(3.0, abs=1e-12) and f[1] == FACE_GROUND
 
 
+def test_polygon_with_repeated_vertices_behaves_like_the_clean_one():
+    """A repeated vertex (as closing a ring by repeating the first point does) is a zero-length edge:
+    it must not leave a NaN half-plane that makes the footprint empty for point queries."""
+    clean = Solid.polygon([[2, -1], [3, -1], [3, 1], [2, 1]])
+    dup = Solid.polygon([[2, -1], [3, -1], [3, -1], [3, 1], [2, 1], [2, -1]])
+    np.testing.assert_array_equal(dup.vertices, clean.vertices)
+    n, d = dup.halfplanes()
+    assert np.all(np.isfinite(n)) and np.all(np.isfinite(d))
+    assert dup.contains_xy(2.5, 0.0) and not dup.contains_xy(3.5, 0.0)
+    az = np.array([0.0, 0.3, -0.3])
+    np.testing.assert_array_equal(_cast(_scene(dup), 0, 0, 0.3, az)[0], _cast(_scene(clean), 0, 0, 0.3, az)[0])
+    with pytest.raises(ValueError):
+        Solid.polygon([[0, 0], [0, 0], [1, 1]])
+
+
 def test_cache_follows_scene_changes():
     sc = _scene(Solid.rect(5.0, -1.0, 6.0, 1.0))
     s, _, _ = _cast(sc, 0.0, 0.0, 0.3, [0.0])
@@ -690,6 +705,33 @@ def test_rect_footprint_margin_grows_it():
     # sideways (yaw 90°): the half width faces the wall
     assert _fp(sc, 2.0 - hw - 1e-6, 0.0, yaw=math.pi / 2, kind=1, hl=hl, hw=hw) == -1
     assert _fp(sc, 2.0 - hw + 1e-6, 0.0, yaw=math.pi / 2, kind=1, hl=hl, hw=hw) == 0
+
+
+@pytest.mark.parametrize("cell", [0.05, 0.1, 0.25, 1.0])
+def test_footprint_answer_does_not_depend_on_grid(cell):
+    """A square 0.4 x 0.4 at 45° grown by 0.3 is a diamond reaching 0.707 along x: a small box at x = 0.65
+    touches it, whatever the cell size (the search must cover the grown corners, not hypot(hl, hw) + m)."""
+    sc = _scene(Solid.rect(0.64, -0.01, 0.66, 0.01), bounds=(-2.0, -2.0, 2.0, 2.0))
+    A = PackedScenes([sc], cell_size=cell).arrays
+    assert footprint_hit(A, 0, 0.0, 0.0, math.pi / 4, 1, 0.0, 0.2, 0.2, 0.0, 2.0, 0.3) == 0
+    assert footprint_hit(A, 0, 0.0, 0.0, math.pi / 4, 1, 0.0, 0.2, 0.2, 0.0, 2.0, 0.2) == -1  # reaches 0.566
+    # random scenes and placements: same collision answer as a single-cell grid
+    big = _random_scene(21, 120)
+    A = PackedScenes([big], cell_size=cell).arrays
+    A1 = PackedScenes([big], cell_size=1e6).arrays
+    rng = np.random.default_rng(int(cell * 100))
+    n_hit = 0
+    for _ in range(300):
+        x, y, yaw = rng.uniform(0, 20), rng.uniform(0, 20), rng.uniform(-math.pi, math.pi)
+        kind = int(rng.integers(2))
+        rad, hl, hw, margin = rng.uniform(0.1, 0.5), rng.uniform(0.1, 0.6), rng.uniform(0.1, 0.4), rng.uniform(0, 0.4)
+        got = footprint_hit(A, 0, x, y, yaw, kind, rad, hl, hw, 0.0, 2.0, margin) >= 0
+        ref = footprint_hit(A1, 0, x, y, yaw, kind, rad, hl, hw, 0.0, 2.0, margin) >= 0
+        assert got == ref, (x, y, yaw, kind, margin)
+        n_hit += got
+        c_got = clearance(A, 0, x, y, 0.0, 2.0, 2.0)
+        assert c_got == clearance(A1, 0, x, y, 0.0, 2.0, 2.0)
+    assert 30 < n_hit < 270
 
 
 @settings(deadline=None, max_examples=60, derandomize=True)

@@ -284,6 +284,10 @@ def test_lidar3d_min_range_cuts_close_returns():
     assert np.all(np.isinf(scan.range_image[neg & ~far]))
     assert np.all(np.isfinite(scan.range_image[neg & far]))
     assert (neg & ~far).sum() > 0 and (neg & far).sum() > 0
+    # the cloud holds exactly the kept returns, none closer than min_range
+    assert len(scan.cloud) == np.isfinite(scan.range_image).sum() == (neg & far).sum() * 1800
+    assert np.linalg.norm(scan.cloud.xyz, axis=1).min() >= 0.4 - 1e-6
+    assert set(np.unique(scan.cloud.ring)) == set(np.flatnonzero(neg & far))
 
 
 def _analytic_room_hit(ox, oy, oz, phi, el, w, h, top):
@@ -679,6 +683,17 @@ def test_wheel_odometry_without_slip_is_exact():
     r = odo.read(None, 0, RobotState(0, 0, 0, v=0.5, omega=0.3, t=100.0))
     assert r.twist == pytest.approx([0.5, 0.3])
     assert r.wheel_speeds == pytest.approx(RobotConfig().wheel_speeds(0.5, 0.3))
+
+
+def test_wheel_odometry_slip_noise_on_both_wheels():
+    cfg = RobotConfig()
+    odo = WheelOdometry(slip_std=0.03, robot=cfg, seed=12)
+    true_l, true_r = cfg.wheel_speeds(0.6, 0.8)
+    meas = np.array([odo.read(None, 0, RobotState(v=0.6, omega=0.8, t=0.01 * k)).wheel_speeds for k in range(3000)])
+    rel = meas / np.array([true_l, true_r]) - 1.0
+    np.testing.assert_allclose(rel.mean(axis=0), 0.0, atol=5 * 0.03 / math.sqrt(3000))
+    np.testing.assert_allclose(rel.std(axis=0), 0.03, rtol=0.08)
+    assert abs(np.corrcoef(rel.T)[0, 1]) < 0.1  # independent wheels
 
 
 def test_wheel_odometry_radius_calibration_error_scales_distance():

@@ -54,6 +54,8 @@ class Faults:
             v = getattr(self, f)
             if not 0.0 <= v <= 1.0:
                 raise SensorError(f"Faults.{f} must be in [0, 1], got {v}")
+        if not self.t_start <= self.t_end:
+            raise SensorError(f"Faults window needs t_start <= t_end, got {self.t_start} > {self.t_end}")
 
     def active(self, t: float) -> bool:
         return self.t_start <= t < self.t_end

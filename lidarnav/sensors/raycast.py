@@ -714,7 +714,8 @@ def footprint_hit(A, s, x, y, yaw, kind, radius, hl, hw, zlo, zhi, margin):
 
     kind 0: circle of ``radius``; kind 1: rectangle with half length hl (along yaw), half width hw.
     ``margin`` grows the footprint (a safety distance)."""
-    reach = (radius if kind == 0 else math.hypot(hl, hw)) + margin
+    # the rectangle is grown by margin on both axes, so its corners reach hypot(hl + m, hw + m)
+    reach = radius + margin if kind == 0 else math.hypot(hl + margin, hw + margin)
     cs = A.g_cs[s]
     nx = A.g_nx[s]
     ny = A.g_ny[s]

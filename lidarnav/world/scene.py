@@ -85,6 +85,10 @@ def _convex_ccw(vertices: np.ndarray, name: str) -> np.ndarray:
         raise GeometryError(f"solid {name!r}: polygon needs (K>=3, 2) vertices, got shape {v.shape}")
     if not np.all(np.isfinite(v)):
         raise GeometryError(f"solid {name!r}: polygon vertices must be finite")
+    # repeated consecutive vertices make zero-length edges, whose half-plane normals would be NaN
+    v = v[np.any(v != np.roll(v, -1, axis=0), axis=1)]
+    if v.shape[0] < 3:
+        raise GeometryError(f"solid {name!r}: polygon needs at least 3 distinct vertices")
     e = np.roll(v, -1, axis=0) - v
     area2 = float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]))
     if abs(area2) < 1e-12:
