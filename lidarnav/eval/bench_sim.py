@@ -213,7 +213,7 @@ def run_all(quick: bool = False, with_irsim: bool = True, scale: float | None = 
         for n in (50, 300, 2000):
             sc = _scene_with(kind, n)
             vl, cm = sensor_times_ms(sc, repeats=7 if quick else 15)
-            scaling.append(
+            rows.append(
                 {"world": kind, "solids": len(sc), "vlp16_scan_ms": round(vl, 3), "camera_frame_ms": round(cm, 3)}
             )
     res["scaling"] = rows
