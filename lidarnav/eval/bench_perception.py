@@ -62,10 +62,9 @@ def run_all(repeats: int = 7, scaling: bool = True) -> dict:
     import numba
 
     from lidarnav.perception.base import build_stage
-    from lidarnav.perception.pipeline import Pipeline, _load_stage_modules
+    from lidarnav.perception.pipeline import Pipeline
     from lidarnav.perception.projection import range_image
 
-    _load_stage_modules()
     numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
     res: dict = {
         "command": "lidarnav bench perception",

@@ -28,7 +28,20 @@ def register_stage(name: str) -> Callable[[type], type]:
     return deco
 
 
+STAGE_MODULES = ("filters", "ground", "cluster", "projection", "deskew", "features")
+
+
+def load_stage_modules() -> None:
+    """Import the modules that register stages (lazy, so that importing the base stays cheap)."""
+    import importlib
+
+    for mod in STAGE_MODULES:
+        importlib.import_module(f"lidarnav.perception.{mod}")
+
+
 def build_stage(name: str, **params) -> Stage:
+    if name not in STAGES:
+        load_stage_modules()
     try:
         cls = STAGES[name]
     except KeyError:

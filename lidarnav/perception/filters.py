@@ -493,7 +493,7 @@ class _Tree:
     threads (the same knob as numba's own parallel loops) take chunks of buckets in turn.
     """
 
-    _MIN_POINTS_PER_THREAD = 20_000
+    _MIN_POINTS_PER_THREAD = 5_000
 
     def __init__(self, xyz64: np.ndarray) -> None:
         self.spts, self.perm, self.start, self.end, self.left, self.box = _build_tree(xyz64, _LEAFSIZE)

@@ -19,21 +19,8 @@ from pathlib import Path
 import yaml
 
 from lidarnav.errors import ConfigError
-from lidarnav.perception.base import STAGES, Stage, build_stage
+from lidarnav.perception.base import STAGES, Stage, build_stage, load_stage_modules
 from lidarnav.pointcloud import PointCloud
-
-
-def _load_stage_modules() -> None:
-    """Import the modules that register stages (kept lazy so that importing the base stays cheap)."""
-    import importlib
-
-    for mod in ("filters", "ground", "cluster", "projection", "deskew", "features"):
-        try:
-            importlib.import_module(f"lidarnav.perception.{mod}")
-        except ModuleNotFoundError as e:  # a stage module not written yet
-            if e.name != f"lidarnav.perception.{mod}":
-                raise
-
 
 # Paper 000 (Fig. 6): a cuboid around the robot in the LiDAR frame (the paper gives no sizes: ours keep
 # 6 m around the robot and drop the ground below a VLP-16 mounted ~0.6 m high), then exactly 1080 points.
@@ -90,7 +77,7 @@ class Pipeline:
 
     @classmethod
     def from_config(cls, config, name: str = "custom") -> Pipeline:
-        _load_stage_modules()
+        load_stage_modules()
         if isinstance(config, dict) and "stages" in config:
             name = config.get("name", name)
             config = config["stages"]
@@ -166,5 +153,5 @@ class Pipeline:
 
 
 def available_stages() -> list[str]:
-    _load_stage_modules()
+    load_stage_modules()
     return sorted(STAGES)
