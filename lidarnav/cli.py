@@ -204,15 +204,22 @@ def perceive(
     png: Path | None = typer.Option(None, "--png", help="before/after picture"),
     json_only: bool = typer.Option(False, "--json", help="print one JSON object as the last line"),
     dump_config: bool = typer.Option(False, "--dump-config", help="print the pipeline's stages as YAML and exit"),
+    set_: list[str] = typer.Option(
+        [], "--set", help="override a stage parameter, e.g. ground_linefit.sensor_height=1.73"
+    ),
 ) -> None:
-    """Run a point-cloud pipeline on a file, with per-stage timing and point counts."""
+    """Run a point-cloud pipeline on a file, with per-stage timing and point counts.
+
+    Example (KITTI's Velodyne sits 1.73 m above the road):
+    lidarnav perceive 000001.bin --pipeline paper004 --set ground_linefit.sensor_height=1.73 -o out.ply --png out.png
+    """
     import yaml
 
     from lidarnav.io.pointcloud_io import read_cloud, write_cloud
     from lidarnav.perception.pipeline import Pipeline
 
     try:
-        pipe = Pipeline.resolve(pipeline)
+        pipe = Pipeline.resolve(pipeline, _parse_params(set_))
         if dump_config:
             typer.echo(yaml.safe_dump(pipe.to_config(), sort_keys=False))
             return

@@ -111,3 +111,12 @@ def test_perceive_cli_bad_file(tmp_path):
     bad.write_bytes(b"\x00" * 15)
     res = CliRunner().invoke(app, ["perceive", str(bad), "--pipeline", "paper000"])
     assert res.exit_code == 2 and "bad.bin" in res.output
+
+
+def test_overrides_set_stage_parameters():
+    pipe = Pipeline.resolve("paper004", {"ground_linefit.sensor_height": 1.73, "voxel_grid.leaf": 0.3})
+    params = {s.stage_name: s.params() for s in pipe.stages}
+    assert params["voxel_grid"]["leaf"] in (0.3, (0.3, 0.3, 0.3)) or np.allclose(params["voxel_grid"]["leaf"], 0.3)
+    assert params["ground_linefit"]["sensor_height"] == pytest.approx(1.73)
+    with pytest.raises(ConfigError, match="override"):
+        Pipeline.resolve("paper004", {"no_stage.x": 1})

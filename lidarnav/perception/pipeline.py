@@ -118,14 +118,36 @@ class Pipeline:
         return cls.from_config(PRESETS[name], name)
 
     @classmethod
-    def resolve(cls, name_or_path: str) -> Pipeline:
-        """A preset name or a YAML file path."""
+    def resolve(cls, name_or_path: str, overrides: dict | None = None) -> Pipeline:
+        """A preset name or a YAML file path; ``overrides`` maps "stage.param" (or "index.param") to values."""
         if name_or_path in PRESETS:
-            return cls.preset(name_or_path)
-        p = Path(name_or_path)
-        if p.suffix in (".yaml", ".yml") and p.exists():
-            return cls.from_yaml(p)
-        raise ConfigError(f"{name_or_path!r} is neither a pipeline preset {sorted(PRESETS)} nor a YAML file")
+            config, name = [dict(st) for st in PRESETS[name_or_path]], name_or_path
+        else:
+            p = Path(name_or_path)
+            if not (p.suffix in (".yaml", ".yml") and p.exists()):
+                raise ConfigError(f"{name_or_path!r} is neither a pipeline preset {sorted(PRESETS)} nor a YAML file")
+            try:
+                config = yaml.safe_load(p.read_text())
+            except (OSError, yaml.YAMLError) as e:
+                raise ConfigError(f"{p}: cannot read pipeline config: {e}") from e
+            name = p.stem
+            if isinstance(config, dict) and "stages" in config:
+                config = config["stages"]
+            if not isinstance(config, list):
+                raise ConfigError(f"{p}: expected a list of stages")
+            config = [dict(st) if isinstance(st, dict) else st for st in config]
+        for key, value in (overrides or {}).items():
+            target, _, param = key.rpartition(".")
+            hits = [
+                st
+                for i, st in enumerate(config)
+                if isinstance(st, dict) and (st.get("stage") == target or str(i) == target)
+            ]
+            if not target or not param or not hits:
+                raise ConfigError(f"override {key!r}: expected STAGE.PARAM with a stage of pipeline {name!r}")
+            for st in hits:
+                st[param] = value
+        return cls.from_config(config, name)
 
     def to_config(self) -> list[dict]:
         return [{"stage": s.stage_name, **s.params()} for s in self.stages]
