@@ -1,0 +1,1 @@
+"""Planning: costmaps, A* and the improved bidirectional A*, IDLE waypoints, DWA, pure pursuit, PID."""
