@@ -307,8 +307,14 @@ def _knn_mean_distance(spts, nstart, nend, nleft, box, buckets, b0, b1, maxm, k,
     """For the points of buckets[b0:b1] (tree order): mean distance to the k nearest points, itself included.
 
     Distances are summed in ascending order, as Open3D does, so the means agree bit for bit.
+
+    Each query's sorted list lives in two rows of ``best`` (``2 j + par[j]`` current, the other one next): a
+    candidate closer than the current k-th is merged in branch-free, ``new[r] = min(old[r], max(d, old[r - 1]))``
+    (``old[-1] = d``), written to the other row. That loop has no data-dependent exit and, writing to another row,
+    no conditional stores, so it vectorises; min / max return one of their operands, so the values stay exact.
     """
-    best = np.empty((maxm, k))
+    best = np.empty((2 * maxm, k))
+    par = np.zeros(maxm, np.int64)
     worst = np.empty(maxm)
     qx = np.empty(maxm)
     qy = np.empty(maxm)
@@ -324,8 +330,9 @@ def _knn_mean_distance(spts, nstart, nend, nleft, box, buckets, b0, b1, maxm, k,
             qx[j] = spts[s0 + j, 0]
             qy[j] = spts[s0 + j, 1]
             qz[j] = spts[s0 + j, 2]
+            par[j] = 0
             for t in range(k):
-                best[j, t] = np.inf
+                best[2 * j, t] = np.inf
         W = np.inf
         st_node[0] = 0
         st_gap[0] = 0.0
@@ -349,12 +356,13 @@ def _knn_mean_distance(spts, nstart, nend, nleft, box, buckets, b0, b1, maxm, k,
                         dz = qz[j] - pz
                         dd = dx * dx + dy * dy + dz * dz
                         if dd < worst[j]:
-                            r = k - 1
-                            while r > 0 and best[j, r - 1] > dd:
-                                best[j, r] = best[j, r - 1]
-                                r -= 1
-                            best[j, r] = dd
-                            worst[j] = best[j, k - 1]
+                            a = 2 * j + par[j]
+                            b = 4 * j + 1 - a
+                            best[b, 0] = min(best[a, 0], dd)
+                            for r in range(1, k):
+                                best[b, r] = min(best[a, r], max(dd, best[a, r - 1]))
+                            par[j] = 1 - par[j]
+                            worst[j] = best[b, k - 1]
                 W = 0.0
                 for j in range(m):
                     W = max(W, worst[j])
@@ -381,8 +389,9 @@ def _knn_mean_distance(spts, nstart, nend, nleft, box, buckets, b0, b1, maxm, k,
                     sp += 1
         for j in range(m):
             acc = 0.0
+            a = 2 * j + par[j]
             for t in range(k):
-                acc += np.sqrt(best[j, t])
+                acc += np.sqrt(best[a, t])
             out[s0 + j] = acc / k
 
 
