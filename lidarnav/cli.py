@@ -248,6 +248,77 @@ def perceive(
     typer.echo(json.dumps(rec))
 
 
+@app.command("navigate")
+def navigate(
+    world: str = typer.Option("office", "--world", help="generator kind or world file"),
+    seed: int = typer.Option(0, "--seed"),
+    goal: str | None = typer.Option(None, "--goal", help="X,Y[,YAW] in the world frame (default: the world's goal)"),
+    start: str | None = typer.Option(None, "--start", help="X,Y,YAW (default: the world's start)"),
+    controller: str = typer.Option("dwa", "--controller", help="dwa | pure-pursuit | any registered controller"),
+    planner: str = typer.Option("astar", "--planner", help="astar | improved-astar | dijkstra"),
+    robot: str = typer.Option("p3dx", "--robot"),
+    localization: str = typer.Option("ground_truth", "--localization", help="ground_truth | odometry"),
+    out: Path = typer.Option(Path("out/navigate.png"), "-o", "--out", help="mission picture"),
+    gif: Path | None = typer.Option(None, "--gif"),
+    record: Path | None = typer.Option(None, "--record", help="write the JSON record here too"),
+    json_only: bool = typer.Option(False, "--json", help="print only the JSON record"),
+) -> None:
+    """Run one mission with the navigation stack; writes a PNG (and GIF) and prints a JSON record last."""
+    from lidarnav.navigation.navigator import Navigator, NavigatorConfig, mission_png
+    from lidarnav.planning.base import Goal
+
+    try:
+        scene = _load_world(world, seed)
+        g = [float(v) for v in goal.split(",")] if goal else list(scene.goal.center) if scene.goal else None
+        if g is None or len(g) not in (2, 3):
+            raise typer.BadParameter("--goal X,Y[,YAW] is required for a world without a goal region")
+        if start:
+            st = tuple(float(v) for v in start.split(","))
+        elif scene.start is not None:
+            st = (*scene.start.center, scene.start_yaw or 0.0)
+        else:
+            raise typer.BadParameter("--start X,Y,YAW is required for a world without a start region")
+        gl = Goal(g[0], g[1], g[2] if len(g) == 3 else None)
+        cfg = NavigatorConfig(planner=planner.replace("-", "_"), controller=controller, localization=localization)
+        nav = Navigator(scene, robot, cfg, seed)
+        frames: list | None = [] if gif else None
+        res = nav.run(st, gl, frames=frames)
+        mission_png(nav, res, gl, out)
+        if gif and frames:
+            import io
+
+            from PIL import Image
+
+            from lidarnav.fileio import atomic_write_bytes
+
+            buf = io.BytesIO()
+            ims = [Image.fromarray(f) for f in frames]
+            ims[0].save(buf, format="GIF", save_all=True, append_images=ims[1:], duration=100, loop=0)
+            atomic_write_bytes(gif, buf.getvalue())
+    except LidarnavError as e:
+        _fail(e)
+    rec = {
+        "world": scene.name or world,
+        "seed": seed,
+        "goal": g,
+        "start": list(st),
+        "controller": controller,
+        "planner": planner,
+        **res.to_dict(),
+    }
+    if record:
+        from lidarnav.fileio import atomic_write_text
+
+        atomic_write_text(record, json.dumps(rec, indent=1))
+    if not json_only:
+        typer.echo(
+            f"{'success' if res.success else 'FAILED: ' + res.reason} in {res.time_s:.1f} s, path "
+            f"{res.path_length_m:.2f} m, goal error {res.goal_error_m:.3f} m, min clearance "
+            f"{res.min_clearance_m:.3f} m -> {out}"
+        )
+    typer.echo(json.dumps(rec))
+
+
 @bench_app.command("sim")
 def bench_sim(
     json_only: bool = typer.Option(False, "--json", help="print only the JSON object"),

@@ -1,0 +1,1 @@
+"""Navigation: the Navigator composes localisation, global planning and local control."""
