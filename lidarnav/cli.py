@@ -334,45 +334,38 @@ def bench_sim(
 
 
 @app.command("demo")
-def demo(out: Path = typer.Option(Path("out"), "--out"), seed: int = typer.Option(2026, "--seed")) -> None:
-    """Generate never-seen worlds of several kinds, show each, drive a demo route, print a table."""
+def demo(
+    out: Path = typer.Option(Path("out"), "--out"),
+    seed: int = typer.Option(2026, "--seed", help="world seed: 2026 is outside the training seed range"),
+    controller: str = typer.Option("dwa", "--controller"),
+) -> None:
+    """Generate never-seen worlds of several kinds, navigate to the goal in each, print a table, write pictures."""
+    from lidarnav.navigation.navigator import Navigator, NavigatorConfig, mission_png
+    from lidarnav.planning.base import Goal
     from lidarnav.sim.show import render_world
     from lidarnav.world.generators import generate
 
     rows = []
-    for kind in ("office", "warehouse", "hall", "corridor", "cluttered"):
+    for kind in ("office", "warehouse", "hall", "corridor", "cluttered", "maze"):
         scene = generate(kind, seed)
         render_world(scene, out / f"{kind}_world.png")
-        rec = run_demo_route(scene, "p3dx", 1500, out / f"{kind}_run.png", None, seed)
-        rows.append((kind, rec))
+        nav = Navigator(scene, "p3dx", NavigatorConfig(controller=controller), seed)
+        goal = Goal(*scene.goal.center)
+        res = nav.run((*scene.start.center, scene.start_yaw or 0.0), goal)
+        mission_png(nav, res, goal, out / f"{kind}_navigate.png", title=f"{kind} (seed {seed}): {res.reason}")
+        rows.append((kind, len(scene), res))
     hdr = (
-        f"{'world':<10} {'solids':>6} {'reached':>8} {'collided':>8} {'time s':>7} {'path m':>7} "
-        f"{'goal err m':>10} {'odo drift m':>11}"
+        f"{'world':<10} {'solids':>6} {'success':>8} {'time s':>7} {'path m':>7} {'goal err m':>10} "
+        f"{'min clear m':>11} {'recoveries':>10}"
     )
     typer.echo(hdr)
-    for kind, r in rows:
+    for kind, n, r in rows:
         typer.echo(
-            f"{kind:<10} {r['solids']:>6} {str(r['reached_goal']):>8} {str(r['collided']):>8} {r['time_s']:>7} "
-            f"{r['path_length_m']:>7} {r['goal_error_m']:>10} {r['odometry_drift_m']:>11}"
+            f"{kind:<10} {n:>6} {str(r.success):>8} {r.time_s:>7.1f} {r.path_length_m:>7.2f} "
+            f"{r.goal_error_m:>10.3f} {r.min_clearance_m:>11.3f} {r.recoveries:>10}"
         )
-    typer.echo(
-        f"pictures in {out}/ (seed {seed}; routes: grid shortest path + reactive follower, not yet the planners)"
-    )
-
-
-@bench_app.command("perception")
-def bench_perception(
-    json_only: bool = typer.Option(False, "--json", help="print only the JSON object"),
-    repeats: int = typer.Option(7, "--repeats"),
-    no_scaling: bool = typer.Option(False, "--no-scaling", help="skip the 10k/100k/1M scaling rows"),
-) -> None:
-    """Our filters vs Open3D on a KITTI frame, ground segmentation, projections, paper pipelines; last line JSON."""
-    from lidarnav.eval.bench_perception import main as bench_main
-
-    try:
-        bench_main(json_only=json_only, repeats=repeats, scaling=not no_scaling)
-    except LidarnavError as e:
-        _fail(e)
+    ok = sum(r.success for _, _, r in rows)
+    typer.echo(f"{ok}/{len(rows)} reached (p3dx, {controller} + A*, seed {seed}); pictures in {out}/")
 
 
 def main() -> None:

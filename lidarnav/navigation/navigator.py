@@ -167,10 +167,11 @@ class Navigator:
             if d_goal <= c.xy_goal_tolerance and (yaw_err is None or yaw_err <= c.yaw_goal_tolerance):
                 success, reason = True, "goal reached"
                 break
-            if d_goal < best_dist - c.progress_distance:
-                best_dist, best_t = d_goal, t
-            elif d_goal < best_dist:
-                best_dist = min(best_dist, d_goal)
+            # progress is measured along the global path (distance still to drive), not in a straight line:
+            # in a U-shaped corridor the straight-line distance grows while the robot does the right thing
+            to_go = _remaining(path, pose) if path is not None else d_goal
+            if to_go < best_dist - c.progress_distance:
+                best_dist, best_t = to_go, t
             if not recovery and t - best_t > c.progress_timeout and d_goal > c.xy_goal_tolerance:
                 if recoveries >= c.max_recoveries:
                     reason = "no progress after all recoveries"
@@ -271,6 +272,16 @@ class Navigator:
             tr,
             path,
         )
+
+
+def _remaining(path: np.ndarray, pose) -> float:
+    """Length of ``path`` from its point nearest to ``pose`` to its end, plus the gap to that point."""
+    if path is None or len(path) == 0:
+        return math.inf
+    d = np.hypot(path[:, 0] - pose[0], path[:, 1] - pose[1])
+    i = int(np.argmin(d))
+    seg = np.hypot(*np.diff(path[i:], axis=0).T).sum() if i < len(path) - 1 else 0.0
+    return float(d[i] + seg)
 
 
 def mission_png(nav: Navigator, result: NavResult, goal: Goal, path_png, title: str = "") -> None:
