@@ -28,6 +28,22 @@ app.add_typer(world_app, name="world")
 app.add_typer(bench_app, name="bench")
 
 
+def _register_subapps() -> None:
+    """Sub-apps that live beside their stage (lightweight modules: heavy imports happen inside commands)."""
+    from lidarnav.eval.cli_eval import eval_app
+    from lidarnav.planning.cli_plan import plan_app
+
+    app.add_typer(plan_app, name="plan")
+    app.add_typer(eval_app, name="eval")
+
+
+try:
+    _register_subapps()
+except ModuleNotFoundError as e:  # pragma: no cover - a partial checkout
+    if not (e.name or "").startswith("lidarnav."):
+        raise
+
+
 def _fail(e: Exception) -> None:
     typer.secho(f"error: {e}", fg="red", err=True)
     raise typer.Exit(2)

@@ -159,6 +159,15 @@ class Navigator:
         reason = "time limit"
         success = False
         k = 0
+        # the controller sees the Navigator's tolerances (one source of truth), a little tighter so that it
+        # does not stop just outside them
+        ctrl_goal = Goal(
+            goal.x,
+            goal.y,
+            goal.yaw,
+            xy_tolerance=0.8 * c.xy_goal_tolerance,
+            yaw_tolerance=0.8 * c.yaw_goal_tolerance if goal.yaw is not None else math.pi,
+        )
         while self.sim.state.t < c.time_limit:
             pose = self.pose_estimate()
             t = self.sim.state.t
@@ -209,7 +218,7 @@ class Navigator:
                     path=path,
                 )
                 t0 = time.perf_counter()
-                cmd = self.controller.act(o, goal)
+                cmd = self.controller.act(o, ctrl_goal)
                 ctrl_ms.append((time.perf_counter() - t0) * 1e3)
             step = self.sim.step(cmd)
             obs = step.observation

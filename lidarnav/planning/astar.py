@@ -12,7 +12,7 @@ Moves
     entered cell when ``cost_aware`` (Costmap only); the octile heuristic stays admissible.
 
 Kernels
-    The open list is a binary heap kept in numpy arrays (key f, node), grown by doubling; outdated entries
+    The open list is a 4-ary heap kept in numpy arrays (key f, node), grown by doubling; outdated entries
     are skipped lazily when popped. Standard A* uses a closed set; the improved A* has none.
 
 Results
@@ -25,6 +25,7 @@ Results
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass
 
@@ -41,6 +42,7 @@ __all__ = [
     "GridPlanner",
     "HEURISTICS",
     "astar",
+    "clear_workspace",
     "dijkstra",
     "improved_astar",
     "improved_astar_weight",
@@ -67,7 +69,7 @@ class GridPlanResult(PlanResult):
 # numba kernels
 # ---------------------------------------------------------------------------------------------------------
 #
-# The open list is a binary min-heap in two parallel arrays: ``hk`` (float64 keys f) and ``hn`` (int32 node
+# The open list is a 4-ary min-heap in two parallel arrays: ``hk`` (float64 keys f) and ``hn`` (int32 node
 # indices into the padded, flattened grid). Entries are never removed from the middle; outdated ones are
 # skipped when popped. The search loops return to their caller when the heap may overflow (status
 # _GROW); the caller doubles the arrays and calls again, so no array is reassigned inside a hot loop
@@ -81,10 +83,10 @@ _EMPTY = 3
 
 @nb.njit(cache=True)
 def _heap_push(hk, hn, size, key, node):
-    """Insert (key, node) into the heap of ``size`` entries (capacity ensured by the caller)."""
+    """Insert (key, node) into the 4-ary heap of ``size`` entries (capacity ensured by the caller)."""
     i = size
     while i > 0:
-        p = (i - 1) >> 1
+        p = (i - 1) >> 2
         pk = hk[p]
         if pk <= key:
             break
@@ -106,17 +108,21 @@ def _heap_pop(hk, hn, size):
     node = hn[size]
     i = 0
     while True:
-        c = 2 * i + 1
+        c = 4 * i + 1
         if c >= size:
             break
-        r = c + 1
-        if r < size and hk[r] < hk[c]:
-            c = r
-        if key <= hk[c]:
+        m = c
+        mk = hk[c]
+        e = min(c + 4, size)
+        for j in range(c + 1, e):
+            if hk[j] < mk:
+                mk = hk[j]
+                m = j
+        if key <= mk:
             break
-        hk[i] = hk[c]
-        hn[i] = hn[c]
-        i = c
+        hk[i] = mk
+        hn[i] = hn[m]
+        i = m
     hk[i] = key
     hn[i] = node
     return size
@@ -124,11 +130,14 @@ def _heap_pop(hk, hn, size):
 
 @nb.njit(cache=True)
 def _grow(hk, hn):
-    k = np.empty(hk.size * 2, dtype=hk.dtype)
-    k[: hk.size] = hk
-    n = np.empty(hn.size * 2, dtype=hn.dtype)
-    n[: hn.size] = hn
-    return k, n
+    """The heap arrays at twice the capacity (element loops: slice assignment is slow to compile)."""
+    n = hk.size
+    k = np.empty(2 * n, dtype=np.float64)
+    m = np.empty(2 * n, dtype=np.int32)
+    for i in range(n):
+        k[i] = hk[i]
+        m[i] = hn[i]
+    return k, m
 
 
 @nb.njit(cache=True)
@@ -170,20 +179,20 @@ def _trace(parent, start, node, wp):
 
 
 @nb.njit(cache=True)
-def _astar_loop(passable, extra, use_cost, wp, goal, conn8, hkind, weight, g, parent, hk, hn, size, expansions):
+def _astar_loop(
+    passable, extra, use_cost, wp, goal, conn8, hkind, weight, g, parent, touched, nt, hk, hn, size, expansions
+):
     """The A* main loop. ``g`` holds the best cost so far; a closed node holds ``-1 - g`` (negative), so
-    ``ng < g[v]`` is false for it and its outdated heap entries are recognised when popped.
-    Returns (status, size, expansions)."""
+    ``ng < g[v]`` is false for it and its outdated heap entries are recognised when popped. Every node
+    whose g leaves +inf is appended to ``touched`` (for the workspace reset).
+    Returns (status, size, expansions, nt)."""
     gy = goal // wp
     gx = goal - gy * wp
-    orth = np.array([1, -1, wp, -wp], dtype=np.int64)
-    dxs = np.array([1, -1, 1, -1], dtype=np.int64)
-    dys = np.array([wp, wp, -wp, -wp], dtype=np.int64)
     nmoves = 8 if conn8 else 4
     limit = hk.size - 8
     while size > 0:
         if size > limit:
-            return _GROW, size, expansions
+            return _GROW, size, expansions, nt
         u = np.int64(hn[0])
         size = _heap_pop(hk, hn, size)
         gu = g[u]
@@ -192,44 +201,76 @@ def _astar_loop(passable, extra, use_cost, wp, goal, conn8, hkind, weight, g, pa
         g[u] = -1.0 - gu
         expansions += 1
         if u == goal:
-            return _DONE, size, expansions
+            return _DONE, size, expansions, nt
+        uy = u // wp
+        ux = u - uy * wp
+        pe = passable[u + 1]
+        pw = passable[u - 1]
+        pn = passable[u + wp]
+        ps = passable[u - wp]
         for k in range(nmoves):
-            if k < 4:
-                v = u + orth[k]
-                if passable[v] == 0:
+            # orthogonal moves need their cell free, diagonal ones also both orthogonal cells they pass
+            if k == 0:
+                if pe == 0:
                     continue
-                step = 1.0
+                dx, dy, step = 1, 0, 1.0
+            elif k == 1:
+                if pw == 0:
+                    continue
+                dx, dy, step = -1, 0, 1.0
+            elif k == 2:
+                if pn == 0:
+                    continue
+                dx, dy, step = 0, 1, 1.0
+            elif k == 3:
+                if ps == 0:
+                    continue
+                dx, dy, step = 0, -1, 1.0
+            elif k == 4:
+                if pe == 0 or pn == 0:
+                    continue
+                dx, dy, step = 1, 1, SQRT2
+            elif k == 5:
+                if pw == 0 or pn == 0:
+                    continue
+                dx, dy, step = -1, 1, SQRT2
+            elif k == 6:
+                if pe == 0 or ps == 0:
+                    continue
+                dx, dy, step = 1, -1, SQRT2
             else:
-                a = dxs[k - 4]
-                b = dys[k - 4]
-                v = u + a + b
-                if passable[v] == 0 or passable[u + a] == 0 or passable[u + b] == 0:
+                if pw == 0 or ps == 0:
                     continue
-                step = SQRT2
+                dx, dy, step = -1, -1, SQRT2
+            v = u + dx + dy * wp
+            if k >= 4 and passable[v] == 0:
+                continue
             if use_cost:
                 step *= 1.0 + extra[v]
             ng = gu + step
-            if ng < g[v]:
+            gv = g[v]
+            if ng < gv:
+                if gv == np.inf:
+                    touched[nt] = v
+                    nt += 1
                 g[v] = ng
                 parent[v] = u
-                vy = v // wp
-                f = ng + weight * _heuristic(hkind, v - vy * wp - gx, vy - gy)
+                f = ng + weight * _heuristic(hkind, ux + dx - gx, uy + dy - gy)
                 size = _heap_push(hk, hn, size, f, v)
-    return _EMPTY, size, expansions
+    return _EMPTY, size, expansions, nt
 
 
 @nb.njit(cache=True)
-def _astar_kernel(passable, extra, use_cost, wp, start, goal, conn8, hkind, weight):
+def _astar_kernel(passable, extra, use_cost, wp, start, goal, conn8, hkind, weight, g, parent, touched, hk, hn):
     """A* with a closed set on the padded flat grid ``passable`` (uint8, border = 0).
 
-    Returns (cells (K, 2), cost, expansions); K = 0 when the goal is unreachable."""
-    n = passable.size
-    g = np.full(n, np.inf)
-    parent = np.empty(n, dtype=np.int32)
-    hk = np.empty(1024)
-    hn = np.empty(1024, dtype=np.int32)
+    ``g`` (all +inf), ``parent``, ``touched`` (at least ``passable.size`` long) and the heap arrays are a
+    reusable workspace; ``g`` is all +inf again on return. Returns (cells (K, 2), cost, expansions, hk, hn)
+    with K = 0 when the goal is unreachable (hk, hn: the heap arrays, grown or not)."""
     g[start] = 0.0
     parent[start] = start
+    touched[0] = start
+    nt = 1
     sy = start // wp
     gy = goal // wp
     h0 = _heuristic(hkind, (start - sy * wp) - (goal - gy * wp), sy - gy)
@@ -237,28 +278,34 @@ def _astar_kernel(passable, extra, use_cost, wp, start, goal, conn8, hkind, weig
     expansions = 0
     status = _RUNNING
     while True:
-        status, size, expansions = _astar_loop(
-            passable, extra, use_cost, wp, goal, conn8, hkind, weight, g, parent, hk, hn, size, expansions
-        )
+        status, size, expansions, nt = _astar_loop(
+            passable, extra, use_cost, wp, goal, conn8, hkind, weight, g, parent, touched, nt, hk, hn, size,
+            expansions,
+        )  # fmt: skip
         if status != _GROW:
             break
         hk, hn = _grow(hk, hn)
+    cost = -1.0 - g[goal]
+    for i in range(nt):
+        g[touched[i]] = np.inf
     if status != _DONE:
-        return np.empty((0, 2), dtype=np.int64), np.inf, expansions
-    return _trace(parent, start, goal, wp), -1.0 - g[goal], expansions
+        return np.empty((0, 2), dtype=np.int64), np.inf, expansions, hk, hn
+    return _trace(parent, start, goal, wp), cost, expansions, hk, hn
 
 
 @nb.njit(cache=True)
-def _bidir_expand(passable, extra, use_cost, wp, conn8, tw, forward, g, other_g, parent, key, hk, hn, size, tx, ty):
+def _bidir_expand(
+    passable, extra, use_cost, wp, conn8, tw, forward, g, other_g, parent, key, touched, nt, hk, hn, size, tx, ty
+):
     """One expansion of one side of the improved A*: pop this side's best current entry, relax its
     neighbours with f = g + tw * Manhattan(v, (tx, ty)) (the other side's current node).
 
     ``key[v]`` is the key of v's latest heap entry (-1 once that entry was expanded), so older entries are
     skipped. There is no closed set: an improved g always re-opens v.
-    Returns (status, size, u, meet): status _GROW (heap may overflow, nothing done), _EMPTY, or _RUNNING;
-    ``u`` the expanded node, ``meet`` a node both sides have reached (-1 when none yet)."""
+    Returns (status, size, u, meet, nt): status _GROW (heap may overflow, nothing done), _EMPTY, or
+    _RUNNING; ``u`` the expanded node, ``meet`` a node both sides have reached (-1 when none yet)."""
     if size > hk.size - 8:
-        return _GROW, size, -1, -1
+        return _GROW, size, -1, -1, nt
     u = -1
     while size > 0:
         c = np.int64(hn[0])
@@ -268,10 +315,10 @@ def _bidir_expand(passable, extra, use_cost, wp, conn8, tw, forward, g, other_g,
             u = c
             break
     if u < 0:
-        return _EMPTY, size, -1, -1
+        return _EMPTY, size, -1, -1, nt
     key[u] = -1.0
     if other_g[u] < np.inf:
-        return _RUNNING, size, u, u
+        return _RUNNING, size, u, u, nt
     gu = g[u]
     meet = -1
     best = np.inf
@@ -314,7 +361,11 @@ def _bidir_expand(passable, extra, use_cost, wp, conn8, tw, forward, g, other_g,
             # the move enters v going forward; going backward it is the forward move v -> u, entering u
             step *= 1.0 + (extra[v] if forward else extra[u])
         ng = gu + step
-        if ng < g[v]:
+        gv = g[v]
+        if ng < gv:
+            if gv == np.inf:
+                touched[nt] = v
+                nt += 1
             g[v] = ng
             parent[v] = u
             vy = v // wp
@@ -324,27 +375,20 @@ def _bidir_expand(passable, extra, use_cost, wp, conn8, tw, forward, g, other_g,
         if other_g[v] < np.inf and g[v] + other_g[v] < best:
             best = g[v] + other_g[v]
             meet = v
-    return _RUNNING, size, u, meet
+    return _RUNNING, size, u, meet, nt
 
 
 @nb.njit(cache=True)
-def _bidir_kernel(passable, extra, use_cost, wp, start, goal, conn8, tw):
+def _bidir_kernel(
+    passable, extra, use_cost, wp, start, goal, conn8, tw, gf, gb, kf, kb, pf, pb, tf, tb, fk, fn, bk, bn
+):
     """Paper-004 improved A*: two open lists expanded alternately, no closed set (a node re-enters its open
     list whenever its g improves), heuristic = Manhattan distance to the other search's current node,
     f = g + tw * h; stops when a search touches a node the other one has reached.
 
-    Returns (cells (K, 2), cost, expansions); K = 0 when the searches cannot meet."""
-    n = passable.size
-    gf = np.full(n, np.inf)
-    gb = np.full(n, np.inf)
-    pf = np.empty(n, dtype=np.int32)
-    pb = np.empty(n, dtype=np.int32)
-    kf = np.full(n, -1.0)
-    kb = np.full(n, -1.0)
-    fk = np.empty(1024)
-    fn = np.empty(1024, dtype=np.int32)
-    bk = np.empty(1024)
-    bn = np.empty(1024, dtype=np.int32)
+    Workspace: ``gf``/``gb`` all +inf, ``kf``/``kb`` all -1 (restored on return), ``pf``/``pb``/``tf``/``tb``
+    scratch, the four heap arrays. Returns (cells (K, 2), cost, expansions, fk, fn, bk, bn); K = 0 when
+    the searches cannot meet."""
     # the current node of each search (the one it expanded last), as coordinates
     fy = start // wp
     fx = start - fy * wp
@@ -354,6 +398,10 @@ def _bidir_kernel(passable, extra, use_cost, wp, start, goal, conn8, tw):
     gb[goal] = 0.0
     pf[start] = start
     pb[goal] = goal
+    tf[0] = start
+    tb[0] = goal
+    ntf = 1
+    ntb = 1
     h0 = tw * float(abs(fx - bx) + abs(fy - by))
     kf[start] = h0
     kb[goal] = h0
@@ -364,8 +412,8 @@ def _bidir_kernel(passable, extra, use_cost, wp, start, goal, conn8, tw):
     forward = True
     while True:
         if forward:
-            status, fsize, u, meet = _bidir_expand(
-                passable, extra, use_cost, wp, conn8, tw, True, gf, gb, pf, kf, fk, fn, fsize, bx, by
+            status, fsize, u, meet, ntf = _bidir_expand(
+                passable, extra, use_cost, wp, conn8, tw, True, gf, gb, pf, kf, tf, ntf, fk, fn, fsize, bx, by
             )
             if status == _GROW:
                 fk, fn = _grow(fk, fn)
@@ -374,8 +422,8 @@ def _bidir_kernel(passable, extra, use_cost, wp, start, goal, conn8, tw):
                 fy = u // wp
                 fx = u - fy * wp
         else:
-            status, bsize, u, meet = _bidir_expand(
-                passable, extra, use_cost, wp, conn8, tw, False, gb, gf, pb, kb, bk, bn, bsize, fx, fy
+            status, bsize, u, meet, ntb = _bidir_expand(
+                passable, extra, use_cost, wp, conn8, tw, False, gb, gf, pb, kb, tb, ntb, bk, bn, bsize, fx, fy
             )
             if status == _GROW:
                 bk, bn = _grow(bk, bn)
@@ -389,18 +437,28 @@ def _bidir_kernel(passable, extra, use_cost, wp, start, goal, conn8, tw):
         if meet >= 0:
             break
         forward = not forward
-    if meet < 0:
-        return np.empty((0, 2), dtype=np.int64), np.inf, expansions
-    head = _trace(pf, start, meet, wp)  # start .. meet
-    tail = _trace(pb, goal, meet, wp)  # goal .. meet
-    k1 = head.shape[0]
-    k2 = tail.shape[0]
-    out = np.empty((k1 + k2 - 1, 2), dtype=np.int64)
-    out[:k1] = head
-    for k in range(k2 - 1):
-        out[k1 + k, 0] = tail[k2 - 2 - k, 0]
-        out[k1 + k, 1] = tail[k2 - 2 - k, 1]
-    return out, gf[meet] + gb[meet], expansions
+    out = np.empty((0, 2), dtype=np.int64)
+    cost = np.inf
+    if meet >= 0:
+        head = _trace(pf, start, meet, wp)  # start .. meet
+        tail = _trace(pb, goal, meet, wp)  # goal .. meet
+        k1 = head.shape[0]
+        k2 = tail.shape[0]
+        out = np.empty((k1 + k2 - 1, 2), dtype=np.int64)
+        for k in range(k1):
+            out[k, 0] = head[k, 0]
+            out[k, 1] = head[k, 1]
+        for k in range(k2 - 1):
+            out[k1 + k, 0] = tail[k2 - 2 - k, 0]
+            out[k1 + k, 1] = tail[k2 - 2 - k, 1]
+        cost = gf[meet] + gb[meet]
+    for i in range(ntf):
+        gf[tf[i]] = np.inf
+        kf[tf[i]] = -1.0
+    for i in range(ntb):
+        gb[tb[i]] = np.inf
+        kb[tb[i]] = -1.0
+    return out, cost, expansions, fk, fn, bk, bn
 
 
 @nb.njit(cache=True)
@@ -478,6 +536,49 @@ def _shortcut_kernel(passable, cost, use_cost, cells):
 # ---------------------------------------------------------------------------------------------------------
 # Python front end
 # ---------------------------------------------------------------------------------------------------------
+
+
+class _Workspace:
+    """Search arrays kept between calls (per thread), so a search neither allocates nor clears whole-grid
+    arrays: the kernels restore ``g`` (+inf) and ``key`` (-1) on the cells they touched."""
+
+    def __init__(self, n: int, bidirectional: bool) -> None:
+        self.n = n
+        self.busy = False
+        self.g = np.full(n, np.inf)
+        self.parent = np.empty(n, dtype=np.int32)
+        self.touched = np.empty(n, dtype=np.int32)
+        self.hk = np.empty(1024)
+        self.hn = np.empty(1024, dtype=np.int32)
+        if bidirectional:
+            self.g2 = np.full(n, np.inf)
+            self.parent2 = np.empty(n, dtype=np.int32)
+            self.touched2 = np.empty(n, dtype=np.int32)
+            self.key = np.full(n, -1.0)
+            self.key2 = np.full(n, -1.0)
+            self.hk2 = np.empty(1024)
+            self.hn2 = np.empty(1024, dtype=np.int32)
+
+
+_LOCAL = threading.local()
+
+
+def _workspace(kind: str, n: int) -> _Workspace:
+    """The calling thread's workspace for ``kind`` with room for ``n`` cells (a fresh one when the last search
+    of this kind did not finish, e.g. was interrupted)."""
+    cache = getattr(_LOCAL, "work", None)
+    if cache is None:
+        cache = _LOCAL.work = {}
+    ws = cache.get(kind)
+    if ws is None or ws.n < n or ws.busy:
+        ws = cache[kind] = _Workspace(n, kind == "improved_astar")
+    ws.busy = True
+    return ws
+
+
+def clear_workspace() -> None:
+    """Free the calling thread's search arrays (they are kept between calls to avoid re-allocating)."""
+    _LOCAL.work = {}
 
 
 @dataclass
@@ -659,15 +760,21 @@ def astar(
     if not (math.isfinite(weight) and weight >= 0):
         raise ConfigError(f"weight must be a finite number >= 0, got {weight!r}")
     hkind = HEURISTICS[heuristic]
-    name = "dijkstra" if hkind == 0 else "astar"
     prep = _prepare(grid_or_costmap, cost_aware, cost_weight)
+    return _astar_prepared(prep, start_cell, goal_cell, conn8, hkind, float(weight), t0)
+
+
+def _astar_prepared(prep: _Prepared, start_cell, goal_cell, conn8: bool, hkind: int, weight: float, t0: float):
+    name = "dijkstra" if hkind == 0 else "astar"
     start, goal, bad = _start_goal(prep, start_cell, goal_cell, name, t0)
     if bad is not None:
         return bad
-    cells, cost, expansions = _astar_kernel(
+    ws = _workspace("astar", prep.padded.size)
+    cells, cost, expansions, ws.hk, ws.hn = _astar_kernel(
         prep.padded, prep.extra, prep.use_cost, prep.wp, prep.index(start), prep.index(goal), conn8, hkind,
-        float(weight),
+        weight, ws.g, ws.parent, ws.touched, ws.hk, ws.hn,
     )  # fmt: skip
+    ws.busy = False
     return _result(prep, name, cells, cost, expansions, t0, start, goal)
 
 
@@ -710,13 +817,20 @@ def improved_astar(
         t = improved_astar_weight(prep.width * prep.resolution, prep.height * prep.resolution)
     if not (math.isfinite(t) and t >= 0):
         raise ConfigError(f"t must be a finite number >= 0, got {t!r}")
+    return _improved_prepared(prep, start_cell, goal_cell, conn8, float(t), t0)
+
+
+def _improved_prepared(prep: _Prepared, start_cell, goal_cell, conn8: bool, t: float, t0: float):
     name = "improved_astar"
     start, goal, bad = _start_goal(prep, start_cell, goal_cell, name, t0)
     if bad is not None:
         return bad
-    cells, cost, expansions = _bidir_kernel(
-        prep.padded, prep.extra, prep.use_cost, prep.wp, prep.index(start), prep.index(goal), conn8, float(t)
-    )
+    ws = _workspace("improved_astar", prep.padded.size)
+    cells, cost, expansions, ws.hk, ws.hn, ws.hk2, ws.hn2 = _bidir_kernel(
+        prep.padded, prep.extra, prep.use_cost, prep.wp, prep.index(start), prep.index(goal), conn8, t,
+        ws.g, ws.g2, ws.key, ws.key2, ws.parent, ws.parent2, ws.touched, ws.touched2, ws.hk, ws.hn, ws.hk2, ws.hn2,
+    )  # fmt: skip
+    ws.busy = False
     return _result(prep, name, cells, cost, expansions, t0, start, goal)
 
 
@@ -751,7 +865,12 @@ def shortcut_path(grid_or_costmap, cells, *, keep_clearance: bool = True) -> np.
         raise ConfigError(f"cells must be (K, 2), got shape {cells.shape}")
     if cells.shape[0] <= 2:
         return cells.copy()
-    prep = _prepare(grid_or_costmap)
+    return _shortcut(_prepare(grid_or_costmap), cells, keep_clearance)
+
+
+def _shortcut(prep: _Prepared, cells: np.ndarray, keep_clearance: bool) -> np.ndarray:
+    if cells.shape[0] <= 2:
+        return cells.copy()
     if cells.min() < 0 or np.any(cells[:, 0] >= prep.width) or np.any(cells[:, 1] >= prep.height):
         raise ConfigError("path cells outside the grid")
     passable = prep.passable.view(np.uint8)
@@ -871,23 +990,22 @@ class GridPlanner:
                     c, ok = near, False
             cells.append(c)
             exact.append(ok and bool(prep.passable[c[1], c[0]]))
-        kw = {"connectivity": self.connectivity, "cost_aware": cost_aware, "cost_weight": self.cost_weight}
+        conn8 = self.connectivity == 8
         if self.algorithm == "improved_astar":
-            res = improved_astar(costmap, cells[0], cells[1], **kw)
+            t = improved_astar_weight(prep.width * prep.resolution, prep.height * prep.resolution)
+            res = _improved_prepared(prep, cells[0], cells[1], conn8, t, t0)
         else:
-            h = "zero" if self.algorithm == "dijkstra" else "octile"
-            res = astar(costmap, cells[0], cells[1], heuristic=h, weight=self.weight, **kw)
+            hkind = HEURISTICS["zero" if self.algorithm == "dijkstra" else "octile"]
+            res = _astar_prepared(prep, cells[0], cells[1], conn8, hkind, self.weight, t0)
         if not res.success:
-            res.time_ms = (time.perf_counter() - t0) * 1e3
             return res
-        path_cells = shortcut_path(costmap, res.cells) if self.smooth else res.cells
+        path_cells = _shortcut(prep, res.cells, True) if self.smooth else res.cells
         pts = _world(prep, path_cells)
-        if exact[0]:
-            pts[0] = (sx, sy)
-        if exact[1]:
-            pts[-1] = (gx, gy)
-        if pts.shape[0] == 1 and exact[0] and exact[1] and (sx, sy) != (gx, gy):
-            pts = np.array([[sx, sy], [gx, gy]])
+        # the exact start / goal lie inside the first / last (free) cell: join them to its centre
+        if exact[0] and math.hypot(pts[0, 0] - sx, pts[0, 1] - sy) > 1e-9:
+            pts = np.vstack([[sx, sy], pts])
+        if exact[1] and math.hypot(pts[-1, 0] - gx, pts[-1, 1] - gy) > 1e-9:
+            pts = np.vstack([pts, [gx, gy]])
         if self.spacing is not None:
             pts = resample_path(pts, self.spacing)
         return GridPlanResult(

@@ -85,9 +85,8 @@ class Costmap:
             raise ConfigError(f"cost_scaling_factor must be a finite number >= 0, got {cost_scaling_factor!r}")
         if unknown_policy not in _POLICIES:
             raise ConfigError(f"unknown_policy must be one of {_POLICIES}, got {unknown_policy!r}")
-        if isinstance(unknown_cost, bool) or not (isinstance(unknown_cost, int | np.integer) and 0 <= unknown_cost):
-            raise ConfigError(f"unknown_cost must be an integer in 0..252, got {unknown_cost!r}")
-        if unknown_cost > MAX_NON_OBSTACLE:
+        is_int = isinstance(unknown_cost, int | np.integer) and not isinstance(unknown_cost, bool)
+        if not (is_int and 0 <= unknown_cost <= MAX_NON_OBSTACLE):
             raise ConfigError(f"unknown_cost must be an integer in 0..252, got {unknown_cost!r}")
         obstacles = np.asarray(grid.data, dtype=bool)
         if obstacles.ndim != 2:
