@@ -44,6 +44,7 @@ class NavigatorConfig:
     costmap_resolution: float = 0.05
     inflation_radius: float = 0.55
     cost_scaling_factor: float = 5.0
+    plan_radius: float | None = None  # m the global path keeps the robot centre off obstacles; None = inscribed radius
     start_tolerance: float = 1.0  # m: plan from the nearest free cell when the start is in the inflation zone
     goal_tolerance_plan: float = 0.3  # m: plan to the nearest free cell when the goal cell is not free
     xy_goal_tolerance: float = 0.25
@@ -63,6 +64,8 @@ class NavigatorConfig:
             raise ConfigError(f"localization must be ground_truth or odometry, got {self.localization!r}")
         if not (self.dt > 0 and self.replan_period >= self.dt and self.time_limit > 0):
             raise ConfigError("need dt > 0, replan_period >= dt and time_limit > 0")
+        if self.plan_radius is not None and not (math.isfinite(self.plan_radius) and self.plan_radius >= 0):
+            raise ConfigError(f"plan_radius must be a finite number >= 0 or None, got {self.plan_radius!r}")
 
 
 @dataclass
@@ -107,11 +110,14 @@ class Navigator:
         self.odom = WheelOdometry(WheelOdometryConfig(slip_std=c.odometry_slip, robot=r, seed=seed + 1))
         self.sim = Simulator(scene, r, {"scan": self.lidar, "odom": self.odom}, dt=c.dt, goal_tolerance=0.0)
         band = (scene.ground_z + 0.02, scene.ground_z + r.height)
+        # the inscribed band of the global costmap: the robot's inscribed radius, or plan_radius when set (a
+        # rectangular robot driven by a circular-footprint controller plans with its bounding radius)
+        self._plan_robot = r if c.plan_radius is None else float(c.plan_radius)
         self.costmap = Costmap.from_scene(
             scene,
             c.costmap_resolution,
             band,
-            r,
+            self._plan_robot,
             inflation_radius=c.inflation_radius,
             cost_scaling_factor=c.cost_scaling_factor,
         )
@@ -193,7 +199,7 @@ class Navigator:
                         self.scene,
                         c.costmap_resolution,
                         self._band,
-                        self.robot,
+                        self._plan_robot,
                         inflation_radius=max(0.05, c.inflation_radius * 0.5),
                         cost_scaling_factor=c.cost_scaling_factor,
                     )

@@ -1,0 +1,363 @@
+"""BARN benchmark (Perille et al. 2020, as run by the BARN Challenge): every world of a BARN folder driven by
+the navigation stack under the official rules.
+
+Rules (``<data>/barn/README.txt``): Clearpath Jackal (``PRESETS["jackal"]``: 0.508 x 0.430 m rectangle,
+up to 2 m/s), a 270° planar LiDAR (720 beams, 10 m; the Hokuyo UST-10LX's mount offset (-0.065, 0) on the
+base, at :data:`LIDAR_HEIGHT` so it sees the 1 m cylinders), start (-2.25, 3.0, yaw 1.57), goal
+(-2.25, 13.0). A trial succeeds when the robot gets within 1 m of the goal; any contact of the footprint
+with a cylinder ends it as a collision; 100 s of simulated time end it as a timeout (so does any other way
+of not arriving: no plan, recoveries exhausted). The score of a trial is::
+
+    score = 1[success] * optimal_time / clip(time, 2 * optimal_time, 8 * optimal_time)
+    optimal_time = reference_length / 2.0
+
+with ``reference_length`` the organisers' path (``path_files/path_N.npy``) from start to goal
+(:func:`~lidarnav.world.importers.barn_reference_length`), so a trial scores at most 0.5.
+
+The world's side and bottom cylinder walls close the field (x in [-4.5, 0], y >= 0) except towards the
+goal, so planning runs on the scene bounds as they are.
+
+Settings (:data:`BARN_NAV`, :data:`BARN_DWA`; measured over all 250 worlds): DWA checks the Jackal's
+bounding circle (0.333 m) with no extra padding, and the global costmap keeps the robot centre that far
+from obstacles (``plan_radius``), so every global path is one the controller can drive (with the
+inscribed 0.215 m the planner picks gaps the circle cannot pass and the robot spins in front of them; a
+padding of 0.01-0.02 m leaves it stuck in the narrowest worlds). The local goal lies 3 m ahead with a
+1.2 s rollout (a lookahead shorter than ``max_vel_x * sim_time`` caps the speed, since arcs overshooting
+the local goal lose progress). When no arc is admissible the robot brakes straight (``recovery_behavior
+"stop"``) instead of turning while it slows, which swung the rectangle's corners into cylinders. 1.2 m/s
+is enough: nearly every run is then within 2x the optimal time, the score's cap; faster costs more
+near-misses than it gains.
+
+``run_barn(barn_dir)`` returns ``{"worlds", "trials", "success", "collision", "timeout", "mean_score", ...,
+"records": [...]}``; trials run in ``workers`` processes, each trial seeded from (seed, world, trial) only,
+so the figures do not depend on the number of workers. From the shell: ``lidarnav eval barn BARN_DIR``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import re
+import time
+from collections.abc import Iterable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+
+from lidarnav.errors import ConfigError
+from lidarnav.fileio import atomic_write_text
+from lidarnav.robot import PRESETS
+from lidarnav.world.importers import (
+    BARN_GOAL,
+    BARN_GOAL_TOLERANCE,
+    BARN_START,
+    BARN_START_YAW,
+    barn_reference_length,
+    load_barn_path,
+    load_barn_world,
+)
+
+__all__ = [
+    "BARN_DWA",
+    "BARN_NAV",
+    "barn_config",
+    "barn_score",
+    "find_barn_worlds",
+    "parse_world_spec",
+    "run_barn",
+    "run_barn_trial",
+    "summarize",
+    "trial_seed",
+    "write_results",
+]
+
+ROBOT = "jackal"
+TIME_LIMIT = 100.0  # s
+REFERENCE_SPEED = 2.0  # m/s: optimal_time = reference length / this
+LIDAR_FOV = math.radians(270.0)
+LIDAR_RANGE = 10.0
+LIDAR_BEAMS = 720
+LIDAR_HEIGHT = 0.2  # m: the UST-10LX sits on the Jackal's top plate; any planar height below 1 m sees the cylinders
+
+# Navigator settings for BARN (NavigatorConfig fields); ``run_barn(..., **overrides)`` replaces any of them.
+BARN_NAV: dict = {
+    "planner": "astar",
+    "xy_goal_tolerance": BARN_GOAL_TOLERANCE,
+    "time_limit": TIME_LIMIT,
+    "lidar_beams": LIDAR_BEAMS,
+    "lidar_fov": LIDAR_FOV,
+    "lidar_range": LIDAR_RANGE,
+    "lidar_height": LIDAR_HEIGHT,
+    # DWA checks a circle: plan only through gaps that circle (the Jackal's bounding circle) passes
+    "plan_radius": PRESETS[ROBOT].bounding_radius,
+}
+
+# DWA parameters for BARN, merged under ``controller_params`` when the controller is "dwa".
+BARN_DWA: dict = {
+    "max_vel_x": 1.2,
+    "lookahead_distance": 3.0,
+    "sim_time": 1.2,
+    "footprint_padding": 0.0,
+    "recovery_behavior": "stop",
+}
+
+RECORD_FIELDS = (
+    "world",
+    "trial",
+    "seed",
+    "success",
+    "collision",
+    "timeout",
+    "reason",
+    "time_s",
+    "score",
+    "optimal_time_s",
+    "reference_length_m",
+    "path_length_m",
+    "goal_error_m",
+    "recoveries",
+    "wall_s",
+)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# rules
+# ---------------------------------------------------------------------------------------------------------
+def barn_score(success: bool, time_s: float, reference_length: float, speed: float = REFERENCE_SPEED) -> float:
+    """The BARN Challenge score of one trial: ``1[success] * ot / clip(time, 2 ot, 8 ot)``, ot the
+    optimal time ``reference_length / speed``; 0 for a failure, at most 0.5."""
+    if not success:
+        return 0.0
+    if not (math.isfinite(reference_length) and reference_length > 0 and speed > 0):
+        raise ConfigError(f"reference length and speed must be > 0, got {reference_length!r}, {speed!r}")
+    if not (math.isfinite(time_s) and time_s >= 0):
+        raise ConfigError(f"trial time must be finite and >= 0, got {time_s!r}")
+    ot = reference_length / speed
+    return float(ot / min(max(time_s, 2.0 * ot), 8.0 * ot))
+
+
+def parse_world_spec(spec: str | Iterable[int] | None) -> set[int] | None:
+    """World numbers from "0-49", "1,5,10-20" or an iterable of ints; None (or "" / "all") means all."""
+    if spec is None:
+        return None
+    if not isinstance(spec, str):
+        try:
+            return {int(v) for v in spec}
+        except (TypeError, ValueError) as e:
+            raise ConfigError(f"worlds must be integers, got {spec!r}") from e
+    s = spec.strip().lower()
+    if s in ("", "all"):
+        return None
+    out: set[int] = set()
+    for part in s.split(","):
+        part = part.strip()
+        m = re.fullmatch(r"(\d+)(?:\s*-\s*(\d+))?", part)
+        if not m:
+            raise ConfigError(f"bad world spec {part!r} in {spec!r} (expected N or A-B, comma separated)")
+        a = int(m.group(1))
+        b = int(m.group(2)) if m.group(2) is not None else a
+        if b < a:
+            raise ConfigError(f"bad world range {part!r}: end before start")
+        out.update(range(a, b + 1))
+    return out
+
+
+def find_barn_worlds(barn_dir, worlds: str | Iterable[int] | None = None) -> list[tuple[int, Path, Path]]:
+    """(number, world file, path file) of every ``worlds/world_N.world(.gz)`` under ``barn_dir`` that has a
+    ``path_files/path_N.npy``, sorted by N, restricted to ``worlds`` (see :func:`parse_world_spec`)."""
+    root = Path(barn_dir)
+    wdir, pdir = root / "worlds", root / "path_files"
+    if not wdir.is_dir():
+        raise ConfigError(f"no BARN worlds folder: {wdir}")
+    wanted = parse_world_spec(worlds)
+    found: dict[int, Path] = {}
+    for f in wdir.iterdir():
+        m = re.fullmatch(r"world_(\d+)\.world(\.gz)?", f.name)
+        if m and (int(m.group(1)) not in found or f.name.endswith(".gz")):
+            found[int(m.group(1))] = f
+    out = []
+    for n in sorted(found):
+        if wanted is not None and n not in wanted:
+            continue
+        p = pdir / f"path_{n}.npy"
+        if not p.is_file():
+            raise ConfigError(f"world {n}: no reference path {p}")
+        out.append((n, found[n], p))
+    if not out:
+        raise ConfigError(f"no BARN worlds{'' if wanted is None else ' matching ' + repr(worlds)} in {wdir}")
+    return out
+
+
+def barn_config(controller: str = "dwa", **overrides):
+    """The NavigatorConfig of a BARN trial: :data:`BARN_NAV` (and :data:`BARN_DWA` for DWA) with
+    ``overrides`` (NavigatorConfig fields) on top; ``controller_params`` are merged, not replaced."""
+    from lidarnav.navigation.navigator import NavigatorConfig
+
+    names = {f.name for f in fields(NavigatorConfig)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise ConfigError(f"unknown navigator setting(s) {unknown}; known: {sorted(names)}")
+    params = dict(BARN_DWA) if controller == "dwa" else {}
+    params.update(overrides.pop("controller_params", None) or {})
+    kw = {**BARN_NAV, **overrides, "controller": controller, "controller_params": params}
+    return NavigatorConfig(**kw)
+
+
+def trial_seed(seed: int, world: int, trial: int) -> int:
+    """The seed of one trial: a function of (seed, world, trial) only."""
+    return int(np.random.SeedSequence([int(seed), int(world), int(trial)]).generate_state(1)[0] & 0x7FFFFFFF)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# running
+# ---------------------------------------------------------------------------------------------------------
+def run_barn_trial(
+    world: int, world_file, path_file, controller: str = "dwa", trial: int = 0, seed: int = 0, **overrides
+) -> dict:
+    """One BARN trial; a record with the fields of :data:`RECORD_FIELDS`."""
+    from lidarnav.navigation.navigator import Navigator
+    from lidarnav.planning.base import Goal
+
+    t0 = time.perf_counter()
+    cfg = barn_config(controller, **overrides)
+    ref = barn_reference_length(load_barn_path(path_file))
+    scene = load_barn_world(world_file)
+    s = trial_seed(seed, world, trial)
+    nav = Navigator(scene, ROBOT, cfg, seed=s)
+    goal = Goal(BARN_GOAL[0], BARN_GOAL[1], None, xy_tolerance=BARN_GOAL_TOLERANCE)
+    res = nav.run((BARN_START[0], BARN_START[1], BARN_START_YAW), goal)
+    # the rules: within 1 m of the goal, no contact, within the time limit
+    success = bool(res.success and not res.collided and res.time_s <= TIME_LIMIT + 1e-9)
+    collision = bool(res.collided)
+    return {
+        "world": int(world),
+        "trial": int(trial),
+        "seed": s,
+        "success": success,
+        "collision": collision,
+        "timeout": not success and not collision,
+        "reason": res.reason,
+        "time_s": round(float(res.time_s), 3),
+        "score": round(barn_score(success, res.time_s, ref), 6),
+        "optimal_time_s": round(ref / REFERENCE_SPEED, 4),
+        "reference_length_m": round(ref, 4),
+        "path_length_m": round(float(res.path_length_m), 4),
+        "goal_error_m": round(float(res.goal_error_m), 4),
+        "recoveries": int(res.recoveries),
+        "wall_s": round(time.perf_counter() - t0, 3),
+    }
+
+
+def _run_job(job: tuple) -> dict:
+    world, wf, pf, controller, trial, seed, overrides = job
+    return run_barn_trial(world, wf, pf, controller, trial, seed, **overrides)
+
+
+def summarize(records: list[dict]) -> dict:
+    """Aggregates of trial records: counts, the success / collision / timeout fractions, the mean score."""
+    n = len(records)
+
+    def frac(key: str) -> float:
+        return round(sum(bool(r[key]) for r in records) / n, 4) if n else 0.0
+
+    ok = [r["time_s"] for r in records if r["success"]]
+    return {
+        "worlds": len({r["world"] for r in records}),
+        "trials": n,
+        "success": frac("success"),
+        "collision": frac("collision"),
+        "timeout": frac("timeout"),
+        "mean_score": round(float(np.mean([r["score"] for r in records])), 4) if n else 0.0,
+        "mean_time_success_s": round(float(np.mean(ok)), 3) if ok else None,
+    }
+
+
+def run_barn(
+    barn_dir,
+    controller: str = "dwa",
+    trials: int = 1,
+    worlds: str | Iterable[int] | None = None,
+    seed: int = 0,
+    workers: int = 1,
+    out=None,
+    progress=None,
+    **nav_overrides,
+) -> dict:
+    """Run ``trials`` trials of every BARN world in ``barn_dir/worlds`` (restricted to ``worlds``, e.g.
+    "0-49") with ``controller``; ``nav_overrides`` are NavigatorConfig settings over :func:`barn_config`'s.
+
+    Returns the :func:`summarize` aggregates plus ``controller``, ``seed``, ``wall_s``, ``settings`` and the
+    per-trial ``records`` (sorted by world, then trial). ``out`` (.json or .csv) gets the results written
+    atomically. ``progress(record, done, total)`` is called after each trial."""
+    if not (isinstance(trials, int) and trials >= 1):
+        raise ConfigError(f"trials must be an integer >= 1, got {trials!r}")
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ConfigError(f"workers must be an integer >= 1, got {workers!r}")
+    from lidarnav.planning.base import make_controller
+
+    cfg = barn_config(controller, **dict(nav_overrides))  # refuse bad settings before any work
+    make_controller(controller, robot=ROBOT, **cfg.controller_params)
+    found = find_barn_worlds(barn_dir, worlds)
+    jobs = [
+        (n, str(wf), str(pf), controller, k, seed, dict(nav_overrides)) for n, wf, pf in found for k in range(trials)
+    ]
+    t0 = time.perf_counter()
+    records: list[dict] = []
+
+    def done(rec: dict) -> None:
+        records.append(rec)
+        if progress is not None:
+            progress(rec, len(records), len(jobs))
+
+    if workers == 1 or len(jobs) == 1:
+        for job in jobs:
+            done(_run_job(job))
+    else:
+        import multiprocessing as mp
+
+        # fork where there is one: no re-import, and scripts need no ``__main__`` guard
+        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs), os.cpu_count() or 1), mp_context=ctx) as ex:
+            for rec in ex.map(_run_job, jobs, chunksize=1):
+                done(rec)
+    records.sort(key=lambda r: (r["world"], r["trial"]))
+    result = {
+        **summarize(records),
+        "controller": controller,
+        "seed": seed,
+        "wall_s": round(time.perf_counter() - t0, 2),
+        "settings": {
+            "robot": ROBOT,
+            "navigator": {k: v for k, v in cfg.__dict__.items()},
+        },
+        "records": records,
+    }
+    if out is not None:
+        write_results(out, result)
+    return result
+
+
+def write_results(path, result: dict) -> Path:
+    """Write ``result`` atomically: the per-trial records as CSV for a .csv path, else everything as JSON."""
+    path = Path(path)
+    if path.suffix.lower() == ".csv":
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=list(RECORD_FIELDS), extrasaction="ignore", lineterminator="\n")
+        w.writeheader()
+        for r in result["records"]:
+            w.writerow(r)
+        return atomic_write_text(path, buf.getvalue())
+    return atomic_write_text(path, json.dumps(result, indent=1, default=_json_default) + "\n")
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, tuple | set):
+        return list(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

@@ -1,0 +1,140 @@
+"""``lidarnav eval``: benchmark suites from the shell.
+
+Examples::
+
+    lidarnav eval barn ../shared/data/barn                       # all worlds, DWA, one trial each
+    lidarnav eval barn ../shared/data/barn --worlds 0-49 --workers 2 --out barn.json
+    lidarnav eval barn --every 10 --param controller.max_vel_x=1.0 --json
+
+The last line printed is one JSON object with ``worlds``, ``trials``, ``success``, ``collision``,
+``timeout`` (fractions of the trials) and ``mean_score``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from lidarnav.errors import LidarnavError
+
+eval_app = typer.Typer(no_args_is_help=True, help="Benchmark suites (BARN); a table, then one JSON line.")
+
+
+@eval_app.callback()
+def _eval_group() -> None:
+    """Benchmark suites (BARN); a table, then one JSON line."""
+
+
+SUMMARY_KEYS = ("worlds", "trials", "success", "collision", "timeout", "mean_score", "mean_time_success_s")
+
+
+def _fail(e: Exception) -> None:
+    typer.secho(f"error: {e}", fg="red", err=True)
+    raise typer.Exit(2)
+
+
+def split_params(items: list[str]) -> dict:
+    """``key=value`` items (values read as YAML) as run_barn overrides: NavigatorConfig fields stay top
+    level, ``controller.KEY`` and any other key go to ``controller_params``."""
+    import dataclasses
+
+    import yaml
+
+    from lidarnav.navigation.navigator import NavigatorConfig
+
+    nav_fields = {f.name for f in dataclasses.fields(NavigatorConfig)}
+    out: dict = {}
+    ctrl: dict = {}
+    for it in items:
+        if "=" not in it:
+            raise typer.BadParameter(f"--param expects key=value, got {it!r}")
+        k, v = (s.strip() for s in it.split("=", 1))
+        val = yaml.safe_load(v)
+        if k.startswith("controller."):
+            ctrl[k.split(".", 1)[1]] = val
+        elif k in nav_fields and k not in ("controller", "controller_params"):
+            out[k] = val
+        else:
+            ctrl[k] = val
+    if ctrl:
+        out["controller_params"] = ctrl
+    return out
+
+
+def summary_table(res: dict) -> str:
+    """The aggregates and the failed trials as a small text table."""
+    rows = [
+        ("worlds", f"{res['worlds']}"),
+        ("trials", f"{res['trials']}"),
+        ("success", f"{res['success']:.3f}"),
+        ("collision", f"{res['collision']:.3f}"),
+        ("timeout", f"{res['timeout']:.3f}"),
+        ("mean score", f"{res['mean_score']:.4f}"),
+        ("mean time (successes)", "-" if res["mean_time_success_s"] is None else f"{res['mean_time_success_s']:.2f} s"),
+        ("wall time", f"{res['wall_s']:.1f} s"),
+    ]
+    w = max(len(k) for k, _ in rows)
+    lines = [f"BARN, controller {res['controller']}, seed {res['seed']}", "-" * (w + 14)]
+    lines += [f"{k:<{w}}  {v:>10}" for k, v in rows]
+    fails = [r for r in res["records"] if not r["success"]]
+    if fails:
+        lines.append("failed trials (world/trial: reason at time):")
+        lines += [f"  {r['world']}/{r['trial']}: {r['reason']} at {r['time_s']:.1f} s" for r in fails]
+    return "\n".join(lines)
+
+
+@eval_app.command("barn")
+def barn_cmd(
+    barn_dir: Path | None = typer.Argument(None, help="BARN folder with worlds/ and path_files/ (default <data>/barn)"),
+    controller: str = typer.Option("dwa", "--controller", help="dwa | pure-pursuit | any registered controller"),
+    trials: int = typer.Option(1, "--trials", min=1, help="trials per world"),
+    worlds: str | None = typer.Option(None, "--worlds", help="world numbers, e.g. 0-49 or 1,5,10-20 (default: all)"),
+    every: int = typer.Option(1, "--every", min=1, help="only every N-th of the selected worlds (quick runs)"),
+    workers: int = typer.Option(1, "--workers", min=1, help="parallel processes"),
+    seed: int = typer.Option(0, "--seed"),
+    param: list[str] = typer.Option(
+        [], "--param", help="navigator field or controller.KEY = value (repeatable), e.g. controller.max_vel_x=1.0"
+    ),
+    out: Path | None = typer.Option(None, "--out", "-o", help="write all records here (.json, or .csv)"),
+    json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
+    progress: bool = typer.Option(False, "--progress", help="one line per finished trial on stderr"),
+) -> None:
+    """Run the BARN benchmark under the official rules; prints a table, then one JSON summary line."""
+    from lidarnav.data import data_path
+    from lidarnav.eval.barn import find_barn_worlds, run_barn
+
+    root = barn_dir if barn_dir is not None else data_path("barn")
+
+    def report(rec: dict, done: int, total: int) -> None:
+        status = "ok" if rec["success"] else rec["reason"]
+        typer.echo(
+            f"[{done}/{total}] world {rec['world']} trial {rec['trial']}: {status}, {rec['time_s']:.1f} s, "
+            f"score {rec['score']:.3f}",
+            err=True,
+        )
+
+    try:
+        overrides = split_params(param)
+        chosen = [n for n, _, _ in find_barn_worlds(root, worlds)][::every]
+        res = run_barn(
+            root,
+            controller=controller,
+            trials=trials,
+            worlds=chosen,
+            seed=seed,
+            workers=workers,
+            out=out,
+            progress=report if progress else None,
+            **overrides,
+        )
+    except LidarnavError as e:
+        _fail(e)
+    if not json_only:
+        typer.echo(summary_table(res))
+        if out is not None:
+            typer.echo(f"records -> {out}")
+    summary = {k: res[k] for k in SUMMARY_KEYS}
+    summary.update(controller=controller, seed=seed, workers=workers, wall_s=res["wall_s"])
+    typer.echo(json.dumps(summary))
