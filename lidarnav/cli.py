@@ -29,19 +29,29 @@ app.add_typer(bench_app, name="bench")
 
 
 def _register_subapps() -> None:
-    """Sub-apps that live beside their stage (lightweight modules: heavy imports happen inside commands)."""
-    from lidarnav.eval.cli_eval import eval_app
-    from lidarnav.planning.cli_plan import plan_app
+    """Sub-apps that live beside their stage (lightweight modules: heavy imports happen inside commands).
 
-    app.add_typer(plan_app, name="plan")
-    app.add_typer(eval_app, name="eval")
+    Each is optional so a partial checkout still gives a working CLI for the stages it has.
+    """
+    import importlib
+
+    for module, attr, name in [
+        ("lidarnav.planning.cli_plan", "plan_app", "plan"),
+        ("lidarnav.eval.cli_eval", "eval_app", "eval"),
+        ("lidarnav.slam.cli_slam", "slam_app", "slam"),
+        ("lidarnav.learning.cli_learning", "dataset_app", "dataset"),
+        ("lidarnav.learning.cli_learning", "train_app", "train"),
+    ]:
+        try:
+            mod = importlib.import_module(module)
+        except ModuleNotFoundError as e:  # pragma: no cover - a partial checkout
+            if not (e.name or "").startswith("lidarnav."):
+                raise
+            continue
+        app.add_typer(getattr(mod, attr), name=name)
 
 
-try:
-    _register_subapps()
-except ModuleNotFoundError as e:  # pragma: no cover - a partial checkout
-    if not (e.name or "").startswith("lidarnav."):
-        raise
+_register_subapps()
 
 
 def _fail(e: Exception) -> None:

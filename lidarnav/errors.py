@@ -52,3 +52,25 @@ class InvalidCommandError(LidarnavError, ValueError):
 
 class SensorError(LidarnavError, ValueError):
     """A sensor was configured in a way that cannot produce readings."""
+
+
+class LogFileError(LidarnavError, ValueError):
+    """A recorded log (CARMEN .clf, g2o graph, ROS bag, relations file) is missing or malformed.
+
+    ``path`` is the file, ``line`` the 1-based line number (0 when not line-based), ``message`` what was wrong.
+    """
+
+    def __init__(self, path: object, line: int, message: str) -> None:
+        self.path = str(path)
+        self.line = line
+        self.message = message
+        where = f"line {line}" if line else "file"
+        super().__init__(f"{self.path}: {where}: {message}")
+
+
+class CheckpointError(LidarnavError, ValueError):
+    """A checkpoint or dataset shard does not match the architecture, config or schema that reads it."""
+
+
+class MatchError(LidarnavError, ValueError):
+    """A scan matcher or registration was given input it cannot work with (too few points, NaN poses)."""
