@@ -153,6 +153,34 @@ def world_export(
     typer.echo(f"{out}: written at {resolution} m")
 
 
+@world_app.command("from-cloud")
+def world_from_cloud(
+    cloud: Path = typer.Argument(..., help="point-cloud map in the world frame: .ply, .pcd, .bin or .npy"),
+    out: Path = typer.Option(..., "-o", "--out", help="output scene .yaml or .json"),
+    resolution: float = typer.Option(0.05, "--resolution", help="grid cell (m)"),
+    z_min: float = typer.Option(0.1, "--z-min", help="lowest obstacle height above the ground (m)"),
+    z_max: float = typer.Option(2.0, "--z-max", help="highest obstacle height above the ground (m)"),
+    ground_z: float = typer.Option(None, "--ground-z", help="ground height (m); estimated when omitted"),
+) -> None:
+    """Turn a 3D point-cloud map into a scene: height-band slicing, filled interiors, walls as solids.
+
+    Example: lidarnav world from-cloud map.ply -o world.yaml --resolution 0.05
+    """
+    from lidarnav.world.from_cloud import FromCloudConfig, load_cloud_world
+
+    try:
+        cfg = FromCloudConfig(resolution=resolution, z_min=z_min, z_max=z_max, ground_z=ground_z)
+        cw = load_cloud_world(cloud, cfg)
+        cw.scene.save(out)
+    except LidarnavError as e:
+        _fail(e)
+    i = cw.info
+    typer.echo(
+        f"{out}: {len(cw.scene)} solids, bounds {tuple(round(v, 3) for v in cw.scene.bounds)}, "
+        f"ground {i['ground_z']} m, {i['occupied_cells']} occupied cells of {i['grid'][0]} x {i['grid'][1]}"
+    )
+
+
 @app.command("sim")
 def sim_cmd(
     world: str = typer.Option("office", "--world", help="world file or generator kind"),
