@@ -61,3 +61,23 @@ class LaserLog:
     @property
     def duration(self) -> float:
         return float(self.scans[-1].t - self.scans[0].t) if len(self.scans) > 1 else 0.0
+
+
+def read_laser_log(path, **kw) -> LaserLog:
+    """Read a laser log by its suffix: ``.bag`` (ROS1, :func:`lidarnav.io.rosbag.read_rosbag`) or a CARMEN log
+    (``.clf``, ``.clf.bz2``, ``.log``, ``.gz``: :func:`lidarnav.io.carmen.read_carmen`). ``kw`` go to the reader."""
+    from pathlib import Path
+
+    from lidarnav.errors import LogFileError
+
+    p = Path(path)
+    name = p.name.lower()
+    if name.endswith(".bag"):
+        from lidarnav.io.rosbag import read_rosbag
+
+        return read_rosbag(p, **kw)
+    if name.endswith((".clf", ".clf.bz2", ".clf.gz", ".log", ".log.bz2", ".log.gz")):
+        from lidarnav.io.carmen import read_carmen
+
+        return read_carmen(p, **kw)
+    raise LogFileError(p, 0, "unknown laser log type (expected .bag, .clf, .clf.bz2, .clf.gz or .log)")
