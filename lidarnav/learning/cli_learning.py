@@ -2,11 +2,11 @@
 
 Examples::
 
-    lidarnav dataset collect --kinds corridor,office,hall --worlds 20 --seed 0 --out data/il --workers 2
-    lidarnav dataset collect --kinds corridor --worlds 2 --seed 0 --out data/il_small --no-ray
-    lidarnav dataset info data/il
-    lidarnav dataset augment data/il data/il_aug --mode consistent
-    lidarnav train il --config configs/il_compact.yaml
+    lidarnav dataset collect --kinds corridor,office,hall --worlds 20 --seed 0 --out out/datasets/il --workers 2
+    lidarnav dataset collect --kinds corridor --worlds 2 --seed 0 --out out/datasets/il_small --no-ray
+    lidarnav dataset info out/datasets/il
+    lidarnav dataset augment out/datasets/il out/datasets/il_aug --mode consistent
+    lidarnav train il --config configs/il/compact.yaml
 """
 
 from __future__ import annotations
@@ -144,7 +144,10 @@ def augment_cmd(
 
 
 @train_app.command("il")
-def train_il_cmd(config: Path = typer.Option(..., "--config", help="training config YAML")) -> None:
+def train_il_cmd(
+    config: Path = typer.Option(..., "--config", help="training config YAML"),
+    resume: bool = typer.Option(False, "--resume", help="continue from the run folder's last checkpoint"),
+) -> None:
     """Train an imitation-learning controller (paper 000 CNN or the Pfeiffer baseline) from a config file."""
     try:
         from lidarnav.learning.train_il import main
@@ -153,6 +156,6 @@ def train_il_cmd(config: Path = typer.Option(..., "--config", help="training con
             raise
         _fail(RuntimeError("lidarnav.learning.train_il is not available in this checkout"))
     try:
-        main(config)
+        main(config, resume=resume)
     except LidarnavError as e:
         _fail(e)
