@@ -387,6 +387,21 @@ def bench_sim(
     bench_main(json_only=json_only, quick=quick, with_irsim=not no_irsim, scale=scale, scaling=not no_scaling)
 
 
+@bench_app.command("perception")
+def bench_perception(
+    json_only: bool = typer.Option(False, "--json", help="print only the JSON object"),
+    repeats: int = typer.Option(7, "--repeats"),
+    no_scaling: bool = typer.Option(False, "--no-scaling", help="skip the 10k/100k/1M scaling rows"),
+) -> None:
+    """Our filters vs Open3D on a KITTI frame, ground segmentation, projections, paper pipelines; last line JSON."""
+    from lidarnav.eval.bench_perception import main as bench_main
+
+    try:
+        bench_main(json_only=json_only, repeats=repeats, scaling=not no_scaling)
+    except LidarnavError as e:
+        _fail(e)
+
+
 @app.command("demo")
 def demo(
     out: Path = typer.Option(Path("out"), "--out"),

@@ -134,3 +134,28 @@ def test_bench_sim_json_last_line():
     assert rec["irsim_steps_per_s"] is None
     assert rec["single_env_steps_per_s"] > 0 and rec["vec_env_steps_per_s"] > 0
     assert 0 < rec["vlp16_scan_ms"] < 1000 and 0 < rec["camera_frame_ms"] < 1000
+
+
+@pytest.mark.parametrize(
+    "cmd",
+    [
+        ["bench", "sim"],
+        ["bench", "perception"],
+        ["perceive"],
+        ["navigate"],
+        ["plan", "movingai"],
+        ["eval", "barn"],
+        ["slam", "eval"],
+        ["slam", "run"],
+        ["slam", "g2o"],
+        ["world", "from-cloud"],
+        ["dataset", "collect"],
+        ["train", "il"],
+        ["demo"],
+    ],
+)
+def test_every_interface_command_is_registered(cmd):
+    """The commands the issues' acceptance checks call exist (a rewrite of cli.py once dropped one)."""
+    res = CliRunner().invoke(app, [*cmd, "--help"])
+    assert res.exit_code == 0, res.output
+    assert "Usage" in res.output

@@ -472,3 +472,112 @@ def test_radius_outlier_matches_open3d(o3d, kitti_frames):
         ours = F.RadiusOutlier(radius=0.5, min_neighbors=5)(c).fields["id"]
         _, ref = _o3d_cloud(o3d, cloud).remove_radius_outlier(nb_points=5, radius=0.5)
         assert _agreement(len(c), ours, ref) >= 0.999
+
+
+# ------------------------------------------------------------------------- spherical-grid k-NN (LiDAR sweeps)
+
+
+def _rings(n_rings=16, n_az=900, seed=0, noise=0.01) -> np.ndarray:
+    """A synthetic multi-ring sweep: a room-sized box seen from near its middle, plus a few stray points."""
+    rng = np.random.default_rng(seed)
+    el = np.radians(np.linspace(-15.0, 15.0, n_rings))[:, None]
+    az = np.linspace(-np.pi, np.pi, n_az, endpoint=False)[None, :] + rng.uniform(0, 1e-3, (n_rings, n_az))
+    d = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el) * np.ones_like(az)], -1).reshape(-1, 3)
+    # distance along each ray to a 12 x 8 x 4 m box around (0.5, -0.3, 0.6)
+    lo, hi, o = np.array([-5.5, -4.3, -1.4]), np.array([6.5, 3.7, 2.6]), np.zeros(3)
+    with np.errstate(divide="ignore"):
+        t = np.where(d > 0, (hi - o) / d, (lo - o) / d).min(1)
+    xyz = d * (t + rng.normal(0, noise, t.size))[:, None]
+    stray = rng.uniform(-6, 6, (20, 3))
+    return np.vstack([xyz, stray]).astype(np.float32).astype(np.float64)
+
+
+def _grid_clouds():
+    rng = np.random.default_rng(5)
+    sweep = _rings()
+    dup = _rings(4, 600, seed=1)
+    dup[:50] = dup[0]  # 50 duplicates: zero distances and ties
+    dup[50:60] = 0.0  # points at the origin
+    dup[60:70] = [0.0, 0.0, 1.5]  # and on the z axis, where azimuth means nothing
+    return {
+        "sweep": sweep,
+        "sweep_duplicates_origin_axis": dup,
+        "ball": rng.normal(size=(3000, 3)) * [4.0, 4.0, 1.0],
+        "far_from_origin": rng.normal(size=(2500, 3)) * 0.5 + [40.0, -30.0, 2.0],  # a cloud not around its sensor
+        "coarse": np.round(rng.uniform(-3, 3, (2000, 3)), 1),  # many exact ties
+        "tiny": rng.normal(size=(12, 3)),
+    }
+
+
+@pytest.mark.parametrize("name", sorted(_grid_clouds()))
+@pytest.mark.parametrize("k", [1, 2, 20])
+def test_grid_knn_equals_tree_bit_for_bit(name, k):
+    xyz = _grid_clouds()[name]
+    k = min(k, len(xyz))
+    tree = F._knn_means(xyz, k, "tree")
+    np.testing.assert_array_equal(F._knn_means(xyz, k, "grid"), tree)
+    np.testing.assert_array_equal(F._knn_means(xyz, k), tree)
+    dist, _ = cKDTree(xyz).query(xyz, k=k)
+    np.testing.assert_allclose(tree, dist.reshape(len(xyz), k).mean(1), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("budget", [0, 30])
+def test_grid_knn_fallback_to_tree_for_flagged_queries(monkeypatch, budget):
+    # a tiny budget flags most queries; they are answered by the k-d tree, with the same values
+    xyz = _grid_clouds()["sweep"]
+    want = F._knn_means(xyz, 20, "tree")
+    calls = []
+    tree = F._tree_knn_means
+    monkeypatch.setattr(F, "_SPH_BUDGET", budget)
+    monkeypatch.setattr(F, "_tree_knn_means", lambda *a: calls.append(len(a[2])) or tree(*a))
+    np.testing.assert_array_equal(F._knn_means(xyz, 20, "grid"), want)
+    assert calls and 0 < calls[0] <= len(xyz)
+
+
+def test_auto_uses_the_grid_for_sweeps_and_the_tree_elsewhere(monkeypatch):
+    used = []
+    sph = F._sph_knn_means
+    monkeypatch.setattr(F, "_sph_knn_means", lambda *a, **kw: used.append(r := sph(*a, **kw)) or r)
+    clouds = _grid_clouds()
+    F._knn_means(clouds["sweep"], 20)
+    assert used[-1] is not None, "a sweep goes through the grid"
+    F._knn_means(clouds["far_from_origin"], 20)
+    assert used[-1] is None, "a cloud away from the origin is left to the k-d tree after the sample"
+    n = len(used)
+    F._knn_means(clouds["tiny"], 3)
+    assert len(used) == n, "small clouds go straight to the tree"
+
+
+@PROPS
+@given(
+    xyz=arrays(np.float64, st.tuples(st.integers(2, 120), st.just(3)), elements=st.sampled_from([-2, -0.5, 0, 1, 3])),
+    jitter=arrays(np.float64, (120, 3), elements=st.floats(-0.3, 0.3)),
+    k=st.integers(1, 12),
+)
+def test_grid_knn_equals_tree_on_arbitrary_small_clouds(xyz, jitter, k):
+    xyz = (xyz + jitter[: len(xyz)] * (jitter[: len(xyz)] > 0.1)).astype(np.float32).astype(np.float64)
+    k = min(k, len(xyz))
+    np.testing.assert_array_equal(F._knn_means(xyz, k, "grid"), F._knn_means(xyz, k, "tree"))
+
+
+def test_statistical_outlier_on_a_sweep_does_not_depend_on_point_order():
+    xyz = _grid_clouds()["sweep_duplicates_origin_axis"]
+    c = cloud_of(xyz)
+    perm = np.random.default_rng(3).permutation(len(c))
+    stage = F.StatisticalOutlier(mean_k=20, std_ratio=1.0)
+    a = stage(c).fields["id"]
+    b = np.sort(stage(c[perm]).fields["id"])
+    np.testing.assert_array_equal(a, b)
+    assert 0 < stage.last_info["removed"] < len(c)
+
+
+def test_subset_keeps_views_and_matches_indexing():
+    c = cloud_of(np.arange(30.0).reshape(10, 3), intensity=np.arange(10.0), ring=np.arange(10) % 3)
+    assert F._subset(c, np.ones(10, bool)) is c  # nothing removed: no copy
+    for keep in (np.arange(10) % 3 == 0, np.zeros(10, bool), np.array([0, 0, 4, 9])):
+        got, want = F._subset(c, keep), c[keep]
+        np.testing.assert_array_equal(got.xyz, want.xyz)
+        assert got.fields.keys() == want.fields.keys()
+        for name in want.fields:
+            np.testing.assert_array_equal(got.fields[name], want.fields[name])
+            assert got.fields[name].dtype == want.fields[name].dtype

@@ -120,3 +120,19 @@ def test_overrides_set_stage_parameters():
     assert params["ground_linefit"]["sensor_height"] == pytest.approx(1.73)
     with pytest.raises(ConfigError, match="override"):
         Pipeline.resolve("paper004", {"no_stage.x": 1})
+
+
+def test_paper004_statistical_stage_on_a_sweep_equals_open3d(sweep):
+    # the preset's statistical_outlier takes the spherical-grid k-NN on a sweep; its inliers are Open3D's, exactly
+    o3d = pytest.importorskip("open3d")
+    from lidarnav.perception import filters as F
+
+    params = next(st for st in PRESETS["paper004"] if st["stage"] == "statistical_outlier")
+    xyz = np.ascontiguousarray(sweep.xyz, np.float64)
+    assert F._sph_knn_means(xyz, params["mean_k"]) is not None, "the sweep goes through the grid"
+    stage = F.StatisticalOutlier(mean_k=params["mean_k"], std_ratio=params["std_ratio"])
+    ours = stage(PointCloud(sweep.xyz, {"id": np.arange(len(sweep))})).fields["id"]
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
+    _, ref = pc.remove_statistical_outlier(nb_neighbors=params["mean_k"], std_ratio=params["std_ratio"])
+    np.testing.assert_array_equal(ours, np.sort(np.asarray(ref)))
+    assert 0 < stage.last_info["removed"] < len(sweep)

@@ -21,10 +21,14 @@ Common rules (on top of the :class:`~lidarnav.perception.base.Stage` contract):
   coordinate. Non-finite *field* values are handled per stage (documented there).
 - The removal filters (``crop_box``, ``pass_through``, ``conditional``, ``statistical_outlier``,
   ``radius_outlier``, ``remove_nonfinite``) return a subset of the input points in input order, every field
-  carried along; the input cloud is never modified.
+  carried along; the input cloud is never modified (when nothing is removed, it is returned itself, uncopied).
 - Neighbour searches run on ``float64`` copies of the coordinates (Open3D stores points as doubles, so
-  distances and ties agree bit for bit) through a small numba k-d tree in this module, on
-  ``numba.get_num_threads()`` threads for clouds of 40 000 points and more.
+  distances and ties agree bit for bit) through a small numba k-d tree in this module, on up to
+  ``numba.get_num_threads()`` threads (one per 5 000 points). The k-NN means of ``statistical_outlier`` on a
+  LiDAR sweep (a cloud around its sensor's origin) go through an exact spherical grid instead (elevation rows x
+  azimuth columns, about a range image; see "exact k-NN on a spherical grid" below), about twice as fast as the
+  tree on a VLP-16 sweep, with the same values bit for bit; a sample of queries decides, per cloud, whether the
+  grid suits it (KITTI's HDL-64 frames, for one, stay on the tree).
 
 Open3D 0.19 semantics reproduced here (checked against ``open3d==0.19.0`` in ``tests/test_filters.py``):
 
@@ -71,6 +75,7 @@ __all__ = [
 _AXES = {"x": 0, "y": 1, "z": 2}
 _OPS = ("GT", "GE", "LT", "LE", "EQ")
 _LEAFSIZE = 8  # k-d tree bucket size (measured best for k = 20 on KITTI frames)
+_MIN_POINTS_PER_THREAD = 5_000  # neighbour searches on fewer points per thread run on one thread
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -130,7 +135,21 @@ def _scan_xyz(xyz):  # pragma: no cover - numba
 def _split_finite(cloud: PointCloud) -> tuple[PointCloud, int]:
     """The cloud without its non-finite points, and how many were dropped (the same object when none)."""
     ok, bad, _, _ = _scan_xyz(cloud.xyz)
-    return (cloud if bad == 0 else cloud[ok]), bad
+    return (cloud if bad == 0 else _subset(cloud, ok)), bad
+
+
+def _subset(cloud: PointCloud, keep: np.ndarray) -> PointCloud:
+    """``cloud[keep]`` for a boolean mask or an index array, faster: ``np.compress`` / ``np.take`` along axis 0
+    (numpy's 2D boolean indexing is several times slower), and the cloud itself, uncopied, when a mask keeps
+    every point.
+    """
+    if keep.dtype == np.bool_:
+        if np.count_nonzero(keep) == keep.size:
+            return cloud
+        sel = lambda v: np.compress(keep, v, axis=0)  # noqa: E731
+    else:
+        sel = lambda v: np.take(v, keep, axis=0)  # noqa: E731
+    return PointCloud(sel(cloud.xyz), {k: sel(v) for k, v in cloud.fields.items()}, cloud.frame, cloud.stamp)
 
 
 def _finite_rows(cloud: PointCloud) -> np.ndarray:
@@ -502,8 +521,6 @@ class _Tree:
     threads (the same knob as numba's own parallel loops) take chunks of buckets in turn.
     """
 
-    _MIN_POINTS_PER_THREAD = 5_000
-
     def __init__(self, xyz64: np.ndarray) -> None:
         self.spts, self.perm, self.start, self.end, self.left, self.box = _build_tree(xyz64, _LEAFSIZE)
         self.buckets = np.flatnonzero(self.left < 0)
@@ -511,19 +528,402 @@ class _Tree:
 
     def run(self, kernel: Callable[[int, int], None]) -> None:
         """Call ``kernel(b0, b1)`` over consecutive ranges covering all buckets."""
-        nbk = len(self.buckets)
-        threads = min(nb.get_num_threads(), len(self.spts) // self._MIN_POINTS_PER_THREAD)
-        if threads <= 1:
-            kernel(0, nbk)
-            return
-        edges = np.linspace(0, nbk, 8 * threads + 1).astype(np.int64)
-        with ThreadPoolExecutor(max_workers=threads) as pool:
-            list(pool.map(kernel, edges[:-1].tolist(), edges[1:].tolist()))
+        _run_chunks(len(self.buckets), len(self.spts), kernel)
 
     def to_input_order(self, values_tree_order: np.ndarray) -> np.ndarray:
         out = np.empty_like(values_tree_order)
         out[self.perm] = values_tree_order
         return out
+
+
+# --------------------------------------------------------------------------------------------------------------
+# exact k-NN on a spherical (elevation x azimuth) grid around the sensor origin, for LiDAR sweeps.
+#
+# A sweep is dense in angle around the origin: binned by elevation (rows) and azimuth (columns) it is close to
+# its range image, and a point's k nearest points lie in a few cells around its own. Each query scans cells in
+# growing windows (one more row, or one more column on each side) until two lower bounds prove that no point
+# outside the window can be closer than its current k-th nearest:
+#
+# - columns: the points outside columns c-s..c+s lie in a wedge around the z axis; the query is at least the
+#   distance to the wedge's bounding half-planes away from it (rho_q sin g for an angular gap g <= pi/2, else the
+#   horizontal range rho_q);
+# - rows: the points of the rows under (over) the window have an elevation at most (at least) the rows' real
+#   extreme elevation beta, and the angle between two directions is at least their elevation difference, so
+#   they are at least R_q sin(theta_q - beta) away (R_q for a gap over pi/2).
+#
+# Both are evaluated without trigonometry, from the unit directions of the column edges and of the row
+# extremes: ``y cos(a) - x sin(a)`` is rho_q sin(phi_q - a), ``z cos(b) - rho sin(b)`` is R_q sin(theta_q - b).
+# Angles are "diamond" pseudo-angles (monotone in the true angle, no atan2): azimuth ``y / (|x| + |y|)`` per
+# quadrant in [0, 4), elevation ``z / (rho + |z|)`` in [-1, 1]. The bounds carry a margin (1e-12 relative
+# plus 1e-10 (1 + max range) absolute) far above the rounding of these quantities, so the result is the exact
+# k-NN multiset, the same as the k-d tree's. A query that needs more than a budget of distance evaluations
+# (points near the origin or the z axis, clouds not centred on their sensor) is flagged and goes to the k-d tree.
+
+_SPH_MIN_POINTS = 2_000  # smaller clouds go straight to the k-d tree
+_SPH_EL_BIN = 0.007  # elevation pseudo-angle bin (about 0.4 degree near the horizon) before empty bins are dropped
+_SPH_POINTS_PER_CELL = 3.0  # target occupancy of the occupied rows' cells (sets the column count)
+_SPH_BUDGET = 4_096  # distance evaluations per query before it is handed to the k-d tree
+_SPH_SAMPLE = 256  # queries tried first: the grid is used only if they are cheap
+_SPH_MAX_EVALS_PER_K = 6.0  # measured (k = 20): the grid beats the k-d tree up to about 6 k evaluations a query
+_SPH_MAX_FLAGGED = 0.02
+
+
+@nb.njit(inline="always")
+def _diamond(x, y):  # pragma: no cover - numba
+    """Pseudo-angle of (x, y) in [0, 4), increasing counter-clockwise from +x like atan2 (0 for the origin)."""
+    if y >= 0.0:
+        if x >= 0.0:
+            s = x + y
+            return 0.0 if s == 0.0 else y / s
+        return 1.0 - x / (y - x)
+    if x < 0.0:
+        return 2.0 - y / (-x - y)
+    return 3.0 + x / (x - y)
+
+
+@nb.njit(inline="always")
+def _diamond_dir(d):  # pragma: no cover - numba
+    """Unit vector (cos a, sin a) of the direction with pseudo-angle d."""
+    if d <= 1.0:
+        x = 1.0 - d
+        y = d
+    elif d <= 2.0:
+        x = 1.0 - d
+        y = 2.0 - d
+    elif d <= 3.0:
+        x = d - 3.0
+        y = 2.0 - d
+    else:
+        x = d - 3.0
+        y = d - 4.0
+    h = math.sqrt(x * x + y * y)
+    return x / h, y / h
+
+
+@nb.njit(cache=True, nogil=True)
+def _sph_build(xyz, el_bin, points_per_cell):  # pragma: no cover - numba
+    """Bin a float64 (N, 3) cloud by elevation (occupied bins only, ``nrows``) and azimuth (``n_az`` columns).
+
+    Returns the points sorted by cell, their horizontal range, range, row and column (sorted order), the
+    sorted-to-input ``order``, the cell start offsets (``nrows * n_az + 1``), the unit directions of the column
+    edges (``edge[e]`` = (cos, sin) of column e's lower edge), of ``below[r]`` (highest elevation in the rows
+    under row r; row 0: none) and of ``above[r]`` (lowest elevation in the rows over row r; top row: none), as
+    (cos, sin) = (horizontal, vertical) pairs, ``n_az`` and the largest range.
+    """
+    n = xyz.shape[0]
+    pel = np.empty(n)
+    paz = np.empty(n)
+    emin = np.inf
+    emax = -np.inf
+    for i in range(n):
+        x = xyz[i, 0]
+        y = xyz[i, 1]
+        z = xyz[i, 2]
+        h = math.sqrt(x * x + y * y)
+        s = h + abs(z)
+        e = 0.0 if s == 0.0 else z / s
+        pel[i] = e
+        paz[i] = _diamond(x, y)
+        emin = min(emin, e)
+        emax = max(emax, e)
+    nfine = int((emax - emin) / el_bin) + 1
+    fine = np.empty(n, np.int64)
+    rowof = np.zeros(nfine, np.int64)
+    for i in range(n):
+        b = min(int((pel[i] - emin) / el_bin), nfine - 1)
+        fine[i] = b
+        rowof[b] = 1
+    nrows = 0
+    for b in range(nfine):
+        if rowof[b] > 0:
+            rowof[b] = nrows
+            nrows += 1
+    n_az = max(1, min(int(n / (nrows * points_per_cell)), 1 << 16))
+    w = 4.0 / n_az
+    row_lo = np.full(nrows, np.inf)
+    row_hi = np.full(nrows, -np.inf)
+    cell = np.empty(n, np.int64)
+    start = np.zeros(nrows * n_az + 1, np.int64)
+    for i in range(n):
+        r = rowof[fine[i]]
+        row_lo[r] = min(row_lo[r], pel[i])
+        row_hi[r] = max(row_hi[r], pel[i])
+        c = min(int(paz[i] / w), n_az - 1)
+        cell[i] = r * n_az + c
+        start[cell[i] + 1] += 1
+    for j in range(nrows * n_az):
+        start[j + 1] += start[j]
+    pos = start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for i in range(n):
+        order[pos[cell[i]]] = i
+        pos[cell[i]] += 1
+    sp = np.empty((n, 3))
+    srho = np.empty(n)
+    srr = np.empty(n)
+    srow = np.empty(n, np.int64)
+    scol = np.empty(n, np.int64)
+    rmax = 0.0
+    for j in range(n):
+        i = order[j]
+        x = xyz[i, 0]
+        y = xyz[i, 1]
+        z = xyz[i, 2]
+        sp[j, 0] = x
+        sp[j, 1] = y
+        sp[j, 2] = z
+        h2 = x * x + y * y
+        srho[j] = math.sqrt(h2)
+        srr[j] = math.sqrt(h2 + z * z)
+        rmax = max(rmax, srr[j])
+        srow[j] = cell[i] // n_az
+        scol[j] = cell[i] - srow[j] * n_az
+    edge = np.empty((n_az, 2))
+    for e in range(n_az):
+        edge[e, 0], edge[e, 1] = _diamond_dir(e * w)
+    below = np.zeros((nrows, 2))
+    above = np.zeros((nrows, 2))
+    for r in range(1, nrows):  # rows are in elevation order, so the nearest row under r holds the maximum
+        p = row_hi[r - 1]
+        below[r, 0], below[r, 1] = _diamond_dir(p if p >= 0.0 else 4.0 + p)  # (1 - |p|, p), normalised
+    for r in range(nrows - 1):
+        p = row_lo[r + 1]
+        above[r, 0], above[r, 1] = _diamond_dir(p if p >= 0.0 else 4.0 + p)
+    return sp, srho, srr, srow, scol, order, start, edge, below, above, n_az, rmax
+
+
+@nb.njit(inline="always")
+def _scan_points(sp, a, b, qx, qy, qz, best, p, k):  # pragma: no cover - numba
+    """Merge the squared distances of sorted points a..b-1 into the ascending top-k list ``best[p]``.
+
+    A closer candidate is merged branch-free into the other row, ``new[t] = min(old[t], max(d, old[t - 1]))``
+    (a loop without data-dependent exits or stores, so it vectorises; min / max return an operand, so the values
+    stay exact). Returns the row now current.
+    """
+    for j in range(a, b):
+        dx = sp[j, 0] - qx
+        dy = sp[j, 1] - qy
+        dz = sp[j, 2] - qz
+        dd = dx * dx + dy * dy + dz * dz
+        if dd < best[p, k - 1]:
+            o = 1 - p
+            best[o, 0] = min(best[p, 0], dd)
+            for t in range(1, k):
+                best[o, t] = min(best[p, t], max(dd, best[p, t - 1]))
+            p = o
+    return p
+
+
+@nb.njit(inline="always")
+def _scan_row_cols(sp, start, n_az, r, lo, hi, qx, qy, qz, best, p, k):  # pragma: no cover - numba
+    """Scan columns lo..hi of row r; -n_az < lo <= hi < 2 n_az, wrapping around (all columns once if hi - lo + 1
+    >= n_az). Returns the current row of ``best``."""
+    base = r * n_az
+    if hi - lo + 1 >= n_az:
+        return _scan_points(sp, start[base], start[base + n_az], qx, qy, qz, best, p, k)
+    if lo < 0:
+        p = _scan_points(sp, start[base + lo + n_az], start[base + n_az], qx, qy, qz, best, p, k)
+        return _scan_points(sp, start[base], start[base + hi + 1], qx, qy, qz, best, p, k)
+    if hi >= n_az:
+        p = _scan_points(sp, start[base + lo], start[base + n_az], qx, qy, qz, best, p, k)
+        return _scan_points(sp, start[base], start[base + hi - n_az + 1], qx, qy, qz, best, p, k)
+    return _scan_points(sp, start[base + lo], start[base + hi + 1], qx, qy, qz, best, p, k)
+
+
+@nb.njit(inline="always")
+def _row_points(start, n_az, r, lo, hi):  # pragma: no cover - numba
+    """Number of points in columns lo..hi of row r (same wrapping rules as ``_scan_row_cols``)."""
+    base = r * n_az
+    if hi - lo + 1 >= n_az:
+        return start[base + n_az] - start[base]
+    if lo < 0:
+        return start[base + n_az] - start[base + lo + n_az] + start[base + hi + 1] - start[base]
+    if hi >= n_az:
+        return start[base + n_az] - start[base + lo] + start[base + hi - n_az + 1] - start[base]
+    return start[base + hi + 1] - start[base + lo]
+
+
+@nb.njit(cache=True, nogil=True)
+def _sph_knn_mean(grid, k, budget, queries, out, flag):  # pragma: no cover - numba
+    """For the sorted points ``queries`` of ``grid`` (``_sph_build``'s result): mean distance to the k nearest
+    points (itself included), summed in ascending order (as the k-d tree kernel and Open3D do), into ``out``;
+    or ``flag`` set when the query needed more than ``budget`` distance evaluations (``out`` then undefined).
+    Returns the number of distance evaluations made.
+    """
+    sp, srho, srr, srow, scol, order, start, edge, below, above, n_az, rmax = grid
+    nrows = below.shape[0]
+    eps = 1e-10 * (1.0 + rmax)
+    best = np.empty((2, k))
+    total = 0
+    for qi in range(queries.shape[0]):
+        i = queries[qi]
+        qx = sp[i, 0]
+        qy = sp[i, 1]
+        qz = sp[i, 2]
+        r = srow[i]
+        c = scol[i]
+        rho = srho[i]
+        rng = srr[i]
+        for q in range(k):
+            best[0, q] = np.inf
+        base = r * n_az
+        p = _scan_points(sp, start[base + c], start[base + c + 1], qx, qy, qz, best, 0, k)
+        ev = start[base + c + 1] - start[base + c]
+        r0 = r
+        r1 = r
+        s = 0
+        cl = c  # lowest column of the window (c - s, wrapped) and one past the highest (c + s + 1, wrapped)
+        ch = c + 1 if c + 1 < n_az else 0
+        # lower bounds on the distance of the points beyond each side: left / right column edge, rows under / over
+        bl = _edge_bound(edge, cl, qx, qy, rho, True)
+        bh = _edge_bound(edge, ch, qx, qy, rho, False)
+        bd = _row_bound(below, r0, qz, rho, rng, True) if r0 > 0 else np.inf
+        bu = _row_bound(above, r1, qz, rho, rng, False) if r1 < nrows - 1 else np.inf
+        done = True
+        while True:
+            bc = np.inf if 2 * s + 1 >= n_az else min(bl, bh)
+            brw = min(bd, bu)
+            bnd = min(bc, brw)
+            if bnd == np.inf:
+                break
+            bnd = bnd * (1.0 - 1e-12) - eps
+            if bnd >= 0.0 and best[p, k - 1] <= bnd * bnd:
+                break
+            if ev > budget:
+                done = False
+                break
+            if brw <= bc:
+                if bd <= bu:
+                    r0 -= 1
+                    rr = r0
+                    bd = _row_bound(below, r0, qz, rho, rng, True) if r0 > 0 else np.inf
+                else:
+                    r1 += 1
+                    rr = r1
+                    bu = _row_bound(above, r1, qz, rho, rng, False) if r1 < nrows - 1 else np.inf
+                p = _scan_row_cols(sp, start, n_az, rr, c - s, c + s, qx, qy, qz, best, p, k)
+                ev += _row_points(start, n_az, rr, c - s, c + s)
+            else:
+                s += 1
+                cl = cl - 1 if cl > 0 else n_az - 1  # the new low column
+                two = 2 * s != n_az  # else the new high column is the new low column
+                for rr in range(r0, r1 + 1):
+                    b = rr * n_az
+                    if two:
+                        p = _scan_points(sp, start[b + ch], start[b + ch + 1], qx, qy, qz, best, p, k)
+                        ev += start[b + ch + 1] - start[b + ch]
+                    p = _scan_points(sp, start[b + cl], start[b + cl + 1], qx, qy, qz, best, p, k)
+                    ev += start[b + cl + 1] - start[b + cl]
+                ch = ch + 1 if ch + 1 < n_az else 0
+                bl = _edge_bound(edge, cl, qx, qy, rho, True)
+                bh = _edge_bound(edge, ch, qx, qy, rho, False)
+        total += ev
+        if done:
+            acc = 0.0
+            for q in range(k):
+                acc += math.sqrt(best[p, q])
+            out[i] = acc / k
+            flag[i] = False
+        else:
+            flag[i] = True
+    return total
+
+
+@nb.njit(inline="always")
+def _edge_bound(edge, e, x, y, rho, lower):  # pragma: no cover - numba
+    """Distance from (x, y) to the half-plane at column edge e beyond it (clockwise side if ``lower``)."""
+    ce = edge[e, 0]
+    se = edge[e, 1]
+    if x * ce + y * se <= 0.0:  # 90 degrees or more away: the nearest point of the half-plane is the z axis
+        return rho
+    return y * ce - x * se if lower else x * se - y * ce
+
+
+@nb.njit(inline="always")
+def _row_bound(tab, r, z, rho, rng, lower):  # pragma: no cover - numba
+    """Distance from the point (rho, z) to the cone at the elevation ``tab[r]`` (under it if ``lower``)."""
+    cb = tab[r, 0]
+    sb = tab[r, 1]
+    if rho * cb + z * sb <= 0.0:
+        return rng
+    return z * cb - rho * sb if lower else rho * sb - z * cb
+
+
+def _run_chunks(n_items: int, n_points: int, kernel: Callable[[int, int], object]) -> list:
+    """Call ``kernel(a, b)`` over consecutive ranges covering ``range(n_items)``, on up to
+    ``numba.get_num_threads()`` Python threads (the kernels release the GIL); one thread below
+    ``_MIN_POINTS_PER_THREAD`` points per thread. Returns the kernels' results in range order.
+    """
+    threads = min(nb.get_num_threads(), n_points // _MIN_POINTS_PER_THREAD)
+    if threads <= 1:
+        return [kernel(0, n_items)]
+    edges = np.linspace(0, n_items, 8 * threads + 1).astype(np.int64)
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        return list(pool.map(kernel, edges[:-1].tolist(), edges[1:].tolist()))
+
+
+def _sph_knn_means(xyz64: np.ndarray, k: int, force: bool = False) -> np.ndarray | None:
+    """Mean k-NN distances (input order) through the spherical grid, the flagged queries through the k-d tree;
+    ``None`` when a sample of queries shows that the grid does not suit the cloud (unless ``force``).
+    """
+    n = xyz64.shape[0]
+    grid = _sph_build(xyz64, _SPH_EL_BIN, _SPH_POINTS_PER_CELL)
+    order = grid[5]
+    out = np.empty(n)
+    flag = np.zeros(n, np.bool_)
+
+    def kernel(queries: np.ndarray) -> int:
+        return _sph_knn_mean(grid, k, _SPH_BUDGET, queries, out, flag)
+
+    if not force:
+        sample = np.unique(np.linspace(0, n - 1, min(n, _SPH_SAMPLE)).astype(np.int64))
+        evals = kernel(sample)
+        if evals > _SPH_MAX_EVALS_PER_K * k * sample.size or np.count_nonzero(flag) > _SPH_MAX_FLAGGED * sample.size:
+            return None
+    queries = np.arange(n)
+    _run_chunks(n, n, lambda a, b: kernel(queries[a:b]))
+    flagged = np.flatnonzero(flag)
+    if flagged.size:
+        out[flagged] = _tree_knn_means(xyz64, k, order[flagged])
+    res = np.empty(n)
+    res[order] = out
+    return res
+
+
+def _tree_knn_means(xyz64: np.ndarray, k: int, rows: np.ndarray | None = None) -> np.ndarray:
+    """Mean k-NN distances through the k-d tree: of every point (input order), or of the input ``rows`` only."""
+    t = _Tree(xyz64)
+    out = np.empty(xyz64.shape[0])
+    buckets = t.buckets
+    if rows is not None:
+        # only the buckets holding the wanted rows: bucket of each tree row, tree row of each input row
+        by_start = buckets[np.argsort(t.start[buckets])]
+        bucket_of = np.repeat(by_start, t.end[by_start] - t.start[by_start])
+        tree_row = np.empty_like(t.perm)
+        tree_row[t.perm] = np.arange(t.perm.size)
+        buckets = np.unique(bucket_of[tree_row[rows]])
+    _run_chunks(
+        len(buckets),
+        int((t.end - t.start)[buckets].sum()),
+        lambda b0, b1: _knn_mean_distance(t.spts, t.start, t.end, t.left, t.box, buckets, b0, b1, t.maxm, k, out),
+    )
+    if rows is None:
+        return t.to_input_order(out)
+    return t.to_input_order(out)[rows]
+
+
+def _knn_means(xyz64: np.ndarray, k: int, method: str = "auto") -> np.ndarray:
+    """Mean distance of each point of a float64 (N, 3) array to its k nearest points (itself included).
+
+    ``method``: ``"tree"`` (k-d tree), ``"grid"`` (spherical grid, k-d tree for the queries it flags) or
+    ``"auto"`` (the grid for clouds of ``_SPH_MIN_POINTS`` points and more when a sample of queries finds it
+    cheap, else the tree). All three give the same values, bit for bit.
+    """
+    if method == "grid" or (method == "auto" and xyz64.shape[0] >= _SPH_MIN_POINTS):
+        res = _sph_knn_means(xyz64, k, force=method == "grid")
+        if res is not None:
+            return res
+    return _tree_knn_means(xyz64, k)
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -629,7 +1029,7 @@ class CropBox(Stage):
             inside &= (col >= np.float64(self.min_xyz[a])) & (col <= np.float64(self.max_xyz[a]))
         keep = finite & (~inside if self.negative else inside)
         self.last_info = {"nonfinite": int(finite.size - np.count_nonzero(finite)), "kept": int(np.count_nonzero(keep))}
-        return cloud[keep]
+        return _subset(cloud, keep)
 
 
 @register_stage("pass_through")
@@ -673,7 +1073,7 @@ class PassThrough(Stage):
         finite = _finite_rows(cloud)
         keep &= finite
         self.last_info = {"nonfinite": int(finite.size - np.count_nonzero(finite)), "kept": int(np.count_nonzero(keep))}
-        return cloud[keep]
+        return _subset(cloud, keep)
 
 
 def _normalize_condition(node: object, path: str) -> dict:
@@ -753,7 +1153,7 @@ class Conditional(Stage):
         finite = _finite_rows(cloud)
         keep &= finite
         self.last_info = {"nonfinite": int(finite.size - np.count_nonzero(finite)), "kept": int(np.count_nonzero(keep))}
-        return cloud[keep]
+        return _subset(cloud, keep)
 
 
 @register_stage("statistical_outlier")
@@ -786,13 +1186,7 @@ class StatisticalOutlier(Stage):
         n = xyz64.shape[0]
         if self.mean_k > n:
             raise ConfigError(f"statistical_outlier: mean_k = {self.mean_k} is larger than the cloud's N = {n} points")
-        t = _Tree(xyz64)
-        out = np.empty(n)
-        k = self.mean_k
-        t.run(
-            lambda b0, b1: _knn_mean_distance(t.spts, t.start, t.end, t.left, t.box, t.buckets, b0, b1, t.maxm, k, out)
-        )
-        return t.to_input_order(out)
+        return _knn_means(xyz64, self.mean_k)
 
     def apply(self, cloud: PointCloud) -> PointCloud:
         cloud, bad = _split_finite(cloud)
@@ -810,7 +1204,7 @@ class StatisticalOutlier(Stage):
         keep = valid & (d < threshold)
         kept = int(np.count_nonzero(keep))
         self.last_info = {"removed": n - kept, "nonfinite": bad, "mean": mu, "std": std, "threshold": threshold}
-        return cloud[keep]
+        return _subset(cloud, keep)
 
 
 @register_stage("radius_outlier")
@@ -852,7 +1246,7 @@ class RadiusOutlier(Stage):
         keep = self.neighbor_counts(_xyz64(cloud)) > self.min_neighbors
         kept = int(np.count_nonzero(keep))
         self.last_info = {"removed": len(cloud) - kept, "nonfinite": bad}
-        return cloud[keep]
+        return _subset(cloud, keep)
 
 
 @register_stage("voxel_grid")
@@ -922,7 +1316,7 @@ class VoxelGrid(Stage):
     def apply(self, cloud: PointCloud) -> PointCloud:
         ok, bad, lo, hi = _scan_xyz(cloud.xyz)
         if bad:
-            cloud = cloud[ok]
+            cloud = _subset(cloud, ok)
         if len(cloud) == 0:
             self.last_info = {"voxels": 0, "nonfinite": bad}
             return cloud
@@ -1001,7 +1395,7 @@ class RandomSample(Stage):
             idx = np.arange(m)
             padded = 0
         self.last_info = {"padded": padded, "nonfinite": bad, "available": m}
-        return cloud[idx]
+        return _subset(cloud, idx)
 
 
 @register_stage("gaussian_smooth")
@@ -1073,4 +1467,4 @@ class RemoveNonFinite(Stage):
             if v.dtype.kind in "fc":
                 keep &= np.isfinite(v.reshape(v.shape[0], -1)).all(axis=1)
         self.last_info = {"removed": int(keep.size - np.count_nonzero(keep))}
-        return cloud[keep]
+        return _subset(cloud, keep)
