@@ -1,17 +1,21 @@
 """Global-planner benchmark: ``python benchmarks/bench_planning.py [--all] [--step N] [--quick] [--no-python]``.
 
-1. MovingAI 512 x 512 maps: median wall time per scenario of our numba A* (lidarnav.planning.astar), of
-   pyastar2d (C++, timing only: its moves cost the weight of the entered cell, diagonals included, so a
-   diagonal costs 1 and corners may be cut; its paths are not the MovingAI optimum) and of a pure-Python A*
-   written here in the PythonRobotics style (dict open / closed sets, linear scan for the best node), all
-   in the same run. Our A* lengths are checked against the published optima. Target: ours within 2x of
-   pyastar2d. By default every 10th scenario (``--all``: every one); the pure-Python A* runs on a few
-   short problems of each map only (it takes seconds on the long ones), and ours is timed on that subset
-   too.
+1. MovingAI, every map found under ``<data>/movingai`` (``--maps`` to pick some): median wall time per
+   scenario of our numba A* (lidarnav.planning.astar), of pyastar2d (C++, timing only: its moves cost the
+   weight of the entered cell, diagonals included, so a diagonal costs 1 and corners may be cut; its paths
+   are not the MovingAI optimum) and of a pure-Python A* written here in the PythonRobotics style (dict open
+   / closed sets, linear scan for the best node), all in the same run, interleaved; and the improved A* of
+   paper 004 on the same problems (its length ratio to the optimum and its time ratio to our A*). Our A*
+   lengths are checked against the published optima on the problems run. Target: ours within 2x of
+   pyastar2d on the 512 x 512 maps. By default every 10th scenario of each map (``--all``: every one; the
+   correctness check on every scenario of every map is ``lidarnav plan movingai MAP --json``); the
+   pure-Python A* runs on a few short problems of each map only (it takes seconds on the long ones), and
+   ours is timed on that subset too.
 2. Paper-004 Table 1 style: improved (bidirectional, no closed set) vs standard A* on a costmap
-   (TurtleBot3 radius, 5 cm cells) of an office, a gas-station-like forecourt (open area, pump islands, a
-   shop; built here from boxes) and a narrow road (straight corridor), several seeds each: median planning
-   time, expansions and path length.
+   (TurtleBot3 radius, 5 cm cells) of generated office, gas-station and narrow-road worlds
+   (:mod:`lidarnav.world.generators`), several seeds each: median planning time, expansions and path
+   length. ``benchmarks/bench_astar_table.py`` is the fuller version (random start-goal pairs, the paper's
+   layout).
 
 Prints tables, then one JSON object as the last line.
 """
@@ -36,9 +40,16 @@ from lidarnav.planning.costmap import Costmap
 from lidarnav.robot import preset
 from lidarnav.world.generators import generate
 from lidarnav.world.importers import load_movingai_grid, load_movingai_scen
-from lidarnav.world.scene import Region, Scene, Solid
+from lidarnav.world.scene import Scene
 
 MAPS_512 = ("mazes/maze512-1-0", "mazes/maze512-32-0", "random10/random512-10-0", "rooms/8room_000")
+
+
+def all_maps(root) -> list[str]:
+    """Every ``*.map`` with a ``.scen`` beside it under ``root``, as paths relative to it without suffix."""
+    return sorted(
+        str(p.relative_to(root).with_suffix("")) for p in root.rglob("*.map") if p.with_name(p.name + ".scen").is_file()
+    )
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -110,12 +121,14 @@ class PurePythonAStar:
 # ---------------------------------------------------------------------------------------------------------
 
 
-def bench_movingai(step: int, with_python: bool, python_per_map: int, python_max_len: float) -> list[dict]:
+def bench_movingai(
+    step: int, with_python: bool, python_per_map: int, python_max_len: float, maps: list[str] | None = None
+) -> list[dict]:
     import pyastar2d
 
     root = data_path("movingai")
     rows = []
-    for rel in MAPS_512:
+    for rel in maps if maps is not None else all_maps(root):
         mp = root / f"{rel}.map"
         if not mp.is_file():
             print(f"skip {rel}: not found", file=sys.stderr)
@@ -125,8 +138,9 @@ def bench_movingai(step: int, with_python: bool, python_per_map: int, python_max
         weights = np.where(grid, np.inf, 1.0).astype(np.float32)
         idx = select_indices(len(scens), None, step)
         astar(grid, (0, 0), (0, 0))
-        ours, theirs, matches = [], [], 0
-        for i in idx:  # interleaved, so both see the same machine load
+        improved_astar(grid, (0, 0), (0, 0))
+        ours, theirs, imp, imp_ratio, matches, imp_matches = [], [], [], [], 0, 0
+        for i in idx:  # interleaved, so all see the same machine load
             s = scens[int(i)]
             t = time.perf_counter()
             r = astar(grid, (s["sx"], s["sy"]), (s["gx"], s["gy"]))
@@ -135,16 +149,30 @@ def bench_movingai(step: int, with_python: bool, python_per_map: int, python_max
             t = time.perf_counter()
             pyastar2d.astar_path(weights, (s["sy"], s["sx"]), (s["gy"], s["gx"]), allow_diagonal=True)
             theirs.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            ri = improved_astar(grid, (s["sx"], s["sy"]), (s["gx"], s["gy"]))
+            imp.append(time.perf_counter() - t)
+            imp_matches += is_match(ri.length, s["optimal_length"])
+            if s["optimal_length"] > 0:
+                imp_ratio.append(ri.length / s["optimal_length"] if ri.success else math.inf)
         row = {
             "map": mp.stem,
+            "size": f"{grid.shape[1]}x{grid.shape[0]}",
+            "scenarios_in_file": len(scens),
             "problems": len(idx),
             "optimal_matches": int(matches),
             "ours_median_ms": float(np.median(ours) * 1e3),
             "pyastar2d_median_ms": float(np.median(theirs) * 1e3),
             "ours_total_s": float(np.sum(ours)),
             "pyastar2d_total_s": float(np.sum(theirs)),
+            "improved_median_ms": float(np.median(imp) * 1e3),
+            "improved_optimal_matches": int(imp_matches),
+            "improved_mean_length_ratio": float(np.mean(imp_ratio)) if imp_ratio else math.nan,
+            "improved_max_length_ratio": float(np.max(imp_ratio)) if imp_ratio else math.nan,
         }
         row["ratio_vs_pyastar2d"] = row["ours_median_ms"] / row["pyastar2d_median_ms"]
+        row["improved_time_ratio"] = row["improved_median_ms"] / row["ours_median_ms"]
+        row["is_512"] = rel in MAPS_512
         if with_python:
             short = [int(i) for i in range(len(scens)) if 0 < scens[i]["optimal_length"] <= python_max_len]
             sub = [short[int(k)] for k in select_indices(len(short), python_per_map)] if short else []
@@ -173,43 +201,12 @@ def bench_movingai(step: int, with_python: bool, python_per_map: int, python_max
 # ---------------------------------------------------------------------------------------------------------
 
 
-def gas_station(seed: int) -> Scene:
-    """A 30 x 20 m forecourt: outer kerb walls, a shop building on the north side, two or three rows of
-    pump islands (each with a canopy pillar at both ends), a few bollards and parked cars; start at the
-    west entrance, goal at the south-east corner (the exit lane)."""
-    rng = np.random.default_rng(seed)
-    w, h, t = 30.0, 20.0, 0.2
-    s = Scene(bounds=(0.0, 0.0, w, h), name=f"gas_station_{seed}")
-    for x0, y0, x1, y1 in ((0, 0, w, t), (0, h - t, w, h), (0, t, t, 8.0), (0, 12.0, t, h - t), (w - t, t, w, h - t)):
-        s.add(Solid.rect(x0, y0, x1, y1, 0.0, 1.0, "wall", "kerb"))
-    s.add(Solid.rect(8.0, 15.5, 22.0, h - t, 0.0, 3.5, "wall", "shop"))
-    rows = int(rng.integers(2, 4))
-    for r in range(rows):
-        y = 4.0 + r * (9.0 / max(rows - 1, 1)) if rows > 1 else 8.0
-        for k in range(3):
-            x = 9.0 + 6.0 * k + float(rng.uniform(-0.5, 0.5))
-            s.add(Solid.box(x, y, 4.0, 1.0, 0.0, 0.0, 1.6, "metal", f"island_{r}_{k}"))
-            for dx in (-2.4, 2.4):
-                s.add(Solid.circle(x + dx, y, 0.25, 0.0, 5.0, "pillar", f"canopy_{r}_{k}"))
-    for k in range(int(rng.integers(3, 7))):
-        x, y = float(rng.uniform(3.0, 27.0)), float(rng.uniform(2.0, 14.0))
-        if (abs(x - 2.0) < 3.0 and abs(y - 10.0) < 3.0) or (x > 24.0 and y < 5.0):
-            continue  # keep the entrance and the exit clear
-        if rng.uniform() < 0.5:
-            s.add(Solid.circle(x, y, 0.15, 0.0, 1.0, "metal", f"bollard_{k}"))
-        else:
-            s.add(Solid.box(x, y, 4.2, 1.8, float(rng.uniform(-0.3, 0.3)), 0.0, 1.5, "obstacle", f"car_{k}"))
-    s.start = Region(1.0, 9.5, 2.0, 10.5)
-    s.goal = Region(27.0, 1.0, 28.0, 2.0)
-    return s
-
-
 def _worlds(seeds: int) -> list[tuple[str, Scene]]:
     out = []
     for seed in range(seeds):
         out.append(("office", generate("office", seed)))
-        out.append(("gas_station", gas_station(seed)))
-        out.append(("narrow_road", generate("corridor", seed, layout="straight", width=1.5, arm_length=12.0)))
+        out.append(("gas_station", generate("gas_station", seed)))
+        out.append(("narrow_road", generate("narrow_road", seed)))
     return out
 
 
@@ -258,6 +255,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--quick", action="store_true", help="every 40th scenario, fewer worlds and repeats")
     ap.add_argument("--no-python", action="store_true", help="skip the pure-Python A*")
     ap.add_argument("--python-per-map", type=int, default=6)
+    ap.add_argument("--maps", default=None, help="comma-separated maps relative to <data>/movingai (default: all)")
     a = ap.parse_args(argv)
     step = 1 if a.all else (40 if a.quick else a.step)
     wall = time.perf_counter()
@@ -273,14 +271,17 @@ def main(argv=None) -> dict:
     try:
         import pyastar2d  # noqa: F401
 
-        mv = bench_movingai(step, not a.no_python, a.python_per_map, 120.0)
+        mv = bench_movingai(step, not a.no_python, a.python_per_map, 120.0, a.maps.split(",") if a.maps else None)
     except ImportError:
         print("pyastar2d is not installed (pip install pyastar2d); MovingAI timing skipped", file=sys.stderr)
         mv = []
     res["movingai"] = mv
     if mv:
-        print(f"MovingAI 512x512, every {step}th scenario (wall ms per problem, medians)")
-        print(f"{'map':16s} {'probs':>6s} {'optimal':>7s} {'ours':>8s} {'pyastar2d':>9s} {'ratio':>6s}  pure-Python")
+        print(f"MovingAI, every {step}th scenario of each map (wall ms per problem, medians)")
+        print(
+            f"{'map':18s} {'size':>8s} {'probs':>6s} {'optimal':>7s} {'ours':>8s} {'pyastar2d':>9s} {'ratio':>6s} "
+            f"{'impr ms':>8s} {'impr/A*':>7s} {'impr len':>8s} {'impr opt':>8s}  pure-Python"
+        )
         for r in mv:
             py = (
                 f"{r['python_median_ms']:9.1f} ms vs ours {r['ours_on_python_subset_median_ms']:.3f} ms "
@@ -289,13 +290,17 @@ def main(argv=None) -> dict:
                 else "-"
             )
             print(
-                f"{r['map']:16s} {r['problems']:6d} {r['optimal_matches']:7d} {r['ours_median_ms']:8.3f} "
-                f"{r['pyastar2d_median_ms']:9.3f} {r['ratio_vs_pyastar2d']:6.2f}  {py}"
+                f"{r['map']:18s} {r['size']:>8s} {r['problems']:6d} {r['optimal_matches']:7d} "
+                f"{r['ours_median_ms']:8.3f} "
+                f"{r['pyastar2d_median_ms']:9.3f} {r['ratio_vs_pyastar2d']:6.2f} {r['improved_median_ms']:8.3f} "
+                f"{r['improved_time_ratio']:7.2f} {r['improved_mean_length_ratio']:8.4f} "
+                f"{r['improved_optimal_matches']:8d}  {py}"
             )
-        worst = max(r["ratio_vs_pyastar2d"] for r in mv)
+        big = [r for r in mv if r["is_512"]] or mv
+        worst = max(r["ratio_vs_pyastar2d"] for r in big)
         res["worst_ratio_vs_pyastar2d"] = worst
         res["within_2x_of_pyastar2d"] = bool(worst <= 2.0)
-        print(f"worst ours / pyastar2d: {worst:.2f} (target <= 2)\n")
+        print(f"worst ours / pyastar2d on the 512 x 512 maps: {worst:.2f} (target <= 2)\n")
     seeds, repeats = (2, 3) if a.quick else (5, 5)
     t1 = bench_table1(seeds, repeats)
     res["table1"] = t1

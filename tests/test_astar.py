@@ -396,3 +396,23 @@ def test_scene_regions_give_free_cells():
     cm = Costmap.from_scene(scene, 0.1, robot=0.2)
     r = GridPlanner().plan(cm, scene.start.center, scene.goal.center)
     assert r.success and r.length == pytest.approx(math.dist(scene.start.center, scene.goal.center))
+
+
+@pytest.mark.parametrize("algo", ["astar", "improved-astar"])
+def test_grid_planner_cache_follows_costmap_changes(algo):
+    """The planner keeps the prepared grid between calls on one costmap, and drops it when the costmap
+    changes (clear_around) or another costmap comes."""
+    data = np.zeros((40, 60), dtype=bool)
+    data[5:35, 29:31] = True  # a wall with gaps at both ends
+    cm = Costmap(OccupancyGrid(data.copy(), 0.1, (0.0, 0.0)), inscribed_radius=0.15)
+    planner = GridPlanner(algo)
+    start, goal = (1.0, 2.0), (5.0, 2.0)
+    first = planner.plan(cm, start, goal)
+    again = planner.plan(cm, start, goal)
+    assert first.success and again.success and again.length == pytest.approx(first.length)
+    rev = cm.revision
+    assert cm.clear_around(3.0, 2.0, 0.6) > 0 and cm.revision == rev + 1
+    cleared = planner.plan(cm, start, goal)
+    assert cleared.success and cleared.length < first.length - 1.0  # straight through the cleared gap
+    other = Costmap(OccupancyGrid(data.copy(), 0.1, (0.0, 0.0)), inscribed_radius=0.15)
+    assert planner.plan(other, start, goal).length == pytest.approx(first.length)

@@ -264,6 +264,10 @@ def test_goal_reached_turns_to_the_goal_yaw_then_stops(name):
     cmd = ctrl.act(Observation(0.1, (1.2, 1.0, 1.0), (0.0, cmd.omega), scan), goal)
     assert cmd.v == 0.0 and cmd.omega > 0.0
     cmd = ctrl.act(Observation(0.2, (1.05, 0.95, math.pi / 2 - 0.01), (0.0, 0.2), scan), goal)
+    assert cmd == Command(0.0, 0.0)
+    if name == "dwa":  # stopped goal check: in tolerance but still turning at 0.2 rad/s is not reached yet
+        assert ctrl.last_info["mode"] == "stopping" and not ctrl.last_info["goal_reached"]
+    cmd = ctrl.act(Observation(0.3, (1.05, 0.95, math.pi / 2 - 0.01), (0.0, 0.0), scan), goal)
     assert cmd == Command(0.0, 0.0) and ctrl.last_info["goal_reached"]
     ctrl.reset()
     cmd = ctrl.act(Observation(0.0, (1.0, 1.0, 2.0), (0.0, 0.0), scan), Goal(1.0, 1.1))  # no yaw: just stop

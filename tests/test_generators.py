@@ -29,8 +29,8 @@ from lidarnav.world.grid import rasterize
 from lidarnav.world.io import scene_to_text
 from lidarnav.world.scene import Region, Scene, Solid
 
-KINDS = ["corridor", "office", "hall", "warehouse", "cluttered", "maze"]
-INDOOR = [k for k in KINDS if k != "cluttered"]
+KINDS = ["corridor", "office", "hall", "warehouse", "cluttered", "maze", "gas_station", "narrow_road"]
+INDOOR = [k for k in KINDS if k not in ("cluttered", "gas_station", "narrow_road")]
 SEEDS = [0, 1, 2, 11]
 RADIUS = 0.3
 
@@ -188,11 +188,64 @@ def test_connected_for_a_larger_robot(kind):
     assert _connected(scene, 0.4, mode="touch")
 
 
-@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("kind", [k for k in KINDS if k != "narrow_road"])
 def test_boundary_walls_enclose_the_bounds(kind):
     for seed in SEEDS[:2]:
         data = rasterize(_scene(kind, seed), CONNECTIVITY_RESOLUTION, CONNECTIVITY_BAND).data
         assert data[0, :].all() and data[-1, :].all() and data[:, 0].all() and data[:, -1].all()
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_narrow_road_walls_enclose_the_road(seed):
+    """The road's walls (not the bounds) enclose it: the free space reachable from the start never reaches
+    the border of the bounds, and the road is narrow (its width is a parameter) and long."""
+    from scipy import ndimage
+
+    scene = _scene("narrow_road", seed)
+    grid = rasterize(scene, CONNECTIVITY_RESOLUTION, CONNECTIVITY_BAND)
+    labels, _ = ndimage.label(~grid.data, structure=np.ones((3, 3), bool))
+    ix, iy = (int((c - o) / CONNECTIVITY_RESOLUTION) for c, o in zip(scene.start.center, scene.bounds[:2], strict=True))
+    road = labels == labels[iy, ix]
+    assert labels[iy, ix] > 0
+    assert not (road[0, :].any() or road[-1, :].any() or road[:, 0].any() or road[:, -1].any())
+    p = scene.meta["params"]
+    assert 2.0 <= p["width"] <= 3.6 and p["n_bends"] >= 2
+    # the road is much longer than wide: its area / width is its centre-line length
+    length = road.sum() * CONNECTIVITY_RESOLUTION**2 / p["width"]
+    assert length > 6 * p["width"]
+    dist = np.hypot(*np.subtract(scene.start.center, scene.goal.center))
+    assert dist >= 10.0
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_gas_station_has_islands_pumps_kiosk_and_open_lanes(seed):
+    scene = _scene("gas_station", seed)
+    names = [s.name for s in scene.solids]
+    p = scene.meta["params"]
+    n_islands = p["n_island_rows"] * p["n_island_cols"]
+    assert sum(n.startswith("island_") for n in names) == n_islands
+    assert sum(n.startswith("pump_") for n in names) == 2 * n_islands
+    assert sum(n.startswith("canopy_pillar_") for n in names) == 2 * n_islands
+    assert "kiosk" in names
+    canopy = next(s for s in scene.solids if s.name == "canopy")
+    assert canopy.z_min > 2.0  # overhead: a 2D LiDAR / the connectivity band never sees it
+    # the goal lies in front of the kiosk, the lanes between island columns are at least lane_width wide
+    kiosk = next(s for s in scene.solids if s.name == "kiosk").aabb()
+    assert kiosk[0] <= scene.goal.center[0] <= kiosk[2] and scene.goal.center[1] < kiosk[1]
+    islands = sorted(s.aabb() for s in scene.solids if s.name.startswith("island_0_"))
+    for a, b in zip(islands[:-1], islands[1:], strict=False):
+        assert b[0] - a[2] >= min(p["lane_width"], 2 * RADIUS + 1.0) - 1e-6
+
+
+@pytest.mark.parametrize(("kind", "params"), [
+    ("gas_station", {"size": (15.0, 15.0), "n_island_cols": 3}),
+    ("gas_station", {"n_island_rows": 0}),
+    ("narrow_road", {"width": 0.8}),
+    ("narrow_road", {"segment_length": (5.0, 2.0)}),
+])  # fmt: skip
+def test_new_kinds_reject_bad_params(kind, params):
+    with pytest.raises(ConfigError):
+        generate(kind, 0, **params)
 
 
 @pytest.mark.parametrize("kind", KINDS)

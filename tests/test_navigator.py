@@ -59,3 +59,53 @@ def test_navigate_cli_json(tmp_path):
     for key in ("success", "time_s", "path_length_m", "goal_error_m", "min_clearance_m"):
         assert key in rec
     assert (tmp_path / "m.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_stopped_goal_check():
+    """With the stopped goal check the mission ends only with the robot at rest inside the tolerances;
+    without it, as soon as the pose is inside them (never later)."""
+    times = {}
+    for check in (True, False):
+        cfg = NavigatorConfig(time_limit=60.0, stopped_goal_check=check, xy_goal_tolerance=0.3)
+        nav = Navigator(_room(), "p3dx", cfg)
+        res = nav.run((1.0, 1.0, 0.0), Goal(6.5, 1.2, yaw=math.pi / 2))
+        assert res.success, res
+        assert res.goal_error_m <= 0.3 and res.yaw_error_rad <= cfg.yaw_goal_tolerance
+        st = nav.sim.state
+        if check:
+            assert abs(st.v) <= cfg.trans_stopped_velocity and abs(st.omega) <= cfg.rot_stopped_velocity
+        times[check] = res.time_s
+    assert times[True] >= times[False]
+
+
+def test_stopped_velocities_are_validated():
+    with pytest.raises(Exception, match="stopped_velocity"):
+        NavigatorConfig(trans_stopped_velocity=-1.0)
+
+
+def test_barn_counts_a_moving_arrival():
+    from lidarnav.eval.barn import barn_config
+
+    assert barn_config().stopped_goal_check is False
+
+
+def test_scan_matching_localisation_beats_drifting_odometry():
+    """With strongly slipping wheels the PL-ICP-corrected estimate stays much closer to the truth than the
+    raw odometry, and the matches mostly succeed."""
+    drift = {}
+    for loc in ("odometry", "scan_matching"):
+        cfg = NavigatorConfig(localization=loc, odometry_slip=0.05, time_limit=40.0)
+        nav = Navigator(_room(), "p3dx", cfg, seed=3)
+        res = nav.run((1.0, 1.0, 0.0), Goal(6.5, 4.5))
+        est, st = nav.pose_estimate(), nav.sim.state
+        drift[loc] = math.hypot(est[0] - st.x, est[1] - st.y) + abs(est[2] - st.theta)
+        if loc == "scan_matching":
+            assert res.success, res
+            assert nav.match_stats["matches"] > 50 and nav.match_stats["failed"] < 0.2 * nav.match_stats["matches"]
+    assert drift["scan_matching"] < 0.05
+    assert drift["scan_matching"] < 0.5 * drift["odometry"]
+
+
+def test_bad_localization_is_a_config_error():
+    with pytest.raises(Exception, match="localization"):
+        NavigatorConfig(localization="gps")

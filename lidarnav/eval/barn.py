@@ -88,6 +88,7 @@ LIDAR_HEIGHT = 0.2  # m: the UST-10LX sits on the Jackal's top plate; any planar
 BARN_NAV: dict = {
     "planner": "astar",
     "xy_goal_tolerance": BARN_GOAL_TOLERANCE,
+    "stopped_goal_check": False,  # BARN counts a trial as done on entering the 1 m circle, moving or not
     "time_limit": TIME_LIMIT,
     "lidar_beams": LIDAR_BEAMS,
     "lidar_fov": LIDAR_FOV,

@@ -319,7 +319,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="Two-point and multi-point repeatability (paper 004 §5)")
     ap.add_argument("--n", type=int, default=50, help="runs per target (two-point test)")
     ap.add_argument("--multi-n", type=int, default=5, help="runs per path (multi-point test); 0 skips it")
-    ap.add_argument("--localization", default="odometry", choices=("odometry", "ground_truth"))
+    ap.add_argument("--localization", default="odometry", choices=("odometry", "ground_truth", "scan_matching"))
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     t0 = time.perf_counter()

@@ -4,13 +4,16 @@ Each control step (``control_period`` = the simulator's dt) the controller gets 
 (pose estimate, measured twist, the latest 2D scan, the current global path) and returns a Command.
 The global path is re-planned every ``replan_period`` seconds on the static costmap of the known map
 (as Nav2 with a map), from the pose estimate. A goal is reached within ``xy_goal_tolerance`` (and
-``yaw_goal_tolerance`` when the goal has a yaw). Progress is checked: without ``progress_distance`` of
-progress in ``progress_timeout`` seconds the recoveries run in order — rotate in place, back up, clear
-the costmap around the robot and re-plan — at most ``max_recoveries`` times. A start inside the
+``yaw_goal_tolerance`` when the goal has a yaw) and, with ``stopped_goal_check`` (Nav2's stopped goal
+checker), only once the robot is at rest (``trans_stopped_velocity``, ``rot_stopped_velocity``).
+Progress is checked: without ``progress_distance`` of progress in ``progress_timeout`` seconds the
+recoveries run in order — rotate in place, back up, clear the costmap around the robot and re-plan — at
+most ``max_recoveries`` times. A start inside the
 inflation zone is handled by planning from the nearest free cell (``start_tolerance``) and letting the
 controller drive out of it, not by failing.
 
-Localisation: "ground_truth" or "odometry" (wheel odometry, drifting); SLAM plugs in here later.
+Localisation: "ground_truth", "odometry" (wheel odometry, drifting) or "scan_matching" (the odometry
+corrected by PL-ICP matches of each scan against the last keyframe scan, :mod:`lidarnav.slam.icp2d`).
 """
 
 from __future__ import annotations
@@ -37,7 +40,12 @@ class NavigatorConfig:
     planner: str = "astar"  # astar | improved_astar | dijkstra
     controller: str = "dwa"
     controller_params: dict = field(default_factory=dict)
-    localization: str = "ground_truth"  # ground_truth | odometry
+    localization: str = "ground_truth"  # ground_truth | odometry | scan_matching
+    # scan_matching: each scan is registered (PL-ICP, lidarnav.slam.icp2d) against the last keyframe scan with
+    # the odometry as the initial guess, and the match corrects the odometry pose; a new keyframe is taken
+    # after this much motion from the last one
+    keyframe_distance: float = 0.3  # m
+    keyframe_angle: float = 0.3  # rad
     odometry_slip: float = 0.01
     dt: float = 0.1  # control period (s); the simulator steps at this rate
     replan_period: float = 1.0  # s
@@ -49,6 +57,10 @@ class NavigatorConfig:
     goal_tolerance_plan: float = 0.3  # m: plan to the nearest free cell when the goal cell is not free
     xy_goal_tolerance: float = 0.25
     yaw_goal_tolerance: float = 0.2
+    # Nav2's stopped_goal_checker: the goal counts only once the robot is also at rest there
+    stopped_goal_check: bool = True
+    trans_stopped_velocity: float = 0.05  # m/s
+    rot_stopped_velocity: float = 0.1  # rad/s
     progress_distance: float = 0.3  # m
     progress_timeout: float = 8.0  # s
     max_recoveries: int = 6
@@ -60,10 +72,16 @@ class NavigatorConfig:
     lidar_height: float = 0.2  # m: a planar scanner low enough to see furniture (the p3dx preset's 0.6 m is its VLP-16)
 
     def __post_init__(self) -> None:
-        if self.localization not in ("ground_truth", "odometry"):
-            raise ConfigError(f"localization must be ground_truth or odometry, got {self.localization!r}")
+        if self.localization not in ("ground_truth", "odometry", "scan_matching"):
+            raise ConfigError(
+                f"localization must be ground_truth, odometry or scan_matching, got {self.localization!r}"
+            )
+        if not (self.keyframe_distance > 0 and self.keyframe_angle > 0):
+            raise ConfigError("keyframe_distance and keyframe_angle must be > 0")
         if not (self.dt > 0 and self.replan_period >= self.dt and self.time_limit > 0):
             raise ConfigError("need dt > 0, replan_period >= dt and time_limit > 0")
+        if not (self.trans_stopped_velocity >= 0 and self.rot_stopped_velocity >= 0):
+            raise ConfigError("trans_stopped_velocity and rot_stopped_velocity must be >= 0")
         if self.plan_radius is not None and not (math.isfinite(self.plan_radius) and self.plan_radius >= 0):
             raise ConfigError(f"plan_radius must be a finite number >= 0 or None, got {self.plan_radius!r}")
 
@@ -125,6 +143,8 @@ class Navigator:
         self.planner = GridPlanner(c.planner, start_tolerance=c.start_tolerance, goal_tolerance=c.goal_tolerance_plan)
         self.controller = make_controller(c.controller, robot=r, **c.controller_params)
         self._band = band
+        self._keyframe = None
+        self.match_stats: dict = {}
 
     # -- pieces ---------------------------------------------------------------------------------
     def pose_estimate(self) -> tuple[float, float, float]:
@@ -133,6 +153,43 @@ class Navigator:
             return (st.x, st.y, st.theta)
         x, y, th = self.odom.pose
         return (float(x), float(y), float(th))
+
+    def _localize(self, scan, reset: bool = False) -> None:
+        """Scan-matching localisation: register ``scan`` on the keyframe scan, the odometry's pose (the last
+        estimate plus this step's wheel increment) as the initial guess, and write the result back into the
+        odometry, so that the next increment starts from the corrected pose. A failed match keeps the
+        odometry's guess. New keyframe after ``keyframe_distance`` / ``keyframe_angle`` of motion."""
+        from lidarnav.planning.dwa import scan_points_base
+        from lidarnav.slam.icp2d import ReferenceScan, match_scans
+
+        c = self.config
+        if c.localization != "scan_matching" or self.odom.pose is None:
+            return
+        m = self.lidar.mount
+        pts = scan_points_base(scan, (m.x, m.y, m.yaw))
+        guess = np.asarray(self.odom.pose, dtype=float)
+        if reset or self._keyframe is None:
+            self._keyframe = (ReferenceScan(pts), guess.copy())
+            self.match_stats = {"matches": 0, "failed": 0}
+            return
+        ref, kf = self._keyframe
+        ck, sk = math.cos(kf[2]), math.sin(kf[2])
+        dx, dy = guess[0] - kf[0], guess[1] - kf[1]
+        init = (ck * dx + sk * dy, -sk * dx + ck * dy, (guess[2] - kf[2] + math.pi) % (2 * math.pi) - math.pi)
+        res = match_scans(ref, pts, init)
+        self.match_stats["matches"] += 1
+        if not res.valid:
+            self.match_stats["failed"] += 1
+            est = guess
+        else:
+            rx, ry, rth = (float(v) for v in res.pose)
+            est = np.array([kf[0] + ck * rx - sk * ry, kf[1] + sk * rx + ck * ry, kf[2] + rth])
+            est[2] = (est[2] + math.pi) % (2 * math.pi) - math.pi
+            self.odom.pose = est
+        moved = math.hypot(est[0] - kf[0], est[1] - kf[1])
+        turned = abs((est[2] - kf[2] + math.pi) % (2 * math.pi) - math.pi)
+        if moved >= c.keyframe_distance or turned >= c.keyframe_angle:
+            self._keyframe = (ReferenceScan(pts), est.copy())
 
     def clearance_now(self) -> float:
         st = self.sim.state
@@ -147,6 +204,8 @@ class Navigator:
         c = self.config
         wall0 = time.perf_counter()
         obs = self.sim.reset(start, (goal.x, goal.y))
+        self._keyframe = None
+        self._localize(obs["scan"], reset=True)
         self.controller.reset()
         self.costmap = self._static
         res = self.plan(self.pose_estimate()[:2], goal)
@@ -180,8 +239,12 @@ class Navigator:
             d_goal = math.hypot(goal.x - pose[0], goal.y - pose[1])
             yaw_err = None if goal.yaw is None else abs((pose[2] - goal.yaw + math.pi) % (2 * math.pi) - math.pi)
             if d_goal <= c.xy_goal_tolerance and (yaw_err is None or yaw_err <= c.yaw_goal_tolerance):
-                success, reason = True, "goal reached"
-                break
+                st = self.sim.state
+                if not c.stopped_goal_check or (
+                    abs(st.v) <= c.trans_stopped_velocity and abs(st.omega) <= c.rot_stopped_velocity
+                ):
+                    success, reason = True, "goal reached"
+                    break
             # progress is measured along the global path (distance still to drive), not in a straight line:
             # in a U-shaped corridor the straight-line distance grows while the robot does the right thing
             to_go = _remaining(path, pose) if path is not None else d_goal
@@ -228,6 +291,7 @@ class Navigator:
                 ctrl_ms.append((time.perf_counter() - t0) * 1e3)
             step = self.sim.step(cmd)
             obs = step.observation
+            self._localize(obs["scan"])
             min_clear = min(min_clear, self.clearance_now())
             if frames is not None and k % frame_every == 0:
                 from lidarnav.sim.render import render_episode_frame

@@ -967,6 +967,19 @@ class GridPlanner:
     def name(self) -> str:
         return self.algorithm
 
+    def _prepared(self, costmap, cost_aware: bool) -> _Prepared:
+        """The padded grid of ``costmap``, kept between calls while the same Costmap keeps the same
+        revision (a Navigator re-plans on one static costmap every second)."""
+        if not isinstance(costmap, Costmap):
+            return _prepare(costmap, cost_aware, self.cost_weight)
+        key = (costmap.revision, cost_aware, self.cost_weight)
+        cached = getattr(self, "_prep_cache", None)
+        if cached is not None and cached[0] is costmap and cached[1] == key:
+            return cached[2]
+        prep = _prepare(costmap, cost_aware, self.cost_weight)
+        self._prep_cache = (costmap, key, prep)
+        return prep
+
     def plan(self, costmap, start_xy, goal_xy) -> PlanResult:
         """A world path (K, 2) from ``start_xy`` to ``goal_xy``; ``success=False`` with a reason otherwise."""
         t0 = time.perf_counter()
@@ -975,7 +988,7 @@ class GridPlanner:
         if not all(math.isfinite(v) for v in (sx, sy, gx, gy)):
             return GridPlanResult(False, reason="start and goal must be finite", planner=self.name)
         cost_aware = self.cost_aware and isinstance(costmap, Costmap)
-        prep = _prepare(costmap, cost_aware, self.cost_weight)
+        prep = self._prepared(costmap, cost_aware)
         cells = []
         exact = []
         for (x, y), tol in (((sx, sy), self.start_tolerance), ((gx, gy), self.goal_tolerance)):

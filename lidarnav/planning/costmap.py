@@ -162,6 +162,12 @@ class Costmap:
             trav[self._unknown] = np.maximum(inflated[self._unknown], self.unknown_cost)
         self._cost = cost
         self._traversal = trav
+        self._revision = getattr(self, "_revision", -1) + 1
+
+    @property
+    def revision(self) -> int:
+        """Bumped whenever the costs change (``clear_around``), so planners may cache what they derive."""
+        return self._revision
 
     # -- arrays -------------------------------------------------------------------------------------
     @property

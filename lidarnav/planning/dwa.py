@@ -45,8 +45,17 @@ Each control step:
    along the straight line to the target.
 
 The target is a local goal ``lookahead_distance`` ahead of the robot along ``obs.path`` when a path is
-given, else the goal itself. Once within the goal's ``xy_tolerance`` (latched) the robot stops
-translating, turns in place to ``goal.yaw`` when one is given, then stops.
+given, else the goal itself. Within ``final_approach_distance`` of the goal the robot stops chasing the
+path: it turns in place towards the goal point (bearing error above ``final_approach_yaw_tolerance``), then
+drives straight onto it with v <= sqrt(2·acc_lim_x·d) so that it can stop there — as long as that arc is
+free of scan points, else the DWA decides as usual. Once within the goal's ``xy_tolerance`` (latched) the
+robot stops translating, turns in place to ``goal.yaw`` when one is given, then stops; with
+``stopped_goal_check`` (Nav2's stopped_goal_checker) ``last_info["goal_reached"]`` becomes True only once
+|v| <= ``trans_stopped_velocity`` and |ω| <= ``rot_stopped_velocity`` as well (mode "stopping" before).
+
+Speed (every step): the scan points, the exact distance grid (a Felzenszwalb EDT), the sweep (a bucket grid
+of the points for the exact checks), the NF1 Dijkstra (a bucket queue: every step costs >= one cell) and the
+scoring of all pairs are numba kernels; the Python layer only moves arrays between them.
 
 Safety rules: a missing scan or one older than ``max_scan_age`` gives ``Command(0, 0)`` with
 ``last_info["stopped"]`` naming the reason; so does a non-finite pose.
@@ -64,8 +73,8 @@ The helpers shared with pure pursuit and the wheel PID live here too: :class:`Co
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
-import heapq
 import math
 import time
 from dataclasses import dataclass
@@ -75,7 +84,6 @@ from typing import Any, ClassVar
 import numba as nb
 import numpy as np
 import yaml
-from scipy import ndimage
 
 from lidarnav.errors import ConfigError
 from lidarnav.planning.base import Goal, Observation, register_controller
@@ -216,15 +224,10 @@ def scan_points_base(scan, mount=(0.0, 0.0, 0.0)) -> np.ndarray:
         a = np.asarray(scan.angles, dtype=np.float64).reshape(-1)
         if r.shape != a.shape:
             return np.empty((0, 2))
-        ok = np.isfinite(r) & np.isfinite(a) & (r >= 0.0)
         lo = float(getattr(scan, "range_min", 0.0) or 0.0)
         hi = float(getattr(scan, "range_max", math.inf) or math.inf)
-        if math.isfinite(lo):
-            ok &= r >= lo
-        if math.isfinite(hi):
-            ok &= r < hi
-        r, a = r[ok], a[ok]
-        pts = np.column_stack([r * np.cos(a), r * np.sin(a)])
+        mx, my, myaw = (float(c) for c in mount[:3])
+        return _scan_xy(r, a, lo, hi, mx, my, myaw)
     elif hasattr(scan, "points"):
         pts = np.asarray(scan.points(), dtype=np.float64)
         pts = pts.reshape(-1, pts.shape[-1] if pts.ndim > 1 else 2)[:, :2]
@@ -236,6 +239,37 @@ def scan_points_base(scan, mount=(0.0, 0.0, 0.0)) -> np.ndarray:
         c, s = math.cos(myaw), math.sin(myaw)
         pts = np.column_stack([mx + c * pts[:, 0] - s * pts[:, 1], my + s * pts[:, 0] + c * pts[:, 1]])
     return np.ascontiguousarray(pts)
+
+
+@nb.njit(cache=True)
+def _scan_xy(r, a, lo, hi, mx, my, myaw):
+    """Ranges / angles -> (M, 2) base-frame points: readings that are NaN / inf, negative, below ``lo`` or
+    at / above ``hi`` (when finite) are dropped, then the LiDAR mount (mx, my, myaw) is applied."""
+    n = r.shape[0]
+    out = np.empty((n, 2))
+    c = math.cos(myaw)
+    s = math.sin(myaw)
+    moved = mx != 0.0 or my != 0.0 or myaw != 0.0
+    m = 0
+    for k in range(n):
+        rk = r[k]
+        ak = a[k]
+        if not (math.isfinite(rk) and math.isfinite(ak) and rk >= 0.0):
+            continue
+        if math.isfinite(lo) and rk < lo:
+            continue
+        if math.isfinite(hi) and rk >= hi:
+            continue
+        x = rk * math.cos(ak)
+        y = rk * math.sin(ak)
+        if not (math.isfinite(x) and math.isfinite(y)):
+            continue
+        if moved:
+            x, y = mx + c * x - s * y, my + s * x + c * y
+        out[m, 0] = x
+        out[m, 1] = y
+        m += 1
+    return out[:m].copy()
 
 
 def _wrap(a):
@@ -268,15 +302,20 @@ class PathTracker:
 
     def reset(self) -> None:
         self._key = None
+        self._raw = None
         self._seg = 0
         self.path = np.empty((0, 2))
         self._cum = np.zeros(0)
+        self._cum_list: list[float] = []
 
     def set_path(self, path) -> bool:
         """Use ``path`` (K, 2); returns False when it holds no finite point. A new path restarts the search."""
         p = np.asarray(path, dtype=np.float64)
         if p.ndim != 2 or p.shape[1] < 2:
             return False
+        raw = (p.shape, p.tobytes())
+        if raw == self._raw:  # the same path as last time (the Navigator passes it every step): nothing to do
+            return True
         p = p[:, :2]
         p = p[np.isfinite(p).all(axis=1)]
         if p.shape[0] == 0:
@@ -286,11 +325,13 @@ class PathTracker:
             keep[1:] = np.any(np.diff(p, axis=0) != 0.0, axis=1)
             p = p[keep]
         key = (p.shape[0], p[0].tobytes(), p[-1].tobytes(), float(p.sum()))
+        self._raw = raw
         if key != self._key:
             self._key = key
             self.path = p
             seg = np.hypot(*np.diff(p, axis=0).T) if p.shape[0] > 1 else np.zeros(0)
             self._cum = np.concatenate([[0.0], np.cumsum(seg)])
+            self._cum_list = self._cum.tolist()
             self._seg = -1
         return True
 
@@ -333,10 +374,12 @@ class PathTracker:
         p = self.path
         if p.shape[0] == 1 or s <= 0.0:
             return p[0].copy()
-        if s >= self._cum[-1]:
+        cum = self._cum
+        if s >= cum[-1]:
             return p[-1].copy()
-        i = int(np.searchsorted(self._cum, s, side="right")) - 1
-        f = (s - self._cum[i]) / max(self._cum[i + 1] - self._cum[i], 1e-18)
+        i = bisect.bisect_right(self._cum_list, s) - 1
+        c0, c1 = self._cum_list[i], self._cum_list[i + 1]
+        f = (s - c0) / max(c1 - c0, 1e-18)
         return p[i] + f * (p[i + 1] - p[i])
 
     def between(self, s0: float, s1: float) -> np.ndarray:
@@ -389,6 +432,15 @@ class DWAConfig(ControllerConfig):
     lookahead_distance: float = 1.5  # m along obs.path to the local goal
     # goal and safety
     latch_xy_goal_tolerance: bool = True
+    # stopped goal check (Nav2's stopped_goal_checker): "goal_reached" only once the robot is also at rest
+    stopped_goal_check: bool = True
+    trans_stopped_velocity: float = 0.05  # m/s
+    rot_stopped_velocity: float = 0.1  # rad/s
+    # straight final approach: this close to the goal, stop chasing the path and turn / drive straight onto
+    # the goal (braking so that it stops there), as long as that arc is free; 0 turns it off
+    final_approach_distance: float = 0.6  # m
+    final_approach_yaw_tolerance: float = 0.35  # rad: a larger bearing error to the goal first turns in place
+    final_approach_gain: float = 1.0  # 1/s: v = gain · distance (capped by max_vel_x and the braking distance)
     rotate_to_goal_gain: float = 2.0  # 1/s, ω = gain · yaw error (bounded by limits and braking)
     max_scan_age: float = 0.5  # s
     recovery_behavior: str = "rotate"  # "rotate" | "stop" when no pair is admissible or the robot is stuck
@@ -433,6 +485,8 @@ class DWAConfig(ControllerConfig):
                 "escape_distance",
                 "escape_yaw_tolerance",
                 "escape_timeout",
+                "final_approach_yaw_tolerance",
+                "final_approach_gain",
             ),
             nonnegative=(
                 "footprint_padding",
@@ -446,6 +500,9 @@ class DWAConfig(ControllerConfig):
                 "occdist_scale",
                 "nf_inflation_weight",
                 "escape_min_vel_theta",
+                "trans_stopped_velocity",
+                "rot_stopped_velocity",
+                "final_approach_distance",
             ),
             integers=("vx_samples", "vth_samples"),
         )
@@ -492,13 +549,6 @@ def dynamic_window(cfg: DWAConfig, v: float, w: float) -> tuple[float, float, fl
     )
 
 
-def _axis(lo: float, hi: float, n: int, snap: float | None) -> np.ndarray:
-    a = np.linspace(lo, hi, n) if n > 1 else np.array([0.5 * (lo + hi)])
-    if snap is not None and lo <= snap <= hi and n > 1:
-        a[int(np.argmin(np.abs(a - snap)))] = snap
-    return a
-
-
 # ---------------------------------------------------------------------------------------------------------
 # the sweep kernel
 # ---------------------------------------------------------------------------------------------------------
@@ -514,15 +564,17 @@ def _arc(v, w, t):
 @nb.njit(cache=True, fastmath={"reassoc", "nsz", "contract"})
 def sweep_clearance(v, w, t, px, py, thr2, cap, exact, E, res):
     """Sweep N constant-twist arcs (v, w: (N,)) sampled at times t (T+1,), t[0] = 0, against points
-    (px, py) sorted by px. Returns, per arc, the smallest distance from its poses 1..T to any point (capped
-    at ``cap``) and the index of the first pose closer than ``sqrt(thr2[j])`` to some point j (T+1 when
-    there is none); poses after the first contact are not examined.
+    (px, py). Returns, per arc, the smallest distance from its poses 1..T to any point (capped at ``cap``)
+    and the index of the first pose closer than ``sqrt(thr2[j])`` to some point j (T+1 when there is
+    none); poses after the first contact are not examined.
 
     ``E`` (n, n) is the distance from each cell centre of a grid of cell size ``res`` centred on the origin
     to the nearest cell holding a point (see :func:`_point_distance_grid`). A pose whose lower bound
     ``E - res·√2`` is below ``exact`` (which must be >= every ``sqrt(thr2)``) is measured exactly against
-    the points; farther poses take ``E`` itself, within res·√2 of the truth. So contacts and distances
-    below ``exact`` are exact and the rest costs one lookup."""
+    the points in the cells of a bucket grid (cell size about ``exact`` / 3) that overlap the square of
+    side 2·``exact`` around it (every point within ``exact`` is there); farther poses take ``E`` itself,
+    within res·√2 of the truth. So contacts and distances below ``exact`` are exact and the rest costs one
+    lookup. The points need not be sorted."""
     N = v.shape[0]
     T1 = t.shape[0]
     M = px.shape[0]
@@ -531,52 +583,66 @@ def sweep_clearance(v, w, t, px, py, thr2, cap, exact, E, res):
     slack = res * math.sqrt(2.0)
     dmin = np.full(N, cap)
     hit = np.full(N, T1, np.int64)
+    # bucket grid of the points (counting sort), cells at least ``exact`` wide
+    bx0 = 0.0
+    by0 = 0.0
+    bx1 = 0.0
+    by1 = 0.0
+    for j in range(M):
+        bx0 = min(bx0, px[j])
+        bx1 = max(bx1, px[j])
+        by0 = min(by0, py[j])
+        by1 = max(by1, py[j])
+    g = max(exact / 3.0, (bx1 - bx0) / 200.0, (by1 - by0) / 200.0, 1e-9)
+    gnx = int((bx1 - bx0) / g) + 1
+    gny = int((by1 - by0) / g) + 1
+    start = np.zeros(gnx * gny + 1, np.int64)
+    cell = np.empty(M, np.int64)
+    for j in range(M):
+        cell[j] = int((px[j] - bx0) / g) * gny + int((py[j] - by0) / g)
+        start[cell[j] + 1] += 1
+    for q in range(gnx * gny):
+        start[q + 1] += start[q]
+    fill = start[:-1].copy()
     cx = np.empty(M)
     cy = np.empty(M)
     ct = np.empty(M)
-    qx = np.empty(T1)
-    qy = np.empty(T1)
+    for j in range(M):
+        q = fill[cell[j]]
+        fill[cell[j]] += 1
+        cx[q] = px[j]
+        cy[q] = py[j]
+        ct[q] = thr2[j]
+    ex2 = exact * exact
     for i in range(N):
-        x0 = 0.0
-        x1 = 0.0
-        y0 = 0.0
-        y1 = 0.0
-        for k in range(T1):
-            qx[k], qy[k] = _arc(v[i], w[i], t[k])
-            x0 = min(x0, qx[k])
-            x1 = max(x1, qx[k])
-            y0 = min(y0, qy[k])
-            y1 = max(y1, qy[k])
-        m = 0  # points near this arc's bounding box, compacted and still sorted by x
-        for j in range(M):
-            if x0 - exact <= px[j] <= x1 + exact and y0 - exact <= py[j] <= y1 + exact:
-                cx[m] = px[j]
-                cy[m] = py[j]
-                ct[m] = thr2[j]
-                m += 1
         best2 = cap * cap  # exact squared distances, only below exact²
         approx = cap  # estimates from E for poses with nothing within ``exact``
         last = T1 if v[i] != 0.0 else min(T1, 2)  # turning in place: one position
         for k in range(1, last):
-            x = qx[k]
-            y = qy[k]
+            x, y = _arc(v[i], w[i], t[k])
             ci = int(math.floor((x + half) / res))
             cj = int(math.floor((y + half) / res))
             inside = 0 <= ci < n and 0 <= cj < n
             if inside and E[ci, cj] - slack >= exact:
                 approx = min(approx, E[ci, cj])
                 continue
-            lo = np.searchsorted(cx[:m], x - exact)
-            hi = np.searchsorted(cx[:m], x + exact, side="right")
             coll = 0
-            b = exact * exact
-            for q in range(lo, hi):
-                dx = cx[q] - x
-                dy = cy[q] - y
-                d2 = dx * dx + dy * dy
-                b = min(b, d2)
-                coll += d2 < ct[q]
-            if b < exact * exact:
+            b = ex2
+            a0 = max(int(math.floor((x - exact - bx0) / g)), 0)
+            a1 = min(int(math.floor((x + exact - bx0) / g)), gnx - 1)
+            c0 = max(int(math.floor((y - exact - by0) / g)), 0)
+            c1 = min(int(math.floor((y + exact - by0) / g)), gny - 1)
+            for a in range(a0, a1 + 1):
+                if c0 <= c1:
+                    q0 = start[a * gny + c0]  # the cells c0..c1 of one column are contiguous
+                    q1 = start[a * gny + c1 + 1]
+                    for q in range(q0, q1):
+                        dx = cx[q] - x
+                        dy = cy[q] - y
+                        d2 = dx * dx + dy * dy
+                        b = min(b, d2)
+                        coll += d2 < ct[q]
+            if b < ex2:
                 best2 = min(best2, b)
             elif inside:
                 approx = min(approx, max(E[ci, cj], exact))
@@ -587,18 +653,187 @@ def sweep_clearance(v, w, t, px, py, thr2, cap, exact, E, res):
     return dmin, hit
 
 
+@nb.njit(cache=True)
+def _linspace(lo, hi, n):
+    """``np.linspace(lo, hi, n)``, value for value (numpy's own arithmetic), without its call overhead."""
+    y = np.empty(n)
+    if n == 1:
+        y[0] = lo
+        return y
+    div = n - 1
+    delta = hi - lo
+    step = delta / div
+    for k in range(n):
+        y[k] = (k / div) * delta + lo if step == 0.0 else k * step + lo
+    y[n - 1] = hi
+    return y
+
+
+@nb.njit(cache=True)
+def _axis_nb(lo, hi, n):
+    """The sample axis of the window: ``n`` values on [lo, hi] (the middle when n == 1), the one nearest
+    to 0 replaced by 0 when 0 lies in the interval, so that standing still / driving straight is sampled."""
+    if n == 1:
+        a = np.empty(1)
+        a[0] = 0.5 * (lo + hi)
+        return a
+    a = _linspace(lo, hi, n)
+    if lo <= 0.0 <= hi:
+        k = 0
+        for i in range(1, n):
+            if abs(a[i]) < abs(a[k]):
+                k = i
+        a[k] = 0.0
+    return a
+
+
+@nb.njit(cache=True)
+def _window_samples(v_lo, v_hi, w_lo, w_hi, nv, nw):
+    vs = _axis_nb(v_lo, v_hi, nv)
+    ws = _axis_nb(w_lo, w_hi, nw)
+    S = np.empty((nv * nw, 2))
+    for i in range(nv):
+        for j in range(nw):
+            S[i * nw + j, 0] = vs[i]
+            S[i * nw + j, 1] = ws[j]
+    return S
+
+
+@nb.njit(cache=True)
+def _sweep_points(pts, lim, r_chk, half, res):
+    """From (M, 2) base-frame points: the finite ones (pts_f), those within ``lim`` of the origin (px, py)
+    with their squared contact thresholds (r_chk², or for a point already inside the check circle just
+    under its own distance, so that it only blocks arcs that get closer), the distance grid of the kept
+    points (:func:`_point_distance_grid` with ``half``, ``res``) and the distance to the nearest point."""
+    M = pts.shape[0]
+    fin = np.empty((M, 2))
+    px = np.empty(M)
+    py = np.empty(M)
+    thr2 = np.empty(M)
+    nf = 0
+    m = 0
+    near = math.inf
+    for j in range(M):
+        x = pts[j, 0]
+        y = pts[j, 1]
+        if not (math.isfinite(x) and math.isfinite(y)):
+            continue
+        fin[nf, 0] = x
+        fin[nf, 1] = y
+        nf += 1
+        d0 = math.hypot(x, y)
+        near = min(near, d0)
+        if d0 <= lim:
+            px[m] = x
+            py[m] = y
+            th = max(d0 - 1e-3, 0.0) if d0 < r_chk else r_chk
+            thr2[m] = th * th
+            m += 1
+    n = max(2, int(math.ceil(2.0 * half / res)))
+    h = 0.5 * n * res
+    ci = np.empty(m, np.int64)
+    cj = np.empty(m, np.int64)
+    for j in range(m):
+        ci[j] = int(math.floor((px[j] + h) / res))
+        cj[j] = int(math.floor((py[j] + h) / res))
+    E = _edt_cells(ci, cj, n, res)
+    return fin[:nf], px[:m], py[:m], thr2[:m], E, near
+
+
+@nb.njit(cache=True)
+def _grid_points(pts, th, dx, dy, half):
+    """Base-frame points mapped into the NF grid frame (R(th)·p + d), kept when inside the square of
+    half-side ``half``; as two coordinate arrays."""
+    c = math.cos(th)
+    s = math.sin(th)
+    M = pts.shape[0]
+    qx = np.empty(M)
+    qy = np.empty(M)
+    m = 0
+    for j in range(M):
+        x = c * pts[j, 0] - s * pts[j, 1] + dx
+        y = s * pts[j, 0] + c * pts[j, 1] + dy
+        if abs(x) < half and abs(y) < half:
+            qx[m] = x
+            qy[m] = y
+            m += 1
+    return qx[:m], qy[:m]
+
+
 def _point_distance_grid(pts: np.ndarray, half: float, res: float) -> np.ndarray:
     """(n, n) distance from each cell centre (grid centred on the origin, side 2·half) to the nearest cell
-    centre holding a point; inf everywhere when there is no point in the grid."""
+    centre holding a point; inf everywhere when there is no point in the grid (an exact Euclidean distance
+    transform, :func:`_edt_cells`)."""
     n = max(2, math.ceil(2.0 * half / res))
     h = 0.5 * n * res
     ij = np.floor((pts + h) / res).astype(np.int64)
-    ok = ((ij >= 0) & (ij < n)).all(axis=1)
-    if not ok.any():
-        return np.full((n, n), np.inf)
-    free = np.ones((n, n), bool)
-    free[ij[ok, 0], ij[ok, 1]] = False
-    return ndimage.distance_transform_edt(free) * res
+    return _edt_cells(np.ascontiguousarray(ij[:, 0]), np.ascontiguousarray(ij[:, 1]), n, res)
+
+
+@nb.njit(cache=True)
+def _edt_cells(ci, cj, n, res):
+    """Exact Euclidean distance transform (Felzenszwalb & Huttenlocher's lower envelope of parabolas, one
+    axis after the other) of an n x n grid whose cells (ci[k], cj[k]) are occupied (indices outside the
+    grid are ignored): ``res`` times the distance from each cell centre to the nearest occupied centre,
+    inf everywhere when no cell is occupied. Same values as ``scipy.ndimage.distance_transform_edt``."""
+    big = 1e18
+    g = np.full((n, n), big)
+    any_pt = False
+    for k in range(ci.shape[0]):
+        if 0 <= ci[k] < n and 0 <= cj[k] < n:
+            g[ci[k], cj[k]] = 0.0
+            any_pt = True
+    out = np.full((n, n), np.inf)
+    if not any_pt:
+        return out
+    # pass 1, along j: squared distance to the nearest occupied cell in the same row
+    for i in range(n):
+        last = -1
+        for j in range(n):
+            if g[i, j] == 0.0:
+                last = j
+            elif last >= 0:
+                g[i, j] = float((j - last) * (j - last))
+        last = -1
+        for j in range(n - 1, -1, -1):
+            if g[i, j] == 0.0:
+                last = j
+            elif last >= 0:
+                d = float((last - j) * (last - j))
+                if d < g[i, j]:
+                    g[i, j] = d
+    # pass 2, along i: lower envelope of the parabolas (i - q)² + g[q, j]
+    v = np.empty(n, np.int64)
+    z = np.empty(n + 1)
+    for j in range(n):
+        k = 0
+        v[0] = 0
+        z[0] = -np.inf
+        z[1] = np.inf
+        for q in range(1, n):
+            while True:
+                p = v[k]
+                s = ((g[q, j] + q * q) - (g[p, j] + p * p)) / (2.0 * (q - p))
+                if s <= z[k] and k > 0:
+                    k -= 1
+                    continue
+                break
+            if s <= z[k]:  # k == 0: the new parabola is lower everywhere
+                v[0] = q
+                z[1] = np.inf
+            else:
+                k += 1
+                v[k] = q
+                z[k] = s
+                z[k + 1] = np.inf
+        k = 0
+        for q in range(n):
+            while z[k + 1] < q:
+                k += 1
+            p = v[k]
+            d = (q - p) * (q - p) + g[p, j]
+            out[q, j] = math.sqrt(d) * res if d < 0.5 * big else np.inf
+    return out
 
 
 @nb.njit(cache=True)
@@ -613,7 +848,7 @@ def navigation_function(px, py, n, res, infl, tx, ty, soft=0.0, scale=0.0, weigh
     x = (i + 0.5 - n/2)·res, y = (j + 0.5 - n/2)·res."""
     half = 0.5 * n * res
     blocked = np.zeros((n, n), np.bool_)
-    near2 = np.full((n, n), np.inf)  # squared distance to the nearest point, within ``soft``
+    near2 = np.full((n, n), np.inf)  # squared distance to the nearest point (only read within ``soft``)
     reach = max(infl, soft if weight > 0.0 else 0.0)
     rc = int(math.ceil(reach / res)) + 1
     infl2 = infl * infl
@@ -623,27 +858,38 @@ def navigation_function(px, py, n, res, infl, tx, ty, soft=0.0, scale=0.0, weigh
         cj = int(math.floor((py[p] + half) / res))
         for i in range(max(ci - rc, 0), min(ci + rc + 1, n)):
             cx = (i + 0.5) * res - half - px[p]
-            for j in range(max(cj - rc, 0), min(cj + rc + 1, n)):
+            r2 = reach2 - cx * cx
+            if r2 < 0.0:
+                continue
+            # only the cells of this row within ``reach`` of the point (a disk, not the whole square)
+            ry = math.sqrt(r2)
+            j0 = max(int(math.floor((py[p] - ry + half) / res - 0.5)), cj - rc, 0)
+            j1 = min(int(math.ceil((py[p] + ry + half) / res - 0.5)), cj + rc, n - 1)
+            for j in range(j0, j1 + 1):
                 cy = (j + 0.5) * res - half - py[p]
                 d2 = cx * cx + cy * cy
-                if d2 <= infl2:
-                    blocked[i, j] = True
-                if d2 <= reach2 and d2 < near2[i, j]:
-                    near2[i, j] = d2
+                blocked[i, j] |= d2 <= infl2
+                near2[i, j] = min(near2[i, j], d2)
     mult = np.ones((n, n))
+    wmax = 1.0
     if weight > 0.0:
         for i in range(n):
             for j in range(n):
-                if math.isfinite(near2[i, j]) and not blocked[i, j]:
+                if near2[i, j] <= reach2 and not blocked[i, j]:
                     mult[i, j] = 1.0 + weight * math.exp(-scale * max(math.sqrt(near2[i, j]) - infl, 0.0))
+                    wmax = max(wmax, mult[i, j])
+    # seeds: the target cell, or every free border cell when the target lies outside the grid
     F = np.full((n, n), np.inf)
     ti = int(math.floor((tx + half) / res))
     tj = int(math.floor((ty + half) / res))
-    heap = [(0.0, 0)]
-    heap.pop()
+    seed_k = np.empty(4 * n, np.int64)
+    seed_d = np.empty(4 * n)
+    ns = 0
     if 0 <= ti < n and 0 <= tj < n:
         F[ti, tj] = math.hypot((ti + 0.5) * res - half - tx, (tj + 0.5) * res - half - ty)
-        heap.append((F[ti, tj], ti * n + tj))
+        seed_k[0] = ti * n + tj
+        seed_d[0] = F[ti, tj]
+        ns = 1
     else:
         for b in range(4 * (n - 1)):
             if b < n:
@@ -656,27 +902,70 @@ def navigation_function(px, py, n, res, infl, tx, ty, soft=0.0, scale=0.0, weigh
                 i, j = 0, 4 * n - 4 - b
             if not blocked[i, j]:
                 F[i, j] = math.hypot((i + 0.5) * res - half - tx, (j + 0.5) * res - half - ty)
-                heap.append((F[i, j], i * n + j))
-        heapq.heapify(heap)
+                seed_k[ns] = i * n + j
+                seed_d[ns] = F[i, j]
+                ns += 1
+    if ns == 0:
+        return F, blocked
+    order = np.argsort(seed_d[:ns])
+    # Dijkstra with a bucket queue (Dial): every step costs >= res (mult >= 1), so the labels in the bucket
+    # [b·res, (b+1)·res) cannot improve one another and are final when it is emptied, in any order; the
+    # buckets are a ring longer than the dearest step, and seeds enter when the sweep reaches their bucket
     diag = res * math.sqrt(2.0)
-    while len(heap) > 0:
-        d, k = heapq.heappop(heap)
-        i = k // n
-        j = k - i * n
-        if d > F[i, j]:
-            continue
-        for di in range(-1, 2):
-            for dj in range(-1, 2):
-                if di == 0 and dj == 0:
-                    continue
-                a = i + di
-                b = j + dj
-                if a < 0 or a >= n or b < 0 or b >= n or blocked[a, b]:
-                    continue
-                nd = d + (diag if di != 0 and dj != 0 else res) * 0.5 * (mult[i, j] + mult[a, b])
-                if nd < F[a, b]:
-                    F[a, b] = nd
-                    heapq.heappush(heap, (nd, a * n + b))
+    C = int(math.ceil(diag * wmax / res)) + 3
+    head = np.full(C, -1, np.int64)
+    cap = ns + 16 * n * n
+    e_node = np.empty(cap, np.int64)
+    e_val = np.empty(cap)
+    e_next = np.empty(cap, np.int64)
+    used = 0
+    pending = 0
+    si = 0
+    cur = int(seed_d[order[0]] / res)
+    while pending > 0 or si < ns:
+        if pending == 0:
+            cur = max(cur, int(seed_d[order[si]] / res))
+        while si < ns and int(seed_d[order[si]] / res) <= cur:
+            k = seed_k[order[si]]
+            if used < cap:
+                slot = cur % C
+                e_node[used] = k
+                e_val[used] = seed_d[order[si]]
+                e_next[used] = head[slot]
+                head[slot] = used
+                used += 1
+                pending += 1
+            si += 1
+        slot = cur % C
+        while head[slot] >= 0:
+            e = head[slot]
+            head[slot] = e_next[e]
+            pending -= 1
+            d = e_val[e]
+            k = e_node[e]
+            i = k // n
+            j = k - i * n
+            if d > F[i, j]:
+                continue
+            for di in range(-1, 2):
+                for dj in range(-1, 2):
+                    if di == 0 and dj == 0:
+                        continue
+                    a = i + di
+                    b = j + dj
+                    if a < 0 or a >= n or b < 0 or b >= n or blocked[a, b]:
+                        continue
+                    nd = d + (diag if di != 0 and dj != 0 else res) * 0.5 * (mult[i, j] + mult[a, b])
+                    if nd < F[a, b] and used < cap:
+                        F[a, b] = nd
+                        s2 = max(int(nd / res), cur) % C
+                        e_node[used] = a * n + b
+                        e_val[used] = nd
+                        e_next[used] = head[s2]
+                        head[s2] = used
+                        used += 1
+                        pending += 1
+        cur += 1
     return F, blocked
 
 
@@ -749,6 +1038,143 @@ def navigation_terms(F, ex, ey, res):
     return f, gx, gy
 
 
+@nb.njit(cache=True)
+def _polyline_distance_one(x, y, poly):
+    """Distance from (x, y) to the polyline (K, 2) (to its point when K == 1)."""
+    K = poly.shape[0]
+    if K == 1:
+        return math.hypot(x - poly[0, 0], y - poly[0, 1])
+    best = math.inf
+    for s in range(K - 1):
+        ax = poly[s, 0]
+        ay = poly[s, 1]
+        dx = poly[s + 1, 0] - ax
+        dy = poly[s + 1, 1] - ay
+        L2 = max(dx * dx + dy * dy, 1e-18)
+        rx = x - ax
+        ry = y - ay
+        u = min(max((rx * dx + ry * dy) / L2, 0.0), 1.0)
+        best = min(best, math.hypot(rx - u * dx, ry - u * dy))
+    return best
+
+
+@nb.njit(cache=True, inline="always")
+def _sinc(x):
+    """numpy's sinc, value for value (sin(πx) / (πx), 1e-20 standing in for 0)."""
+    y = math.pi * (x if x != 0.0 else 1.0e-20)
+    return math.sin(y) / y
+
+
+@nb.njit(cache=True)
+def _score_arcs(v, w, t, hit, dmin, admissible, gx, gy, F, fth, fdx, fdy, res, poly, has_path, P, normalize):
+    """The scoring of :meth:`DWA.evaluate` (eqs. 11-14 plus progress, path and occ terms) for every arc.
+    ``P`` holds (r_c, max_clearance, max_vel_x, sim_time, path_distance_max, inflation_radius,
+    cost_scaling_factor, and the seven biases in eq. 11 order). ``F`` is the NF grid (0 x 0 for none) in the
+    frame (fth, fdx, fdy). Returns (score, heading, dist, vel, progress, path, occ, clearance, ex, ey, eth,
+    nf_used); inadmissible arcs score -inf."""
+    r_c = P[0]
+    max_clear = P[1]
+    max_vx = P[2]
+    sim_time = P[3]
+    pd_max = P[4]
+    infl = P[5]
+    csf = P[6]
+    N = v.shape[0]
+    T = t.shape[0] - 1
+    ex = np.empty(N)
+    ey = np.empty(N)
+    eth = np.empty(N)
+    to_g = np.empty(N)
+    bearing = np.empty(N)
+    d_end = np.empty(N)
+    for i in range(N):
+        te = t[max(hit[i] - 1, 0)] if hit[i] <= T else t[T]
+        a = w[i] * te
+        ex[i] = v[i] * te * _sinc(a / math.pi)
+        s2 = _sinc(a / (2.0 * math.pi))
+        ey[i] = v[i] * te * (0.5 * a) * s2 * s2
+        eth[i] = a
+        to_g[i] = math.hypot(gx - ex[i], gy - ey[i])
+        bearing[i] = math.atan2(gy - ey[i], gx - ex[i])
+        d_end[i] = to_g[i]
+    d_start = math.hypot(gx, gy)
+    nf_used = False
+    if F.shape[0] > 0:
+        c = math.cos(fth)
+        s = math.sin(fth)
+        qx = np.empty(N)
+        qy = np.empty(N)
+        for i in range(N):
+            qx[i] = c * ex[i] - s * ey[i] + fdx
+            qy[i] = s * ex[i] + c * ey[i] + fdy
+        f_end, ggx, ggy = navigation_terms(F, qx, qy, res)
+        f0 = _interp_one(F, fdx, fdy, res, math.inf)
+        fmin = math.inf
+        for i in range(N):
+            if math.isfinite(f_end[i]):
+                nf_used = True
+                fmin = min(fmin, f_end[i])
+        if nf_used:
+            if not math.isfinite(f0):
+                f0 = fmin
+            d_start = f0
+            for i in range(N):
+                d_end[i] = f_end[i] if math.isfinite(f_end[i]) else f0 + max_vx * sim_time
+                if math.hypot(ggx[i], ggy[i]) > 1e-9:  # the NF's descent direction, grid -> base frame
+                    bearing[i] = math.atan2(-ggy[i], -ggx[i]) - fth
+    v_top = -math.inf
+    for i in range(N):
+        v_top = max(v_top, v[i])
+    if not v_top > 1e-9:
+        v_top = max_vx
+    heading = np.empty(N)
+    dist = np.empty(N)
+    vel = np.empty(N)
+    progress = np.empty(N)
+    path = np.zeros(N)
+    occ = np.empty(N)
+    clear = np.empty(N)
+    for i in range(N):
+        e = bearing[i] - eth[i]
+        e = (e + math.pi) % (2.0 * math.pi) - math.pi
+        heading[i] = 1.0 - abs(e) / math.pi if to_g[i] > 1e-6 else 1.0  # eq. 12
+        clear[i] = max(dmin[i] - r_c, 0.0)
+        dist[i] = min(clear[i] / max_clear, 1.0)  # eq. 13
+        vel[i] = v[i] / v_top  # eq. 14
+        prog = min(max((d_start - d_end[i]) / (max_vx * sim_time), -1.0), 1.0)
+        progress[i] = 0.5 * (1.0 + prog)
+        if has_path:
+            path[i] = 1.0 - min(_polyline_distance_one(ex[i], ey[i], poly) / pd_max, 1.0)
+        occ[i] = math.exp(-csf * clear[i]) if dmin[i] < infl else 0.0
+    n_adm = 0
+    for i in range(N):
+        n_adm += admissible[i]
+    if normalize and n_adm > 0:
+        for arr in (heading, dist, vel, progress, path):
+            m = 0.0
+            for i in range(N):
+                if admissible[i]:
+                    m += abs(arr[i])
+            m /= n_adm
+            if m > 1e-12:
+                for i in range(N):
+                    arr[i] /= m
+    score = np.empty(N)
+    for i in range(N):
+        if admissible[i]:
+            score[i] = (
+                P[7] * heading[i]
+                + P[8] * dist[i]
+                + P[9] * vel[i]
+                + P[10] * progress[i]
+                + P[11] * path[i]
+                - P[12] * occ[i]
+            )
+        else:
+            score[i] = -math.inf
+    return score, heading, dist, vel, progress, path, occ, clear, ex, ey, eth, nf_used
+
+
 # ---------------------------------------------------------------------------------------------------------
 # the controller
 # ---------------------------------------------------------------------------------------------------------
@@ -794,10 +1220,7 @@ class DWA:
         """(vx_samples · vth_samples, 2) (v, ω) pairs on the dynamic window."""
         c = self.config
         v_lo, v_hi, w_lo, w_hi = self.window(twist)
-        vs = _axis(v_lo, v_hi, c.vx_samples, 0.0)
-        ws = _axis(w_lo, w_hi, c.vth_samples, 0.0)
-        V, W = np.meshgrid(vs, ws, indexing="ij")
-        return np.column_stack([V.ravel(), W.ravel()])
+        return _window_samples(v_lo, v_hi, w_lo, w_hi, c.vx_samples, c.vth_samples)
 
     def horizon(self, samples: np.ndarray) -> np.ndarray:
         """Rollout times (T+1,): ``sim_time`` cut so that no arc moves more than ``sim_granularity`` between
@@ -805,7 +1228,7 @@ class DWA:
         c = self.config
         vmax = float(np.abs(samples[:, 0]).max()) if samples.size else 0.0
         n = max(1, math.ceil(vmax * c.sim_time / c.sim_granularity - 1e-9))
-        return np.linspace(0.0, c.sim_time, n + 1)
+        return _linspace(0.0, c.sim_time, n + 1)
 
     def rollout(self, samples: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Constant-twist arcs from the base origin: (t (T+1,), x, y, θ each (N, T+1)). For inspection and
@@ -839,10 +1262,8 @@ class DWA:
         r_c = c.footprint_radius + c.footprint_padding
         infl = max(r_c, 0.5 * res)
         half = 0.5 * n * res + infl
-        q = _to_grid(frame, points)
-        q = q[(np.abs(q[:, 0]) < half) & (np.abs(q[:, 1]) < half)]
+        qx, qy = _grid_points(np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2), *frame, half)
         tg = _to_grid(frame, np.array([target], dtype=np.float64))[0]
-        qx, qy = np.ascontiguousarray(q[:, 0]), np.ascontiguousarray(q[:, 1])
         F, _ = navigation_function(
             qx, qy, n, res, infl, tg[0], tg[1], c.inflation_radius, c.cost_scaling_factor, c.nf_inflation_weight
         )
@@ -872,18 +1293,13 @@ class DWA:
         cap = r_chk + max(c.max_clearance, c.inflation_radius - r_c, 0.0)
         exact = max(r_chk, c.inflation_radius) + 1e-6  # distances below this are exact
         reach = vmax * c.sim_time
-        pts_all = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        pts_all = pts_all[np.isfinite(pts_all).all(axis=1)]
-        d0 = np.hypot(pts_all[:, 0], pts_all[:, 1])
-        keep = d0 <= reach + cap + 1e-9
-        pts, d0 = pts_all[keep], d0[keep]
-        order = np.argsort(pts[:, 0], kind="stable")
-        pts, d0 = pts[order], d0[order]
-        # a point already inside the footprint only blocks arcs that get closer to it
-        thr = np.where(d0 < r_chk, np.maximum(d0 - 1e-3, 0.0), r_chk)
-        px, py = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
-        E = _point_distance_grid(pts, reach + cap + c.local_costmap_resolution, c.local_costmap_resolution)
-        dmin, hit = sweep_clearance(v, w, t, px, py, thr * thr, cap, exact, E, c.local_costmap_resolution)
+        pts_all = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+        # finite points within reach of an arc; a point already inside the footprint only blocks arcs that
+        # get closer to it (its threshold is its own distance); E: the distance grid of those points
+        pts_all, px, py, thr2, E, d_near = _sweep_points(
+            pts_all, reach + cap + 1e-9, r_chk, reach + cap + c.local_costmap_resolution, c.local_costmap_resolution
+        )
+        dmin, hit = sweep_clearance(v, w, t, px, py, thr2, cap, exact, E, c.local_costmap_resolution)
         collides = hit <= T
         t_hit = np.where(collides, t[np.minimum(hit, T)], np.inf)
         # eq. 9 with one control period of latency: brake along the arc before the first contact
@@ -892,62 +1308,53 @@ class DWA:
         admissible = ~moving | (t_brake <= t_hit)
         if c.reject_collisions:
             admissible &= ~collides
-        # the scored end of each arc: its last free pose
-        t_end = t[np.where(collides, np.maximum(hit - 1, 0), T)]
-        a = w * t_end
-        ex = v * t_end * np.sinc(a / np.pi)
-        ey = v * t_end * (0.5 * a) * np.sinc(a / (2.0 * np.pi)) ** 2
-        eth = a
         gx, gy = float(target[0]), float(target[1])
-        to_g = np.hypot(gx - ex, gy - ey)
-        bearing = np.arctan2(gy - ey, gx - ex)
-        d_start = math.hypot(gx, gy)
-        d_end = to_g
         F = self.navigation_field(pts_all, (gx, gy), frame)
-        nf_used = False
-        if F is not None:
-            res = c.local_costmap_resolution
-            q = _to_grid(frame, np.column_stack([ex, ey]))
-            f_end, gxx, gyy = navigation_terms(F, np.ascontiguousarray(q[:, 0]), np.ascontiguousarray(q[:, 1]), res)
-            f0 = _interp_one(F, frame[1], frame[2], res, math.inf)
-            if np.isfinite(f_end).any():
-                nf_used = True
-                if not math.isfinite(f0):
-                    f0 = float(f_end[np.isfinite(f_end)].min())
-                d_start, d_end = f0, np.where(np.isfinite(f_end), f_end, f0 + c.max_vel_x * c.sim_time)
-                # the NF's descent direction (grid frame -> base frame) replaces the straight bearing in eq. 12
-                ok = np.hypot(gxx, gyy) > 1e-9
-                bearing = np.where(ok, np.arctan2(-gyy, -gxx) - frame[0], bearing)
-        err = _wrap(bearing - eth)
-        heading = np.where(to_g > 1e-6, 1.0 - np.abs(err) / np.pi, 1.0)  # eq. 12
-        clear = np.maximum(dmin - r_c, 0.0)
-        dist = np.minimum(clear / c.max_clearance, 1.0)  # eq. 13
-        v_top = float(v.max())
-        v_top = v_top if v_top > 1e-9 else c.max_vel_x
-        vel = v / v_top  # eq. 14
-        prog = np.clip((d_start - d_end) / (c.max_vel_x * c.sim_time), -1.0, 1.0)
-        progress = 0.5 * (1.0 + prog)
         if path is not None and len(path) > 0:
-            pdist = _polyline_distance(ex, ey, np.asarray(path, dtype=np.float64).reshape(-1, 2))
-            path_term = 1.0 - np.minimum(pdist / c.path_distance_max, 1.0)
+            poly = np.ascontiguousarray(np.asarray(path, dtype=np.float64).reshape(-1, 2))
+            has_path = True
         else:
-            path_term = np.zeros(S.shape[0])
-        occ = np.where(dmin < c.inflation_radius, np.exp(-c.cost_scaling_factor * clear), 0.0)
-        terms = {"heading": heading, "dist": dist, "vel": vel, "progress": progress, "path": path_term}
-        if c.normalize and admissible.any():
-            for k, arr in terms.items():
-                m = float(np.abs(arr[admissible]).mean())
-                if m > 1e-12:
-                    terms[k] = arr / m
-        score = (
-            c.heading_bias * terms["heading"]
-            + c.clearance_bias * terms["dist"]
-            + c.velocity_bias * terms["vel"]
-            + c.goal_distance_bias * terms["progress"]
-            + c.path_distance_bias * terms["path"]
-            - c.occdist_scale * occ
+            poly = np.zeros((1, 2))
+            has_path = False
+        # every term of eq. 11 for every arc, in one kernel (no per-step numpy temporaries)
+        out = _score_arcs(
+            v,
+            w,
+            t,
+            hit,
+            dmin,
+            admissible,
+            gx,
+            gy,
+            F if F is not None else np.zeros((0, 0)),
+            float(frame[0]),
+            float(frame[1]),
+            float(frame[2]),
+            c.local_costmap_resolution,
+            poly,
+            has_path,
+            np.array(
+                [
+                    r_c,
+                    c.max_clearance,
+                    c.max_vel_x,
+                    c.sim_time,
+                    c.path_distance_max,
+                    c.inflation_radius,
+                    c.cost_scaling_factor,
+                    c.heading_bias,
+                    c.clearance_bias,
+                    c.velocity_bias,
+                    c.goal_distance_bias,
+                    c.path_distance_bias,
+                    c.occdist_scale,
+                ]
+            ),
+            c.normalize,
         )
-        score = np.where(admissible, score, -np.inf)
+        score, heading, dist, vel, progress, path_term, occ, clear, ex, ey, eth, nf_flag = out
+        nf_used = bool(nf_flag)
+        terms = {"heading": heading, "dist": dist, "vel": vel, "progress": progress, "path": path_term}
         return {
             "samples": S,
             "score": score,
@@ -957,7 +1364,8 @@ class DWA:
             "clearance": clear,
             "occ": occ,
             "end": np.column_stack([ex, ey, eth]),
-            "n_points": int(pts.shape[0]),
+            "n_points": int(px.shape[0]),
+            "min_obstacle_dist": d_near,
             "navigation_function": nf_used,
             "nf": F,
             **{f"term_{k}": arr for k, arr in terms.items()},
@@ -1019,6 +1427,56 @@ class DWA:
         dw = c.acc_lim_theta * c.period
         return min(max(w, w_c - dw), w_c + dw)
 
+    def arc_is_free(self, points: np.ndarray, v: float, w: float, horizon: float | None = None) -> bool:
+        """Whether holding (v, ω) for ``horizon`` (default ``sim_time``) keeps the padded footprint off every
+        point (base frame), checked as in :meth:`evaluate` (a point already inside only blocks getting closer)."""
+        c = self.config
+        T_h = c.sim_time if horizon is None else max(float(horizon), 1e-3)
+        n = max(1, math.ceil(abs(v) * T_h / c.sim_granularity - 1e-9))
+        t = _linspace(0.0, T_h, n + 1)
+        r_c = c.footprint_radius + c.footprint_padding
+        step = abs(v) * T_h / n
+        r_chk = math.sqrt(r_c * r_c + 0.25 * step * step)
+        pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+        _, px, py, thr2, _, _ = _sweep_points(pts, abs(v) * T_h + r_chk + 1e-9, r_chk, 0.5, 1.0)
+        E = np.zeros((1, 1))  # bounds nothing: every pose is checked exactly
+        _, hit = sweep_clearance(np.array([v]), np.array([w]), t, px, py, thr2, r_chk, r_chk + 1e-6, E, 1.0)
+        return bool(hit[0] > n)
+
+    def _final_approach(self, obs: Observation, goal: Goal, pose, twist, d_goal: float, t0: float) -> Command | None:
+        """Within ``final_approach_distance``: turn in place towards the goal point while the bearing error
+        exceeds ``final_approach_yaw_tolerance``, else drive straight at it with v <= sqrt(2·acc_lim_x·d)
+        (so it can stop on the goal) and a proportional turn. None when that arc is not free (the DWA then
+        decides as usual)."""
+        c = self.config
+        x, y, th = pose
+        v_c, w_c = twist
+        err = float(_wrap(math.atan2(goal.y - y, goal.x - x) - th))
+        v_lo, v_hi, w_lo, w_hi = self.window(twist)
+        if abs(err) > c.final_approach_yaw_tolerance:
+            phase = "turn"
+            v = min(max(0.0, v_lo), v_hi)  # brake as hard as the window allows
+            w = self._rotate_towards(err, w_c, c.rotate_to_goal_gain, c.max_vel_theta)
+        else:
+            phase = "drive"
+            v_ref = min(c.max_vel_x, c.final_approach_gain * d_goal, math.sqrt(2.0 * c.acc_lim_x * d_goal))
+            v = min(max(v_ref, v_lo), v_hi)
+            w = min(max(c.rotate_to_goal_gain * err, w_lo), w_hi)
+        pts = scan_points_base(obs.scan, obs.lidar_mount)
+        horizon = min(c.sim_time, d_goal / v) if v > 1e-6 else c.sim_time
+        if not self.arc_is_free(pts, v, w, horizon):
+            return None
+        self._escape = None
+        self._last_cmd = (v, w)
+        self.last_info = {
+            "mode": "final_approach",
+            "phase": phase,
+            "bearing_error": err,
+            "distance": d_goal,
+            "time_ms": 1e3 * (time.perf_counter() - t0),
+        }
+        return Command(v, w)
+
     def act(self, obs: Observation, goal: Goal) -> Command:
         t0 = time.perf_counter()
         c = self.config
@@ -1047,12 +1505,27 @@ class DWA:
             err = 0.0 if goal.yaw is None else float(_wrap(goal.yaw - th))
             if goal.yaw is None or abs(err) <= goal.yaw_tolerance:
                 self._last_cmd = (0.0, 0.0)
+                stopped = abs(v_c) <= c.trans_stopped_velocity and abs(w_c) <= c.rot_stopped_velocity
+                if c.stopped_goal_check and not stopped:
+                    self.last_info = {
+                        "mode": "stopping",
+                        "goal_reached": False,
+                        "reason": f"within tolerance but still moving (v={v_c:.3f} m/s, ω={w_c:.3f} rad/s)",
+                        "distance": d_goal,
+                    }
+                    return Command(0.0, 0.0)
                 self.last_info = {"mode": "goal_reached", "goal_reached": True, "distance": d_goal}
                 return Command(0.0, 0.0)
             w = self._rotate_towards(err, w_c, c.rotate_to_goal_gain, c.max_vel_theta)
             self._last_cmd = (0.0, w)
             self.last_info = {"mode": "rotate_to_goal", "yaw_error": err, "distance": d_goal}
             return Command(0.0, w)
+
+        # straight final approach onto the goal (falls through to the DWA when that arc is not free)
+        if d_goal <= c.final_approach_distance:
+            cmd = self._final_approach(obs, goal, pose, (v_c, w_c), d_goal, t0)
+            if cmd is not None:
+                return cmd
 
         # the target: a local goal on the global path, else the goal
         path_base = None
@@ -1062,7 +1535,9 @@ class DWA:
             s1 = min(s + c.lookahead_distance, self.tracker.length)
             target_w = self.tracker.point_at(s1)
             path_base = _to_base(pose, self.tracker.between(s, s1))
-        gb = _to_base(pose, target_w[None])[0]
+        cth, sth = math.cos(th), math.sin(th)
+        tdx, tdy = float(target_w[0]) - x, float(target_w[1]) - y
+        gb = (cth * tdx + sth * tdy, -sth * tdx + cth * tdy)
 
         pts = scan_points_base(obs.scan, obs.lidar_mount)
         frame = self.grid_frame(pose)
@@ -1077,7 +1552,7 @@ class DWA:
             "n_admissible": n_adm,
             "n_points": ev["n_points"],
             "target": (float(target_w[0]), float(target_w[1])),
-            "min_obstacle_dist": float(np.hypot(pts[:, 0], pts[:, 1]).min()) if pts.shape[0] else math.inf,
+            "min_obstacle_dist": float(ev["min_obstacle_dist"]),
         }
         k = int(np.argmax(score))
         v, w = (float(a) for a in ev["samples"][k]) if n_adm else (0.0, 0.0)

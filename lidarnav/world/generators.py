@@ -33,6 +33,14 @@ Kinds and their knobs (sizes in metres):
 ``maze``
     Perfect maze (recursive backtracker): ``cells`` (nx, ny), ``cell_size`` (1.5-2), ``wall_thickness``,
     ``wall_height`` (2.5), ``n_clutter`` (0).
+``gas_station``
+    Fuel-station forecourt (paper 004, Fig. 6): ``size`` (~24-30 x 18-22), ``n_island_cols`` (2-3),
+    ``n_island_rows`` (1-2), ``island_length`` (4-5.5), ``lane_width`` (3.5-4.5), ``kiosk_size``,
+    ``n_parked`` (cars along the fences), ``n_clutter``, ``wall_thickness`` (0.2), ``wall_height`` (1.2).
+``narrow_road``
+    Long walled road with right-angle bends (paper 004, Fig. 7): ``width`` (2.4-3.6), ``n_bends`` (2-4),
+    ``segment_length`` ((8, 14) m per eastward leg), ``n_parked`` (cars, bikes, bins, pallets against the
+    walls), ``wall_thickness`` (0.15), ``wall_height`` (2).
 
 Every kind also takes ``robot_radius`` (0.3). The connectivity guarantee: the solids that occupy some
 height in :data:`CONNECTIVITY_BAND` (so 0.15 m pallets count), rasterised at :data:`CONNECTIVITY_RESOLUTION`
@@ -65,10 +73,12 @@ __all__ = [
     "GENERATORS",
     "corridor",
     "cluttered",
+    "gas_station",
     "generate",
     "hall",
     "is_connected",
     "maze",
+    "narrow_road",
     "office",
     "warehouse",
 ]
@@ -1588,6 +1598,271 @@ def maze(
 # ---------------------------------------------------------------------------------------------------------
 # registry
 # ---------------------------------------------------------------------------------------------------------
+# ---------------------------------------------------------------------------------------------------------
+# gas station (paper 004, Figure 6)
+# ---------------------------------------------------------------------------------------------------------
+def gas_station(
+    seed: int,
+    *,
+    size: Sequence[float] | None = None,
+    n_island_cols: int | None = None,
+    n_island_rows: int | None = None,
+    island_length: float | None = None,
+    lane_width: float | None = None,
+    kiosk_size: Sequence[float] | None = None,
+    n_parked: int | None = None,
+    n_clutter: int | None = None,
+    wall_thickness: float = 0.2,
+    wall_height: float = 1.2,
+    robot_radius: float = 0.3,
+) -> Scene:
+    """A fuel-station forecourt: a fenced yard, a kiosk against the north fence, pump islands (a low kerb
+    with pumps on it and canopy pillars at its ends; the canopy roof is above any robot) in ``n_island_rows``
+    x ``n_island_cols``, open lanes around and between them, parked cars along the east and west fences and
+    clutter (bins, sign pylons, an air station). The start is on the south lane at the west side, the goal in
+    front of the kiosk door; the route goes through a gap between island columns."""
+    rng = _rng(seed)
+    r = _positive("robot_radius", robot_radius)
+    lx, ly = _size("size", size, (rng.uniform(24.0, 30.0), rng.uniform(18.0, 22.0)), 14.0)
+    n_cols = _count("n_island_cols", _pick(n_island_cols, int(rng.integers(2, 4))))
+    n_rows = _count("n_island_rows", _pick(n_island_rows, int(rng.integers(1, 3))))
+    if n_cols < 1 or n_rows < 1:
+        raise ConfigError("gas_station needs at least one island row and column")
+    L = _q(_positive("island_length", _pick(island_length, rng.uniform(4.0, 5.5))))
+    lane = _q(_positive("lane_width", _pick(lane_width, rng.uniform(3.5, 4.5))))
+    kx, ky = _size("kiosk_size", kiosk_size, (rng.uniform(7.0, 10.0), rng.uniform(4.0, 5.5)), 2.0)
+    n_parked = _count("n_parked", _pick(n_parked, int(rng.integers(2, 6))))
+    n_clutter = _count("n_clutter", _pick(n_clutter, int(rng.integers(6, 14))))
+    t = _q(_positive("wall_thickness", wall_thickness))
+    height = _positive("wall_height", wall_height)
+    kiosk_dx = rng.uniform(-0.2, 0.2)
+    iw = 1.2  # island (kerb) width
+    gap = _q(max(lane, 2.0 * r + 1.0))  # between island columns
+    W = n_cols * L + (n_cols - 1) * gap
+    H = n_rows * iw + (n_rows - 1) * lane
+    need_x, need_y = W + 2 * (lane + 2.0) + 2 * t, H + ky + 2 * lane + 3.0 + 2 * t
+    if size is None:  # the drawn size grows to fit the drawn layout
+        lx, ly = max(lx, _q(need_x + 0.05)), max(ly, _q(need_y + 0.05))
+    if lx < need_x or ly < need_y:
+        raise ConfigError(
+            f"gas_station: size {lx} x {ly} is too small for {n_rows} x {n_cols} islands, lanes of {lane} m and a "
+            f"kiosk {ky} m deep (needs at least {need_x:.2f} x {need_y:.2f})"
+        )
+    world = _World((0.0, 0.0, lx, ly), r)
+    _outer_walls(world, t, height)
+    # kiosk against the north fence
+    kcx = _q(min(max(lx * (0.5 + kiosk_dx), t + 0.5 * kx + 0.5), lx - t - 0.5 * kx - 0.5))
+    world.add_structure(Solid.rect(kcx - 0.5 * kx, ly - t - ky, kcx + 0.5 * kx, ly - t, 0.0, 3.0, "wall", "kiosk"))
+    # pump islands: the block of islands is centred in x, its south edge a lane (+1 m) above the south fence
+    x0 = _q(0.5 * (lx - W))
+    y_south = t + lane + 1.0
+    y_north_free = ly - t - ky - lane  # the lane in front of the kiosk stays clear
+    y0 = _q(y_south + 0.5 * max(0.0, (y_north_free - y_south) - H) * rng.uniform(0.3, 0.7))
+    canopy_h = 4.5
+    rows_y = [y0 + j * (iw + lane) + 0.5 * iw for j in range(n_rows)]
+    cols_x = [x0 + i * (L + gap) + 0.5 * L for i in range(n_cols)]
+    for j, cy in enumerate(rows_y):
+        for i, cx in enumerate(cols_x):
+            tag = f"{j}_{i}"
+            world.add_structure(Solid.box(cx, cy, L, iw, 0.0, 0.0, 0.2, "obstacle", f"island_{tag}"))
+            for k, off in enumerate((-0.22, 0.22)):
+                world.add_structure(Solid.box(cx + off * L, cy, 0.8, 0.6, 0.0, 0.2, 1.8, "metal", f"pump_{tag}_{k}"))
+            for k, end in enumerate((-0.5, 0.5)):
+                world.add_structure(
+                    Solid.circle(cx + end * (L - 0.5), cy, 0.18, 0.0, canopy_h, "pillar", f"canopy_pillar_{tag}_{k}")
+                )
+    world.add_structure(
+        Solid.rect(x0 - 1.0, y0 - 1.5, x0 + W + 1.0, y0 + H + 1.5, canopy_h, canopy_h + 0.4, "metal", "canopy")
+    )
+    # route: south lane from the west, north through a gap between island columns, to the kiosk door
+    ys = _q(t + 0.5 * (lane + 1.0))
+    start_c = (t + 1.2, ys)
+    if n_cols > 1:
+        k = int(rng.integers(n_cols - 1))
+        xg = x0 + (k + 1) * (L + gap) - 0.5 * gap
+    else:
+        xg = x0 + W + 0.5 * lane + 1.0 if rng.random() < 0.5 else x0 - 0.5 * lane - 1.0
+    goal_c = (_q(kcx), _q(ly - t - ky - 1.2))
+    yk = goal_c[1]
+    world.path([start_c, (xg, ys), (xg, yk), goal_c])
+    # the open lanes stay open: the loop around the islands and the lanes between rows
+    xw, xe = x0 - 0.5 * lane - 1.0, x0 + W + 0.5 * lane + 1.0
+    world.path([(xw, ys), (xe, ys), (xe, yk), (xw, yk), (xw, ys)])
+    for j in range(n_rows - 1):
+        yl = rows_y[j] + 0.5 * (iw + lane)
+        world.path([(xw, yl), (xe, yl)])
+    start, goal = _region(*start_c), _region(*goal_c)
+    world.keep_rect(start)
+    world.keep_rect(goal)
+    inner = (t, t, lx - t, ly - t)
+    # parked cars along the east and west fences, nose to the fence
+    done = 0
+    for _ in range(30 * max(1, n_parked)):
+        if done >= n_parked:
+            break
+        east = rng.random() < 0.5
+        cl, cw = rng.uniform(4.2, 4.8), rng.uniform(1.7, 1.9)
+        cx = lx - t - 0.3 - 0.5 * cl if east else t + 0.3 + 0.5 * cl
+        cy = rng.uniform(t + 1.0, ly - t - 1.0)
+        car = Solid.box(cx, cy, cl, cw, 0.0, 0.0, rng.uniform(1.4, 1.6), "metal", world.name("parked_car"))
+        done += world.place(car, within=inner) >= 0
+    done = 0
+    for _ in range(25 * max(1, n_clutter)):
+        if done >= n_clutter:
+            break
+        x, y = rng.uniform(t + 0.4, lx - t - 0.4), rng.uniform(t + 0.4, ly - t - 0.4)
+        kind = _weighted(rng, (0.45, 0.25, 0.15, 0.15))
+        if kind == 0:
+            s = Solid.circle(x, y, rng.uniform(0.25, 0.35), 0.0, rng.uniform(0.8, 1.1), "bin", world.name("bin"))
+        elif kind == 1:
+            s = Solid.box(x, y, rng.uniform(1.0, 1.6), 0.4, 0.5 * math.pi * int(rng.integers(2)), 0.0, 3.0, "metal",
+                          world.name("sign"))  # fmt: skip
+        elif kind == 2:
+            s = Solid.box(x, y, 0.6, 0.5, 0.0, 0.0, 1.4, "metal", world.name("air_station"))
+        else:
+            s = _clutter_item(world, rng, x, y)
+        done += world.place(s, within=inner) >= 0
+    params = {
+        "size": [lx, ly],
+        "n_island_cols": n_cols,
+        "n_island_rows": n_rows,
+        "island_length": L,
+        "lane_width": lane,
+        "kiosk_size": [kx, ky],
+        "n_parked": n_parked,
+        "n_clutter": n_clutter,
+        "wall_thickness": t,
+        "wall_height": height,
+        "robot_radius": r,
+    }
+    return world.finish("gas_station", seed, params, start, goal, 0.0, None)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# narrow road (paper 004, Figure 7)
+# ---------------------------------------------------------------------------------------------------------
+def narrow_road(
+    seed: int,
+    *,
+    width: float | None = None,
+    n_bends: int | None = None,
+    segment_length: Sequence[float] | None = None,
+    n_parked: int | None = None,
+    wall_thickness: float = 0.15,
+    wall_height: float = 2.0,
+    robot_radius: float = 0.3,
+) -> Scene:
+    """A long narrow road between walls (fences, house fronts): ``n_bends`` right-angle bends alternating
+    between the long eastward legs and shorter northward or southward ones, and parked obstacles (cars where
+    the road is wide enough, otherwise motorbikes, bins and pallets) against the walls, each leaving the
+    centre line passable. Start at the west end, goal at the east end."""
+    rng = _rng(seed)
+    r = _positive("robot_radius", robot_radius)
+    w = _q(_positive("width", _pick(width, rng.uniform(2.4, 3.6))))
+    if w < 2.0 * r + 0.4:
+        raise ConfigError(f"narrow_road: width {w} m leaves no room for a robot of radius {r} m")
+    n_bends = _count("n_bends", _pick(n_bends, int(rng.integers(2, 5))))
+    seg = segment_length if segment_length is not None else (8.0, 14.0)
+    if len(seg) != 2 or not 0 < float(seg[0]) <= float(seg[1]):
+        raise ConfigError(f"segment_length must be (min, max) with 0 < min <= max, got {seg!r}")
+    s_lo, s_hi = max(float(seg[0]), w + 1.0), max(float(seg[1]), w + 1.0)
+    n_parked = _count("n_parked", _pick(n_parked, int(rng.integers(4, 10))))
+    t = _q(_positive("wall_thickness", wall_thickness))
+    height = _positive("wall_height", wall_height)
+    # centre line: E, (N|S), E, (N|S), ..., E
+    side = 1.0 if rng.random() < 0.5 else -1.0
+    # legs alternate east / vertical, n_bends + 1 legs in all
+    pts = [(0.0, 0.0)]
+    x, y = 0.0, 0.0
+    for k in range(n_bends + 1):
+        if k % 2 == 0:
+            x += _q(rng.uniform(s_lo, s_hi))
+        else:
+            y += side * _q(rng.uniform(0.6 * s_lo, 0.8 * s_hi))
+            side = -side if rng.random() < 0.5 else side
+        pts.append((x, y))
+    P = np.asarray(pts, float)
+    margin = 0.5 * w + t
+    ox, oy = margin - P[:, 0].min(), margin - P[:, 1].min()
+    P = P + [ox, oy]
+    lx, ly = _q(P[:, 0].max() + margin), _q(P[:, 1].max() + margin)
+    world = _World((0.0, 0.0, lx, ly), r)
+    # walls: every leg's two sides; at a bend the outer wall runs on to close the corner and the inner one
+    # stops where the next (previous) leg begins; the road ends are capped
+    h = 0.5 * w
+    dirs = [(P[k + 1] - P[k]) / np.hypot(*(P[k + 1] - P[k])) for k in range(len(P) - 1)]
+    for k in range(len(P) - 1):
+        a, b, d = P[k], P[k + 1], dirs[k]
+        n = np.array([-d[1], d[0]])
+        for sgn in (-1.0, 1.0):
+            side = sgn * n
+            ext_a = 0.0 if k == 0 else (-h if float(side @ dirs[k - 1]) < 0 else h + t)
+            ext_b = 0.0 if k == len(P) - 2 else (-h if float(side @ dirs[k + 1]) > 0 else h + t)
+            off = (h + 0.5 * t) * side
+            p0 = a - d * ext_a + off
+            p1 = b + d * ext_b + off
+            lo = np.minimum(p0, p1) - 0.5 * t * np.abs(n)
+            hi = np.maximum(p0, p1) + 0.5 * t * np.abs(n)
+            lo, hi = np.maximum(lo, 0.0), np.minimum(hi, [lx, ly])
+            world.add_structure(Solid.rect(lo[0], lo[1], hi[0], hi[1], 0.0, height, "wall", world.name("road_wall")))
+    for end, nxt in ((P[0], P[1]), (P[-1], P[-2])):
+        d = (nxt - end) / np.hypot(*(nxt - end))
+        n = np.array([-d[1], d[0]])
+        c = end - d * 0.5 * t
+        p0, p1 = c - n * (h + t), c + n * (h + t)
+        lo = np.maximum(np.minimum(p0, p1) - 0.5 * t * np.abs(d), 0.0)
+        hi = np.minimum(np.maximum(p0, p1) + 0.5 * t * np.abs(d), [lx, ly])
+        world.add_structure(Solid.rect(lo[0], lo[1], hi[0], hi[1], 0.0, height, "wall", world.name("road_end")))
+    d0 = (P[1] - P[0]) / np.hypot(*(P[1] - P[0]))
+    d1 = (P[-1] - P[-2]) / np.hypot(*(P[-1] - P[-2]))
+    start_c = (float(P[0, 0] + d0[0] * 1.0), float(P[0, 1] + d0[1] * 1.0))
+    goal_c = (float(P[-1, 0] - d1[0] * 1.0), float(P[-1, 1] - d1[1] * 1.0))
+    world.path([start_c, *[tuple(p) for p in P[1:-1]], goal_c])
+    start, goal = _region(*start_c, size=min(REGION_SIZE, w - 0.2)), _region(*goal_c, size=min(REGION_SIZE, w - 0.2))
+    world.keep_rect(start)
+    world.keep_rect(goal)
+    # parked obstacles flush with a wall, never closer than robot_radius + margin to the centre line
+    room = h - r - KEEP_MARGIN - 0.05
+    done = 0
+    for _ in range(40 * max(1, n_parked)):
+        if done >= n_parked or room <= 0.2:
+            break
+        k = int(rng.integers(len(P) - 1))
+        a, b = P[k], P[k + 1]
+        L = float(np.hypot(*(b - a)))
+        d = (b - a) / L
+        n = np.array([-d[1], d[0]])
+        kind = _weighted(rng, (0.4, 0.25, 0.2, 0.15))
+        if kind == 0 and room >= 1.6:
+            depth, length, hz, mat, name = rng.uniform(1.6, min(1.9, room)), rng.uniform(3.8, 4.6), 1.5, "metal", "car"
+        elif kind <= 1:
+            depth, length, hz, mat, name = rng.uniform(0.6, min(0.8, room)), rng.uniform(1.8, 2.2), 1.1, "metal", "bike"
+        elif kind == 2:
+            depth = min(0.6, room)
+            length, hz, mat, name = depth, 1.0, "bin", "bin"
+        else:
+            depth = rng.uniform(min(0.8, room) * 0.7, min(1.2, room))
+            length, hz, mat, name = rng.uniform(0.8, 1.2), 0.15, "pallet", "pallet"
+        s_along = rng.uniform(0.5 * length + 0.5, L - 0.5 * length - 0.5) if L > length + 1.0 else None
+        if s_along is None:
+            continue
+        sgn = 1.0 if rng.random() < 0.5 else -1.0
+        c = a + d * s_along + sgn * n * (h - 0.5 * depth - 0.02)
+        yaw = math.atan2(d[1], d[0])
+        solid = Solid.box(float(c[0]), float(c[1]), length, depth, yaw, 0.0, hz, mat, world.name(f"parked_{name}"))
+        done += world.place(solid) >= 0
+    params = {
+        "width": w,
+        "n_bends": n_bends,
+        "segment_length": [s_lo, s_hi],
+        "n_parked": n_parked,
+        "wall_thickness": t,
+        "wall_height": height,
+        "robot_radius": r,
+    }
+    return world.finish("narrow_road", seed, params, start, goal, _yaw(start_c, tuple(P[1])), None)
+
+
 GENERATORS: dict[str, Callable[..., Scene]] = {
     "corridor": corridor,
     "office": office,
@@ -1595,6 +1870,8 @@ GENERATORS: dict[str, Callable[..., Scene]] = {
     "warehouse": warehouse,
     "cluttered": cluttered,
     "maze": maze,
+    "gas_station": gas_station,
+    "narrow_road": narrow_road,
 }
 
 
