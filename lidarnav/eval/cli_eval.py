@@ -138,3 +138,46 @@ def barn_cmd(
     summary = {k: res[k] for k in SUMMARY_KEYS}
     summary.update(controller=controller, seed=seed, workers=workers, wall_s=res["wall_s"])
     typer.echo(json.dumps(summary))
+
+
+@eval_app.command("il")
+def il_cmd(
+    model: str | None = typer.Option(None, "--model", help="weights path (best.pt / run folder) or shipped name"),
+    kinds: str = typer.Option("corridor,hall", "--kinds", help="world kinds, comma-separated (episodes interleave)"),
+    episodes: int = typer.Option(20, "--episodes", min=1, help="episodes in total, split evenly over the kinds"),
+    seed: int = typer.Option(0, "--seed", min=0, help="evaluation seed S: world seeds eval_world_seed(S, i)"),
+    controller: str = typer.Option("auto", "--controller", help="auto | il-cnn | il-pfeiffer | classic"),
+    workers: int = typer.Option(1, "--workers", min=1, help="parallel processes"),
+    localization: str = typer.Option("ground_truth", "--localization", help="ground_truth | odometry"),
+    paper_protocol: bool = typer.Option(False, "--paper-protocol", help="UE1-UE4 x 5 goals, Tables 2-6"),
+    out: Path | None = typer.Option(None, "--out", "-o", help="write summary + per-episode records (.json)"),
+    json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
+    progress: bool = typer.Option(False, "--progress", help="one line per finished episode on stderr"),
+    set_: list[str] = typer.Option([], "--set", help="ILEvalConfig field=value (repeatable), e.g. time_base=10"),
+) -> None:
+    """Learned controllers (paper 000) and the classic navigator in closed loop on unseen worlds.
+
+    Example: lidarnav eval il --model il-cnn-compact --kinds corridor,office,hall --episodes 60 --seed 0 --json
+    """
+    from lidarnav.eval.il_eval import run_cli
+
+    def report(rec: dict, done: int, total: int) -> None:
+        typer.echo(f"[{done}/{total}] {rec['kind']} {rec['world_seed']}: {rec['outcome']} "
+                   f"({rec['reason']}), error {rec['goal_error_m']:.2f} m, {rec['time_s']:.1f} s", err=True)
+
+    try:
+        import yaml
+
+        sets = {}
+        for it in set_:
+            if "=" not in it:
+                raise typer.BadParameter(f"--set expects field=value, got {it!r}")
+            k, v = (s.strip() for s in it.split("=", 1))
+            sets[k] = yaml.safe_load(v)
+        text, summary = run_cli(model, kinds, episodes, seed, controller, workers, localization, paper_protocol,
+                                out, report if progress else None, sets)
+    except LidarnavError as e:
+        _fail(e)
+    if not json_only:
+        typer.echo(text)
+    typer.echo(json.dumps(summary))
