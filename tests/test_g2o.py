@@ -56,7 +56,10 @@ def test_se2_ops_match_pose2(a, b):
 def test_se2_log_matches_gtsam(p):
     import gtsam
 
-    np.testing.assert_allclose(se2_log(np.array(p)), gtsam.Pose2.Logmap(gtsam.Pose2(*p)), atol=1e-8)
+    # scaled tolerance: near w = 1e-7 GTSAM's own formula loses ~1e-9 relative to |t| (hypothesis found
+    # p = (0, 32.5, 1.19e-7): ours w/2 * y = 1.937e-6 exactly, GTSAM 1.907e-6)
+    tol = 1e-8 * (1.0 + abs(p[0]) + abs(p[1]))
+    np.testing.assert_allclose(se2_log(np.array(p)), gtsam.Pose2.Logmap(gtsam.Pose2(*p)), rtol=0, atol=tol)
 
 
 @pytest.mark.parametrize("n", [3, 6])
