@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from lidarnav.data import data_root
+
+# CI runs hypothesis derandomized (the same examples every run, so a red CI is a real regression, not a draw);
+# a developer's run explores new examples each time. Pick with HYPOTHESIS_PROFILE=ci|dev.
+settings.register_profile("ci", derandomize=True, print_blob=True)
+settings.register_profile("dev", print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "dev"))
+
 
 
 @pytest.fixture(scope="session")
