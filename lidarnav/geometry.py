@@ -20,6 +20,49 @@ def wrap_angle(a):
     )
 
 
+def se2_compose(a, b) -> np.ndarray:
+    """a ⊕ b for (…, 3) arrays of (x, y, theta): pose b, given in frame a, expressed in a's parent frame."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    out = np.empty(np.broadcast(a, b).shape)
+    out[..., 0] = a[..., 0] + c * b[..., 0] - s * b[..., 1]
+    out[..., 1] = a[..., 1] + s * b[..., 0] + c * b[..., 1]
+    out[..., 2] = wrap_angle(a[..., 2] + b[..., 2])
+    return out
+
+
+def se2_inverse(a) -> np.ndarray:
+    """a⁻¹ for (…, 3) arrays of (x, y, theta)."""
+    a = np.asarray(a, dtype=float)
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    out = np.empty_like(a)
+    out[..., 0] = -c * a[..., 0] - s * a[..., 1]
+    out[..., 1] = s * a[..., 0] - c * a[..., 1]
+    out[..., 2] = wrap_angle(-a[..., 2])
+    return out
+
+
+def se2_between(a, b) -> np.ndarray:
+    """a⁻¹ ⊕ b for (…, 3) arrays: pose b expressed in the frame of pose a."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    dx, dy = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
+    out = np.empty(np.broadcast(a, b).shape)
+    out[..., 0] = c * dx + s * dy
+    out[..., 1] = -s * dx + c * dy
+    out[..., 2] = wrap_angle(b[..., 2] - a[..., 2])
+    return out
+
+
+def se2_transform_points(points, pose) -> np.ndarray:
+    """(K, 2) points given in the frame of ``pose`` (x, y, theta), expressed in the pose's parent frame."""
+    p = np.asarray(points, dtype=float)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.stack([c * p[:, 0] - s * p[:, 1] + pose[0], s * p[:, 0] + c * p[:, 1] + pose[1]], axis=1)
+
+
 @dataclass(frozen=True)
 class Pose2:
     """A planar pose (x, y, theta): metres and radians."""

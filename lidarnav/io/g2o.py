@@ -25,39 +25,13 @@ import numpy as np
 
 from lidarnav.errors import ConfigError, LogFileError
 from lidarnav.fileio import atomic_write_text
+from lidarnav.geometry import se2_between, se2_compose, se2_inverse
 
 TAGS_2D = ("VERTEX_SE2", "EDGE_SE2", "FIX")
 TAGS_3D = ("VERTEX_SE3:QUAT", "EDGE_SE3:QUAT")
 
 
 # --------------------------------------------------------------------------------------------- SE(2) helpers
-def se2_compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a ⊕ b for (…, 3) arrays of (x, y, theta)."""
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
-    out = np.empty(np.broadcast(a, b).shape)
-    out[..., 0] = a[..., 0] + c * b[..., 0] - s * b[..., 1]
-    out[..., 1] = a[..., 1] + s * b[..., 0] + c * b[..., 1]
-    out[..., 2] = _wrap(a[..., 2] + b[..., 2])
-    return out
-
-
-def se2_inverse(a: np.ndarray) -> np.ndarray:
-    a = np.asarray(a, dtype=float)
-    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
-    out = np.empty_like(a)
-    out[..., 0] = -c * a[..., 0] - s * a[..., 1]
-    out[..., 1] = s * a[..., 0] - c * a[..., 1]
-    out[..., 2] = _wrap(-a[..., 2])
-    return out
-
-
-def se2_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a⁻¹ ⊕ b: pose b expressed in the frame of pose a."""
-    return se2_compose(se2_inverse(a), b)
-
-
 def se2_log(d: np.ndarray) -> np.ndarray:
     """SE(2) logarithm (…, 3) → (…, 3) tangent (vx, vy, w), GTSAM's Pose2.Logmap ordering."""
     d = np.asarray(d, dtype=float)
@@ -73,10 +47,6 @@ def se2_log(d: np.ndarray) -> np.ndarray:
     out[..., 1] = vy
     out[..., 2] = w
     return out
-
-
-def _wrap(a):
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def info_from_upper(v) -> np.ndarray:

@@ -19,25 +19,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lidarnav.errors import ConfigError
+from lidarnav.geometry import se2_between as between
+from lidarnav.geometry import se2_compose as compose
 from lidarnav.io.laserlog import LaserLog
 from lidarnav.slam.icp2d import IcpConfig, ReferenceScan, match_scans
-
-
-def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a (+) b for (3,) poses."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], _wrap(a[2] + b[2])])
-
-
-def between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a^-1 (+) b for (3,) poses: b expressed in a's frame."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    return np.array([c * dx + s * dy, -s * dx + c * dy, _wrap(b[2] - a[2])])
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)

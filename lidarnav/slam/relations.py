@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from lidarnav.errors import LogFileError
+from lidarnav.geometry import se2_between
 
 
 @dataclass
@@ -91,19 +92,11 @@ def read_relations(path, times=None, max_dt: float = 1e-4, strict: bool = False)
     return Relations(t1[ok], t2[ok], i[ok], j[ok], rel[ok], int((~ok).sum()), str(path))
 
 
-def _between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise a^-1 (+) b for (K, 3) pose arrays."""
-    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
-    dx, dy = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
-    th = (b[:, 2] - a[:, 2] + np.pi) % (2 * np.pi) - np.pi
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, th], axis=1)
-
-
 def relation_errors(poses, rels: Relations) -> np.ndarray:
     """(K, 2) absolute errors ``|e_xy|`` (m) and ``|e_theta|`` (rad) of every relation for (N, 3) poses."""
     poses = np.asarray(poses, dtype=np.float64)
-    est = _between(poses[rels.i], poses[rels.j])
-    e = _between(rels.rel, est)
+    est = se2_between(poses[rels.i], poses[rels.j])
+    e = se2_between(rels.rel, est)
     return np.stack([np.hypot(e[:, 0], e[:, 1]), np.abs(e[:, 2])], axis=1)
 
 

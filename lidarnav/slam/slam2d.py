@@ -34,30 +34,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lidarnav.errors import ConfigError
+from lidarnav.geometry import se2_between, se2_compose, se2_transform_points, wrap_angle
 from lidarnav.io.laserlog import LaserLog
 from lidarnav.slam.icp2d import IcpConfig, ReferenceScan, match_scans
 from lidarnav.slam.loop_closure import CorrelativeMatcher, LoopClosureConfig, find_candidates, verify_loop
 from lidarnav.slam.posegraph import KERNELS, PoseGraph2D
-
-
-def _compose(a, b) -> np.ndarray:
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], _wrap(a[2] + b[2])])
-
-
-def _between(a, b) -> np.ndarray:
-    c, s = math.cos(a[2]), math.sin(a[2])
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    return np.array([c * dx + s * dy, -s * dx + c * dy, _wrap(b[2] - a[2])])
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def _transform(p: np.ndarray, pose) -> np.ndarray:
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    return np.stack([c * p[:, 0] - s * p[:, 1] + pose[0], s * p[:, 0] + c * p[:, 1] + pose[1]], axis=1)
 
 
 def _default_loop() -> LoopClosureConfig:
@@ -243,7 +224,7 @@ def run_slam(log: LaserLog, config: SlamConfig | None = None, progress=False) ->
         for j in range(max(0, kf - cfg.local_map_keyframes + 1), kf + 1):
             p = kf_points[j]
             if j != kf:
-                p = _transform(p, _between(base, graph.pose(j)))
+                p = se2_transform_points(p, se2_between(base, graph.pose(j)))
             chunks.append(p[np.hypot(p[:, 0], p[:, 1]) < cfg.local_map_range])
         pts = np.concatenate(chunks) if chunks else np.zeros((0, 2))
         return ReferenceScan(pts, cfg.icp), pts
@@ -270,15 +251,15 @@ def run_slam(log: LaserLog, config: SlamConfig | None = None, progress=False) ->
         if k >= 2:
             dt_prev = log.scans[k - 1].t - log.scans[k - 2].t
             ratio = (sc.t - log.scans[k - 1].t) / dt_prev if dt_prev > 0 else 1.0
-            v = _between(est[k - 2], est[k - 1]) * min(max(ratio, 0.0), 3.0)
-            g_cv = _compose(est[k - 1], v)
+            v = se2_between(est[k - 2], est[k - 1]) * min(max(ratio, 0.0), 3.0)
+            g_cv = se2_compose(est[k - 1], v)
         else:
             g_cv = est[k - 1].copy()
         if use_odo:
-            hyps.append(_compose(est[k - 1], _between(log.scans[k - 1].odom, sc.odom)))
+            hyps.append(se2_compose(est[k - 1], se2_between(log.scans[k - 1].odom, sc.odom)))
             hyps.append(g_cv)
             kf_k = kf_scan[cur_kf]
-            hyps.append(_compose(est[kf_k], _between(log.scans[kf_k].odom, sc.odom)))
+            hyps.append(se2_compose(est[kf_k], se2_between(log.scans[kf_k].odom, sc.odom)))
         else:
             hyps.append(g_cv)
         kf_pose = graph.pose(cur_kf)
@@ -286,16 +267,16 @@ def run_slam(log: LaserLog, config: SlamConfig | None = None, progress=False) ->
         mpts = pts
         if pts.shape[0] > cfg.max_match_points:
             mpts = pts[np.linspace(0, pts.shape[0] - 1, cfg.max_match_points).round().astype(np.int64)]
-        init = _between(kf_pose, hyps[0])
+        init = se2_between(kf_pose, hyps[0])
         r = match_scans(ref, mpts, init, cfg.icp)
         ok = r.valid and r.inlier_ratio >= cfg.min_inlier_ratio
         tried = [hyps[0]]
         for h in hyps[1:]:
             if any(math.hypot(h[0] - t[0], h[1] - t[1]) < cfg.hypothesis_gap and
-                   abs(_wrap(h[2] - t[2])) < math.radians(cfg.hypothesis_gap_deg) for t in tried):
+                   abs(wrap_angle(h[2] - t[2])) < math.radians(cfg.hypothesis_gap_deg) for t in tried):
                 continue
             tried.append(h)
-            r2 = match_scans(ref, mpts, _between(kf_pose, h), cfg.icp)
+            r2 = match_scans(ref, mpts, se2_between(kf_pose, h), cfg.icp)
             ok2 = r2.valid and r2.inlier_ratio >= cfg.min_inlier_ratio
             if ok2 and (not ok or (r2.inlier_ratio, -r2.mean_error) > (r.inlier_ratio, -r.mean_error)):
                 r, ok = r2, True
@@ -311,7 +292,7 @@ def run_slam(log: LaserLog, config: SlamConfig | None = None, progress=False) ->
             valid[k] = True
         else:
             rel = init
-        est[k] = _compose(kf_pose, rel)
+        est[k] = se2_compose(kf_pose, rel)
         anchors[k] = cur_kf
         relative[k] = rel
         new_kf = (not ok) or math.hypot(rel[0], rel[1]) > cfg.kf_dist_linear or abs(rel[2]) > cfg.kf_dist_angular
@@ -322,7 +303,7 @@ def run_slam(log: LaserLog, config: SlamConfig | None = None, progress=False) ->
                 r2 = match_scans(ref_fine, pts, rel, icp_fine)
                 if r2.valid and r2.inlier_ratio >= cfg.min_inlier_ratio:
                     r, rel = r2, r2.pose.copy()
-                    est[k] = _compose(kf_pose, rel)
+                    est[k] = se2_compose(kf_pose, rel)
             idx = add_keyframe(k, est[k], pts)
             if ok:
                 cov = cfg.odom_cov_scale * r.cov if np.all(np.isfinite(r.cov)) else np.zeros((3, 3))
@@ -344,7 +325,7 @@ def run_slam(log: LaserLog, config: SlamConfig | None = None, progress=False) ->
                     m, sref = matchers[c]
                     if m is None:
                         continue
-                    guess_l = _between(kfp[c], kfp[idx])
+                    guess_l = se2_between(kfp[c], kfp[idx])
                     res = verify_loop(None, pts, guess_l, cfg.loop, matcher=m, reference=sref)
                     if res.accepted:
                         graph.add_loop(c, idx, res.pose, cov=res.cov, kernel=cfg.loop_kernel,
@@ -378,7 +359,7 @@ def run_slam(log: LaserLog, config: SlamConfig | None = None, progress=False) ->
     kfp = graph.poses()
     poses = np.empty((n, 3))
     for k in range(n):
-        poses[k] = _compose(kfp[anchors[k]], relative[k])
+        poses[k] = se2_compose(kfp[anchors[k]], relative[k])
     total = time.perf_counter() - t_start
     cpu = time.process_time() - c_start
     timing = {
@@ -402,7 +383,7 @@ def _submap(c: int, kfp: np.ndarray, kf_points: list[np.ndarray], cfg: SlamConfi
     hi = min(c + lc.submap_keyframes, newest - lc.min_keyframe_gap)
     chunks = []
     for j in range(max(0, c - lc.submap_keyframes), hi + 1):
-        p = _transform(kf_points[j], _between(kfp[c], kfp[j])) if j != c else kf_points[j]
+        p = se2_transform_points(kf_points[j], se2_between(kfp[c], kfp[j])) if j != c else kf_points[j]
         chunks.append(p[np.hypot(p[:, 0], p[:, 1]) < lc.max_range])
     pts = np.concatenate(chunks)
     if pts.shape[0] < 10:
