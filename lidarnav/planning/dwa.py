@@ -192,6 +192,24 @@ def resolve_robot(robot: RobotConfig | str | None) -> RobotConfig:
     raise ConfigError(f"robot must be a RobotConfig or a preset name, got {robot!r}")
 
 
+def resolve_config(cls, config, params: dict, what: str):
+    """A ``cls`` config (dataclass with ``from_dict`` / ``from_yaml``) from None, an instance, a dict or a YAML path,
+    with ``params`` (field names or their aliases) overriding it."""
+    if config is None:
+        base = cls()
+    elif isinstance(config, cls):
+        base = config
+    elif isinstance(config, dict):
+        base = cls.from_dict(config)
+    elif isinstance(config, str | Path):
+        base = cls.from_yaml(config)
+    else:
+        raise ConfigError(f"{what} config must be a {cls.__name__}, dict or YAML path, got {type(config).__name__}")
+    if params:
+        base = cls.from_dict({**dataclasses.asdict(base), **params})
+    return base
+
+
 # ---------------------------------------------------------------------------------------------------------
 # scan handling
 # ---------------------------------------------------------------------------------------------------------
@@ -1185,18 +1203,7 @@ class DWA:
     describes the decision (``mode``, ``reason``, ``n_admissible``, ``time_ms``, ...)."""
 
     def __init__(self, config: DWAConfig | dict | str | Path | None = None, robot=None, **params) -> None:
-        if config is None:
-            base = DWAConfig()
-        elif isinstance(config, DWAConfig):
-            base = config
-        elif isinstance(config, dict):
-            base = DWAConfig.from_dict(config)
-        elif isinstance(config, str | Path):
-            base = DWAConfig.from_yaml(config)
-        else:
-            raise ConfigError(f"DWA config must be a DWAConfig, dict or YAML path, got {type(config).__name__}")
-        if params:
-            base = DWAConfig.from_dict({**dataclasses.asdict(base), **params})
+        base = resolve_config(DWAConfig, config, params, "DWA")
         self.robot = resolve_robot(robot)
         self.config = base.for_robot(self.robot)
         self.tracker = PathTracker()

@@ -35,7 +35,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
@@ -45,6 +44,7 @@ from lidarnav.planning.base import Goal, Observation, register_controller
 from lidarnav.planning.dwa import (
     ControllerConfig,
     PathTracker,
+    resolve_config,
     resolve_robot,
     scan_points_base,
     scan_problem,
@@ -170,18 +170,7 @@ class RegulatedPurePursuit:
     ``stopped``), the carrot, lookahead, curvature and the regulated speeds."""
 
     def __init__(self, config=None, robot=None, **params) -> None:
-        if config is None:
-            base = RegulatedPurePursuitConfig()
-        elif isinstance(config, RegulatedPurePursuitConfig):
-            base = config
-        elif isinstance(config, dict):
-            base = RegulatedPurePursuitConfig.from_dict(config)
-        elif isinstance(config, str | Path):
-            base = RegulatedPurePursuitConfig.from_yaml(config)
-        else:
-            raise ConfigError(f"pure pursuit config must be a config, dict or YAML path, got {type(config).__name__}")
-        if params:
-            base = RegulatedPurePursuitConfig.from_dict({**dataclasses.asdict(base), **params})
+        base = resolve_config(RegulatedPurePursuitConfig, config, params, "pure pursuit")
         self.robot = resolve_robot(robot)
         self.config = base.for_robot(self.robot)
         self.tracker = PathTracker()
