@@ -213,6 +213,25 @@ def resolve_config(cls, config, params: dict, what: str):
 # ---------------------------------------------------------------------------------------------------------
 # scan handling
 # ---------------------------------------------------------------------------------------------------------
+def checked_inputs(obs: Observation, max_scan_age: float, last_cmd: tuple[float, float]):
+    """``(pose, (v, ω), None)`` from an observation a controller may use, or ``(None, None, reason)`` when it must
+    stop (pose not finite, scan missing or stale). A twist that is missing or not finite is replaced by
+    ``last_cmd``, the controller's previous command."""
+    pose = tuple(float(p) for p in obs.pose)
+    if len(pose) != 3 or not all(math.isfinite(p) for p in pose):
+        return None, None, f"invalid pose {obs.pose!r}"
+    problem = scan_problem(obs, max_scan_age)
+    if problem is not None:
+        return None, None, problem
+    try:
+        v_c, w_c = (float(a) for a in obs.twist)
+    except (TypeError, ValueError):
+        v_c, w_c = last_cmd
+    if not (math.isfinite(v_c) and math.isfinite(w_c)):
+        v_c, w_c = last_cmd
+    return pose, (v_c, w_c), None
+
+
 def scan_problem(obs: Observation, max_scan_age: float) -> str | None:
     """Why the scan in ``obs`` must not be used (missing, stale, bad mount), or None when it is fine."""
     if obs.scan is None:
@@ -1487,18 +1506,10 @@ class DWA:
     def act(self, obs: Observation, goal: Goal) -> Command:
         t0 = time.perf_counter()
         c = self.config
-        pose = tuple(float(p) for p in obs.pose)
-        if len(pose) != 3 or not all(math.isfinite(p) for p in pose):
-            return self._stop(f"invalid pose {obs.pose!r}")
-        problem = scan_problem(obs, c.max_scan_age)
+        pose, twist, problem = checked_inputs(obs, c.max_scan_age, self._last_cmd)
         if problem is not None:
             return self._stop(problem)
-        try:
-            v_c, w_c = (float(a) for a in obs.twist)
-        except (TypeError, ValueError):
-            v_c, w_c = self._last_cmd
-        if not (math.isfinite(v_c) and math.isfinite(w_c)):
-            v_c, w_c = self._last_cmd
+        v_c, w_c = twist
         key = (goal.x, goal.y, goal.yaw)
         if key != self._goal_key:
             self._goal_key = key

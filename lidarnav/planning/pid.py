@@ -25,17 +25,15 @@ lag, dω/dt = (u − ω) / τ, optionally with a gain error and a speed limit.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
 
 from lidarnav.errors import ConfigError
 from lidarnav.planning.base import Controller, Goal, Observation, make_controller, register_controller
-from lidarnav.planning.dwa import ControllerConfig, resolve_robot
+from lidarnav.planning.dwa import ControllerConfig, resolve_config, resolve_robot
 from lidarnav.robot import Command
 
 __all__ = ["PID", "FirstOrderMotors", "PIDConfig", "WheelPIDConfig", "WheelPIDController", "step_response"]
@@ -180,18 +178,7 @@ class WheelPIDController:
     :meth:`update` is the loop itself."""
 
     def __init__(self, config=None, robot=None, inner: Controller | str | None = None, **params) -> None:
-        if config is None:
-            cfg = WheelPIDConfig()
-        elif isinstance(config, WheelPIDConfig):
-            cfg = config
-        elif isinstance(config, dict):
-            cfg = WheelPIDConfig.from_dict(config)
-        elif isinstance(config, str | Path):
-            cfg = WheelPIDConfig.from_yaml(config)
-        else:
-            raise ConfigError(f"wheel PID config must be a config, dict or YAML path, got {type(config).__name__}")
-        if params:
-            cfg = WheelPIDConfig.from_dict({**dataclasses.asdict(cfg), **params})
+        cfg = resolve_config(WheelPIDConfig, config, params, "wheel PID")
         self.robot = resolve_robot(robot)
         if cfg.max_wheel_speed is None:
             r = self.robot

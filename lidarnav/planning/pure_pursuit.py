@@ -44,10 +44,10 @@ from lidarnav.planning.base import Goal, Observation, register_controller
 from lidarnav.planning.dwa import (
     ControllerConfig,
     PathTracker,
+    checked_inputs,
     resolve_config,
     resolve_robot,
     scan_points_base,
-    scan_problem,
     sweep_clearance,
 )
 from lidarnav.robot import Command, RobotConfig
@@ -200,18 +200,10 @@ class RegulatedPurePursuit:
 
     def act(self, obs: Observation, goal: Goal) -> Command:
         c = self.config
-        pose = tuple(float(p) for p in obs.pose)
-        if len(pose) != 3 or not all(math.isfinite(p) for p in pose):
-            return self._stop(f"invalid pose {obs.pose!r}")
-        problem = scan_problem(obs, c.max_scan_age)
+        pose, twist, problem = checked_inputs(obs, c.max_scan_age, self._last_cmd)
         if problem is not None:
             return self._stop(problem)
-        try:
-            v_c, w_c = (float(a) for a in obs.twist)
-        except (TypeError, ValueError):
-            v_c, w_c = self._last_cmd
-        if not (math.isfinite(v_c) and math.isfinite(w_c)):
-            v_c, w_c = self._last_cmd
+        v_c, w_c = twist
         x, y, th = pose
         key = (goal.x, goal.y, goal.yaw)
         if key != self._goal_key:
