@@ -9,9 +9,11 @@ kinds ``k_0 … k_{K-1}`` is of kind ``k_{i mod K}`` (``--episodes N`` is the to
 Start and goal are drawn like the expert's legs: cells of the 0.05 m occupancy grid (the robot's height band) at
 least ``bounding radius + clearance`` from every obstacle, start weighted by the size of its connected component
 (connectivity for the robot, as in :func:`lidarnav.learning.expert.sample_waypoints`), goal in the same component
-``min_leg`` … ``max_leg`` (3–12 m) from the start in a straight line. The start yaw is the bearing to the goal plus
-a uniform jitter of ``±start_yaw_jitter`` (the expert's tours start the same way); the goal's yaw θ_T for eq. 2 is
-the bearing of the straight line start → goal, as the expert's stops carry the bearing of the leg reaching them.
+``min_leg`` … ``max_leg`` (3–12 m) from the start in a straight line and reachable by a route at most ``max_detour``
+(1.5) times as long (geodesic distance on the robot's free space; the paper's goals, 3–10 m away round at most a
+couple of corridor turns, are of this kind, and so are the expert's legs). The start yaw is the bearing to the goal
+plus a uniform jitter of ``±start_yaw_jitter`` (the expert's tours start the same way); the goal's yaw θ_T for eq. 2
+is the bearing of the straight line start → goal, as the expert's stops carry the bearing of the leg reaching them.
 
 **Learned controllers** (``il-cnn``, ``il-pfeiffer``, any registered controller that reads
 ``observation.extra["cloud"]``) drive mapless, as in the paper: a :class:`Simulator` with the P3-DX preset, a VLP-16
@@ -82,6 +84,7 @@ class ILEvalConfig:
     time_per_m: float = 4.0  # s/m (the expert drives at <= 0.5 m/s: 2 s/m in a straight line)
     min_leg: float = 3.0  # m, start-goal straight-line distance
     max_leg: float = 12.0
+    max_detour: float | None = 1.5  # route (geodesic) <= this x straight line, as the expert's legs; None: any
     clearance: float = 0.3  # m of free space around start and goal beyond the robot's bounding radius
     start_yaw_jitter: float = 0.5  # rad
     min_separation: float = 1.5  # m between the goals of one start (paper protocol)
@@ -131,22 +134,24 @@ class Episode:
 # episodes
 # ---------------------------------------------------------------------------------------------------------
 def _free_cells(scene, robot, clearance: float):
-    """World xy of cells with ``clearance`` beyond the bounding radius and their robot-connectivity labels."""
+    """World xy of cells with ``clearance`` beyond the bounding radius, their robot-connectivity labels, and
+    (the robot's free-space mask, the cells' (row, col)) for geodesic distances."""
     from scipy import ndimage
 
     grid = scene.occupancy_grid(0.05, (scene.ground_z + 0.02, scene.ground_z + robot.height), mode="touch")
     dist = grid.distance_field()
-    labels, _ = ndimage.label(dist >= robot.bounding_radius + 0.05, structure=np.ones((3, 3), dtype=int))
+    conn = dist >= robot.bounding_radius + 0.05
+    labels, _ = ndimage.label(conn, structure=np.ones((3, 3), dtype=int))
     iy, ix = np.nonzero(dist >= robot.bounding_radius + clearance)
     if ix.size == 0:
         raise SpawnError(f"{scene.name or 'scene'}: no free space with {clearance} m clearance for start and goal")
     xs, ys = grid.cell_to_world(ix, iy)
-    return np.column_stack([xs, ys]), labels[iy, ix]
+    return np.column_stack([xs, ys]), labels[iy, ix], (conn, iy, ix)
 
 
 def sample_start_goal(scene, robot, config: ILEvalConfig, rng: np.random.Generator, n_goals: int = 1):
     """A start pose and ``n_goals`` goals (x, y, θ_T) for it, as described in the module docstring."""
-    xy, lab = _free_cells(scene, robot, config.clearance)
+    xy, lab, (conn, iy, ix) = _free_cells(scene, robot, config.clearance)
     counts = np.bincount(lab).astype(float)
     counts[0] = 0.0
     w = counts[lab]
@@ -156,7 +161,13 @@ def sample_start_goal(scene, robot, config: ILEvalConfig, rng: np.random.Generat
         i0 = int(rng.choice(len(xy), p=w / w.sum()))
         same = np.flatnonzero(lab == lab[i0])
         d = np.hypot(*(xy[same] - xy[i0]).T)
-        ok = same[(d >= config.min_leg) & (d <= config.max_leg)]
+        keep = (d >= config.min_leg) & (d <= config.max_leg)
+        if config.max_detour is not None and keep.any():
+            from lidarnav.planning.geodesic import geodesic_distances
+
+            geo = geodesic_distances(conn, (iy[i0], ix[i0]), 0.05)
+            keep &= geo[iy[same], ix[same]] <= config.max_detour * d + 1e-9
+        ok = same[keep]
         goals_i: list[int] = []
         for j in rng.permutation(ok):  # goals at least min_separation from each other
             if all(math.hypot(*(xy[j] - xy[g])) >= config.min_separation for g in goals_i):

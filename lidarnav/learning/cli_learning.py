@@ -63,8 +63,13 @@ def collect_cmd(
     set_: list[str] = typer.Option([], "--set", help="ExpertConfig field=value (repeatable), e.g. max_steps=200"),
     compress: bool = typer.Option(False, "--compress", help="write compressed .npz shards"),
     json_only: bool = typer.Option(False, "--json", help="no progress bar; print only the JSON summary"),
+    learner: str | None = typer.Option(
+        None, "--learner", help="DAgger: the learner drives (weights path or shipped name), the expert labels"
+    ),
+    beta: float = typer.Option(0.0, "--beta", help="DAgger: probability a step executes the expert's command"),
 ) -> None:
-    """Record expert tours (A → … → F → A) in generated worlds; resumable: a rerun skips complete shards."""
+    """Record expert tours (A → … → F → A) in generated worlds; resumable: a rerun skips complete shards.
+    With ``--learner`` the tours are DAgger tours: the learned controller drives and the expert labels."""
     from lidarnav.learning.collect import collect
 
     try:
@@ -80,6 +85,7 @@ def collect_cmd(
             ray_address,
             compress,
             progress=not json_only,
+            dagger=None if learner is None else {"model": learner, "beta": beta},
         )
     except LidarnavError as e:
         _fail(e)

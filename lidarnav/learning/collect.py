@@ -91,14 +91,22 @@ def plan_tasks(kinds, worlds: int, seed: int, split: str = "train") -> list[Task
     return out
 
 
-def collect_one(task: Task, expert: dict, compress: bool = False) -> tuple[bytes, dict]:
-    """Record one tour; returns the shard bytes and a summary (runs in a Ray worker or in-process)."""
+def collect_one(task: Task, expert: dict, compress: bool = False, dagger: dict | None = None) -> tuple[bytes, dict]:
+    """Record one tour (a DAgger tour when ``dagger`` is given); returns the shard bytes and a summary (runs in a
+    Ray worker or in-process)."""
     from lidarnav.errors import SpawnError
     from lidarnav.learning.expert import ExpertConfig, record_tour
 
     t0 = time.perf_counter()
     try:
-        tour = record_tour(task.kind, task.seed, ExpertConfig.from_dict(expert), episode=task.episode)
+        if dagger is not None:
+            from lidarnav.learning.dagger import DaggerConfig, record_dagger_tour
+
+            tour = record_dagger_tour(
+                task.kind, task.seed, ExpertConfig.from_dict(expert), DaggerConfig.from_dict(dagger), task.episode
+            )
+        else:
+            tour = record_tour(task.kind, task.seed, ExpertConfig.from_dict(expert), episode=task.episode)
     except SpawnError as e:  # no room for the waypoints in this world: deterministic, recorded and not retried
         return b"", {"samples": 0, "error": str(e)}
     tour.meta.update(split=task.split, schema_version=SCHEMA_VERSION)
@@ -110,6 +118,8 @@ def collect_one(task: Task, expert: dict, compress: bool = False) -> tuple[bytes
         "wall_s": round(time.perf_counter() - t0, 3),
         "sim_s": round(float(tour.arrays["t"][-1]) + 0.1, 1) if tour.samples else 0.0,
     }
+    if dagger is not None:
+        info["learner_steps"] = tour.meta["learner_steps"]
     return data, {"samples": tour.samples, **info}
 
 
@@ -168,13 +178,22 @@ def collect(
     ray_address: str | None = None,
     compress: bool = False,
     progress: bool = True,
+    dagger=None,
 ) -> CollectReport:
-    """Collect (or resume) a dataset in ``out``; see the module docstring."""
+    """Collect (or resume) a dataset in ``out``; see the module docstring. ``dagger`` (a ``DaggerConfig`` or
+    its dict) records DAgger tours instead of expert tours (:mod:`lidarnav.learning.dagger`)."""
     from lidarnav.learning.expert import ExpertConfig
 
     out = Path(out)
     exp = expert if isinstance(expert, ExpertConfig) else ExpertConfig.from_dict(expert or {})
     exp_d = exp.to_dict()
+    dag_d = None
+    if dagger is not None:
+        from lidarnav.learning.dagger import DaggerConfig
+
+        dag_d = (dagger if isinstance(dagger, DaggerConfig) else DaggerConfig.from_dict(dict(dagger))).to_dict()
+        if split != "train":
+            raise ConfigError("DAgger tours are training data: split must be 'train'")
     tasks = plan_tasks(kinds, worlds, seed, split)
     rep = CollectReport(out, len(tasks))
     t_start = time.perf_counter()
@@ -186,13 +205,22 @@ def collect(
         except CheckpointError:  # absent or unreadable: start a new one (shards are re-verified below)
             if (out / "manifest.json").exists():
                 (out / "manifest.json").rename(out / f"manifest.json.broken-{int(time.time())}")
-            man = Manifest(kind="demonstrations", config={"expert": exp_d})
+            man = Manifest(kind="demonstrations" if dag_d is None else "dagger", config={"expert": exp_d})
         old = man.config.get("expert")
         if old is not None and old != exp_d:
             raise ConfigError(
                 f"{out}: collected with another expert config (fields {', '.join(_config_diff(old, exp_d))} "
                 "differ); use a new directory"
             )
+        old_d = man.config.get("dagger")
+        if (man.shards or old_d is not None) and old_d != dag_d:
+            if old_d and dag_d:
+                why = f"DAgger tours of another DAgger config (fields {', '.join(_config_diff(old_d, dag_d))} differ)"
+            else:
+                why = "DAgger tours, not expert tours" if old_d else "expert tours, not DAgger tours"
+            raise ConfigError(f"{out}: holds {why}; use a new directory")
+        if dag_d is not None:
+            man.config["dagger"] = dag_d
         man.config.update(
             expert=exp_d,
             compress=bool(compress),
@@ -253,10 +281,10 @@ def collect(
             if not todo:
                 pass
             elif use_ray:
-                _run_ray(todo, exp_d, compress, workers, ray_address, finish, advance)
+                _run_ray(todo, exp_d, compress, workers, ray_address, finish, advance, dag_d)
             else:
                 for t in todo:
-                    data, info = collect_one(t, exp_d, compress)
+                    data, info = collect_one(t, exp_d, compress, dag_d)
                     finish(t, data, info)
                     advance(t, info)
     rep.wall_s = time.perf_counter() - t_start
@@ -296,7 +324,7 @@ def _progress(enabled: bool, total: int):
         yield advance
 
 
-def _run_ray(todo, exp_d, compress, workers, address, finish, advance) -> None:
+def _run_ray(todo, exp_d, compress, workers, address, finish, advance, dag_d=None) -> None:
     import ray
 
     started = False
@@ -309,7 +337,7 @@ def _run_ray(todo, exp_d, compress, workers, address, finish, advance) -> None:
         started = True
     try:
         remote = ray.remote(num_cpus=1, max_retries=1)(collect_one)
-        refs = {remote.remote(t, exp_d, compress): t for t in todo}
+        refs = {remote.remote(t, exp_d, compress, dag_d): t for t in todo}
         pending = list(refs)
         while pending:
             done, pending = ray.wait(pending, num_returns=1)

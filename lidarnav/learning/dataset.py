@@ -24,8 +24,10 @@ field          dtype, shape meaning
 ============== ============ ==============================================================================
 
 Optional per-sample fields written by augmentation: ``aug`` (i1, index into ``augment.TRANSFORMS``) and ``merged``
-(i1, 1 for a stage-2 sample whose target is the waypoint after next). Shard-level entries: ``schema_version``,
-``world_kind``, ``world_seed``, ``waypoints`` (S+1, 3: the tour's stops, world frame) and ``meta_json``.
+(i1, 1 for a stage-2 sample whose target is the waypoint after next); by DAgger (:mod:`lidarnav.learning.dagger`):
+``cmd_exec`` (f4 (N, 2), the command executed; ``cmd`` stays the expert's label). Shard-level entries:
+``schema_version``, ``world_kind``, ``world_seed``, ``waypoints`` (S+1, 3: the tour's stops, world frame) and
+``meta_json``.
 
 ``read_shard`` validates everything and raises :class:`~lidarnav.errors.CheckpointError` naming the file and what is
 wrong; ``open_dataset`` checks every shard of a manifest (sha256, schema, shapes, dtypes from the ``.npy`` headers,
@@ -71,6 +73,7 @@ SAMPLE_FIELDS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
 OPTIONAL_FIELDS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
     "aug": (np.dtype(np.int8), ()),
     "merged": (np.dtype(np.int8), ()),
+    "cmd_exec": (np.dtype(np.float32), (2,)),  # DAgger: the command executed (``cmd`` is the expert's label)
 }
 SHARD_KEYS = ("schema_version", "world_kind", "world_seed", "waypoints", "meta_json")
 
@@ -375,7 +378,8 @@ class ILDataset:
                 if f in z:
                     parts[f].append(z[f])
                 else:  # optional field absent in an un-augmented shard: identity / not merged
-                    parts[f].append(np.zeros(n, OPTIONAL_FIELDS[f][0]))
+                    dt, shape = OPTIONAL_FIELDS[f]
+                    parts[f].append(np.zeros((n, *shape), dt))
         out = {}
         for f in fields:
             dt, shape = SAMPLE_FIELDS.get(f) or OPTIONAL_FIELDS[f]
@@ -426,6 +430,46 @@ def open_dataset(directory, split: str | None = None, verify: bool = True) -> IL
         if p.name not in listed:
             skipped.append((p.name, f"{p}: not in manifest (an interrupted or foreign shard)"))
     return ILDataset(root, man, ok, skipped)
+
+
+class DatasetUnion:
+    """Several dataset directories read as one (expert tours + DAgger rounds): fields concatenated in the order
+    given, ``episode`` renumbered so that episodes of different directories never share an id (the validation
+    split is by episode). ``manifest`` is the list of the parts' manifests (what the training fingerprint
+    hashes); ``skipped`` joins the parts' refused shards, prefixed with their directory."""
+
+    def __init__(self, parts: list[ILDataset]) -> None:
+        if not parts:
+            raise CheckpointError("a dataset union needs at least one dataset directory")
+        self.parts = list(parts)
+        self.root = self.parts[0].root
+        self.manifest = [p.manifest.model_dump(mode="json") for p in self.parts]
+        self.skipped = [(f"{p.root}/{f}", why) for p in self.parts for f, why in p.skipped]
+
+    def __len__(self) -> int:
+        return sum(len(p) for p in self.parts)
+
+    @property
+    def fields(self) -> list[str]:
+        return list(SAMPLE_FIELDS)
+
+    def arrays(self, fields=None) -> dict[str, np.ndarray]:
+        fields = list(SAMPLE_FIELDS) if fields is None else list(fields)
+        got = [p.arrays(fields) for p in self.parts]
+        if "episode" in fields:
+            offset = 0
+            for g in got:
+                ep = g["episode"].astype(np.int64)
+                g["episode"] = (ep + offset).astype(np.int32)
+                offset += int(ep.max()) + 1 if ep.size else 0
+        return {f: np.concatenate([g[f] for g in got]) for f in fields}
+
+
+def open_datasets(directories, split: str | None = None, verify: bool = True) -> ILDataset | DatasetUnion:
+    """One directory: :func:`open_dataset`; several (a list): their :class:`DatasetUnion`."""
+    if isinstance(directories, str | Path):
+        return open_dataset(directories, split, verify)
+    return DatasetUnion([open_dataset(d, split, verify) for d in directories])
 
 
 def describe(ds: ILDataset) -> dict:

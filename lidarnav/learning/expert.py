@@ -4,11 +4,15 @@ The paper's operator drove a P3-DX with a VLP-16 among six points and back to th
 of the free space and avoiding obstacles. Here the operator is :class:`~lidarnav.navigation.navigator.Navigator`
 (cost-aware A* on the static costmap + DWA, ground-truth localisation) on a generated world:
 
-- **Waypoints**: ``n_waypoints`` stops drawn from free space at least ``robot radius + waypoint_clearance`` from
-  any obstacle (distance field of the 0.05 m occupancy grid in the robot's height band), all in the start's
-  connected component, consecutive stops ``min_leg`` … ``max_leg`` apart (straight line), every stop at least
-  ``min_separation`` from the earlier ones. The tour is stops 0, 1, …, n-1, 0. Stop ``k``'s yaw θ_T (for eq. 2's
-  θ_d) is the bearing of the straight line from stop ``k-1`` to stop ``k`` (stop 0: the bearing from the last stop).
+- **Waypoints**: ``n_waypoints`` stops drawn from free space at least ``robot radius + waypoint_clearance`` from any
+  obstacle (distance field of the 0.05 m occupancy grid in the robot's height band), all in the start's connected
+  component, consecutive stops ``min_leg`` … ``max_leg`` apart (straight line) and joined by a route at most
+  ``max_detour`` (1.5) times as long (geodesic distance on the robot's free space — a mapless policy that sees only
+  the LiDAR and C_d cannot know that the way to a stop behind a wall starts in the other direction, so such legs
+  would teach it contradictory labels; the paper's goals were 3–10 m away round at most a couple of corridor turns),
+  every stop at least ``min_separation`` from the earlier ones. The tour is stops 0, 1, …, n-1, 0. Stop ``k``'s yaw
+  θ_T (for eq. 2's θ_d) is the bearing of the straight line from stop ``k-1`` to stop ``k`` (stop 0: the bearing
+  from the last stop).
 - **Middle of free space**: the expert's costmap inflates obstacles by ``inflation_radius`` = 1.5 m with a gentle
   ``cost_scaling_factor`` = 2.0, so the inflation cost still falls across a whole corridor and the cost-aware
   A* path runs down its middle (the Navigator's default 0.55 m leaves a zero-cost band of ~1 m in a 2 m corridor
@@ -54,6 +58,7 @@ class ExpertConfig:
     min_leg: float = 3.0  # m between consecutive stops (straight line)
     max_leg: float = 12.0
     min_separation: float = 1.5  # m from every earlier stop
+    max_detour: float | None = 1.5  # route (geodesic) <= this x straight line per leg; None: any route
     dt: float = 0.1  # 10 Hz, the VLP-16 rate
     max_speed: float = 0.5  # m/s, DWA max_vel_x (a P3-DX driven by hand indoors)
     inflation_radius: float = 1.5
@@ -76,6 +81,8 @@ class ExpertConfig:
             raise ConfigError(f"ExpertConfig.n_waypoints must be >= 2, got {self.n_waypoints}")
         if not (0 < self.min_leg < self.max_leg):
             raise ConfigError(f"ExpertConfig needs 0 < min_leg < max_leg, got {self.min_leg}, {self.max_leg}")
+        if self.max_detour is not None and not self.max_detour >= 1.0:
+            raise ConfigError(f"ExpertConfig.max_detour must be >= 1 or None, got {self.max_detour}")
         if not (self.dt > 0 and self.max_speed > 0 and self.leg_time_limit > 0):
             raise ConfigError("ExpertConfig needs dt, max_speed and leg_time_limit > 0")
         if self.max_steps is not None and self.max_steps < 1:
@@ -124,7 +131,8 @@ def sample_waypoints(scene, robot, config: ExpertConfig, rng: np.random.Generato
     need = robot.bounding_radius + config.waypoint_clearance
     free = dist >= need
     # connectivity for the robot itself (a stop in a closet behind a 0.5 m door must still be reachable)
-    labels, _ = ndimage.label(dist >= robot.bounding_radius + 0.05, structure=np.ones((3, 3), dtype=int))
+    conn = dist >= robot.bounding_radius + 0.05
+    labels, _ = ndimage.label(conn, structure=np.ones((3, 3), dtype=int))
     iy, ix = np.nonzero(free)
     if ix.size == 0:
         raise SpawnError(f"{scene.name or 'scene'}: no free space with {need:.2f} m clearance for the waypoints")
@@ -144,7 +152,13 @@ def sample_waypoints(scene, robot, config: ExpertConfig, rng: np.random.Generato
             prev = xy[stops[-1]]
             d = np.hypot(*(xy[same] - prev).T)
             sep = np.min(np.hypot(*(xy[same][:, None, :] - xy[stops][None]).transpose(2, 0, 1)), axis=1)
-            ok = same[(d >= config.min_leg) & (d <= config.max_leg) & (sep >= config.min_separation)]
+            keep = (d >= config.min_leg) & (d <= config.max_leg) & (sep >= config.min_separation)
+            if config.max_detour is not None and keep.any():
+                from lidarnav.planning.geodesic import geodesic_distances
+
+                geo = geodesic_distances(conn, (iy[stops[-1]], ix[stops[-1]]), res)
+                keep &= geo[iy[same], ix[same]] <= config.max_detour * d + 1e-9
+            ok = same[keep]
             if ok.size == 0:
                 break
             stops.append(int(ok[rng.integers(ok.size)]))

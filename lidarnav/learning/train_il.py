@@ -111,7 +111,9 @@ class TrainILConfig(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    dataset: str = Field("out/datasets/il", description="dataset folder for open_dataset, or 'synthetic'")
+    dataset: str | list[str] = Field(
+        "out/datasets/il", description="dataset folder (or a list of folders, read as one), or 'synthetic'"
+    )
     dataset_split: str | None = Field(None, description="split passed to open_dataset (None: all samples)")
     synthetic: SyntheticSection = Field(default_factory=SyntheticSection)
     model: ModelSection = Field(default_factory=ModelSection)
@@ -126,6 +128,9 @@ class TrainILConfig(BaseModel):
     patience: int = Field(5, ge=0, description="early stopping after this many epochs without improvement; 0 = off")
     min_delta: float = Field(1e-4, ge=0, description="smallest validation-MAE drop that counts as improvement")
     checkpoint_dir: str = "out/il/compact"
+    init_from: str | None = Field(
+        None, description="start from these weights (best.pt / last.pt of the same architecture): DAgger rounds"
+    )
     threads: int | None = Field(2, ge=1, description="torch.set_num_threads; None leaves torch's default")
     max_train_batches: int | None = Field(None, ge=1, description="cap on batches per epoch (smoke runs)")
     progress: bool = True
@@ -165,15 +170,15 @@ def _open_dataset(cfg: TrainILConfig):
 
         s = cfg.synthetic
         return SyntheticILDataset(s.episodes, s.steps, s.seed)
-    from lidarnav.learning.dataset import open_dataset
+    from lidarnav.learning.dataset import open_datasets
 
-    return open_dataset(cfg.dataset, cfg.dataset_split)
+    return open_datasets(cfg.dataset, cfg.dataset_split)
 
 
 def dataset_fingerprint(dataset, directory: str | None = None) -> str:
     """sha256 of the dataset manifest (its ``manifest`` attribute, or ``manifest.json`` in ``directory``)."""
     manifest = getattr(dataset, "manifest", None)
-    if isinstance(manifest, dict):
+    if isinstance(manifest, dict | list):
         blob = json.dumps(manifest, sort_keys=True, default=str).encode()
     elif directory and (Path(directory) / "manifest.json").is_file():
         blob = (Path(directory) / "manifest.json").read_bytes()
@@ -364,7 +369,8 @@ def train(config: TrainILConfig | dict, dataset=None, resume: bool = False, log=
     ds = dataset if dataset is not None else _open_dataset(cfg)
     for name, why in getattr(ds, "skipped", []) or []:
         log(f"dataset: skipped shard {name}: {why}")
-    manifest = dataset_fingerprint(ds, None if cfg.dataset == "synthetic" else cfg.dataset)
+    one_dir = isinstance(cfg.dataset, str) and cfg.dataset != "synthetic"
+    manifest = dataset_fingerprint(ds, cfg.dataset if one_dir else None)
     mcfg = cfg.model.build_config()
     x, t, y, ep, ok = _load_arrays(ds, mcfg, cfg)
     train_idx, val_idx = split_by_episode(ep, cfg.val_fraction, cfg.seed)
@@ -375,6 +381,13 @@ def train(config: TrainILConfig | dict, dataset=None, resume: bool = False, log=
 
     torch.manual_seed(cfg.seed)
     model = build_model(mcfg)
+    if cfg.init_from and not (resume and last_path.exists()):
+        init, _ = load_weights(cfg.init_from, expect_kind=mcfg.kind)
+        if init.config.model_dump(mode="json") != mcfg.model_dump(mode="json"):
+            diff = _config_diff(init.config.model_dump(mode="json"), mcfg.model_dump(mode="json"))
+            raise CheckpointError(f"init_from {cfg.init_from}: another model config ({'; '.join(diff)})")
+        model.load_state_dict(init.state_dict())
+        log(f"initialised from {cfg.init_from}")
     optim = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     log(describe(model))
     log(
