@@ -510,7 +510,7 @@ def _grid_clouds():
 
 
 @pytest.mark.parametrize("name", sorted(_grid_clouds()))
-@pytest.mark.parametrize("k", [1, 2, 20])
+@pytest.mark.parametrize("k", [1, 2, 10, 20, 50])  # 10, 20, 50: the kernels specialised for that k
 def test_grid_knn_equals_tree_bit_for_bit(name, k):
     xyz = _grid_clouds()[name]
     k = min(k, len(xyz))
@@ -519,6 +519,15 @@ def test_grid_knn_equals_tree_bit_for_bit(name, k):
     np.testing.assert_array_equal(F._knn_means(xyz, k), tree)
     dist, _ = cKDTree(xyz).query(xyz, k=k)
     np.testing.assert_allclose(tree, dist.reshape(len(xyz), k).mean(1), rtol=1e-12, atol=1e-12)
+
+
+def test_thread_pool_is_kept_and_renewed_after_fork(monkeypatch):
+    a = F._pool(2)
+    assert F._pool(2) is a
+    pid = F.os.getpid()
+    monkeypatch.setattr(F.os, "getpid", lambda: pid + 1)  # as in a forked child
+    b = F._pool(2)
+    assert b is not a and list(b.map(lambda x: x * 2, [1, 2])) == [2, 4]
 
 
 @pytest.mark.parametrize("budget", [0, 30])

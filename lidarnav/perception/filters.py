@@ -50,6 +50,8 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
+import threading
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 
@@ -693,41 +695,40 @@ def _sph_build(xyz, el_bin, points_per_cell):  # pragma: no cover - numba
 
 
 @nb.njit(inline="always")
-def _scan_points(sp, a, b, qx, qy, qz, best, p, k):  # pragma: no cover - numba
-    """Merge the squared distances of sorted points a..b-1 into the ascending top-k list ``best[p]``.
+def _scan_points(sp, a, b, qx, qy, qz, best, k, kb):  # pragma: no cover - numba
+    """Merge the squared distances of sorted points a..b-1 into the ascending top-k list ``best[:k]``.
 
-    A closer candidate is merged branch-free into the other row, ``new[t] = min(old[t], max(d, old[t - 1]))``
-    (a loop without data-dependent exits or stores, so it vectorises; min / max return an operand, so the values
-    stay exact). Returns the row now current.
+    A closer candidate is merged branch-free and in place, from the top down: ``best[t] = min(best[t], max(d,
+    best[t - 1]))`` for t = kb-1 … 1, then ``best[0] = min(best[0], d)`` (no data-dependent exits; min / max return
+    an operand, so the values stay exact). ``kb`` is the merge length: ``k`` itself, a compile-time constant in the
+    specialised kernels (the loop is then unrolled, ~15 % faster at k = 20).
     """
     for j in range(a, b):
         dx = sp[j, 0] - qx
         dy = sp[j, 1] - qy
         dz = sp[j, 2] - qz
         dd = dx * dx + dy * dy + dz * dz
-        if dd < best[p, k - 1]:
-            o = 1 - p
-            best[o, 0] = min(best[p, 0], dd)
-            for t in range(1, k):
-                best[o, t] = min(best[p, t], max(dd, best[p, t - 1]))
-            p = o
-    return p
+        if dd < best[k - 1]:
+            for t in range(kb - 1, 0, -1):
+                best[t] = min(best[t], max(dd, best[t - 1]))
+            best[0] = min(best[0], dd)
 
 
 @nb.njit(inline="always")
-def _scan_row_cols(sp, start, n_az, r, lo, hi, qx, qy, qz, best, p, k):  # pragma: no cover - numba
+def _scan_row_cols(sp, start, n_az, r, lo, hi, qx, qy, qz, best, k, kb):  # pragma: no cover - numba
     """Scan columns lo..hi of row r; -n_az < lo <= hi < 2 n_az, wrapping around (all columns once if hi - lo + 1
-    >= n_az). Returns the current row of ``best``."""
+    >= n_az)."""
     base = r * n_az
     if hi - lo + 1 >= n_az:
-        return _scan_points(sp, start[base], start[base + n_az], qx, qy, qz, best, p, k)
-    if lo < 0:
-        p = _scan_points(sp, start[base + lo + n_az], start[base + n_az], qx, qy, qz, best, p, k)
-        return _scan_points(sp, start[base], start[base + hi + 1], qx, qy, qz, best, p, k)
-    if hi >= n_az:
-        p = _scan_points(sp, start[base + lo], start[base + n_az], qx, qy, qz, best, p, k)
-        return _scan_points(sp, start[base], start[base + hi - n_az + 1], qx, qy, qz, best, p, k)
-    return _scan_points(sp, start[base + lo], start[base + hi + 1], qx, qy, qz, best, p, k)
+        _scan_points(sp, start[base], start[base + n_az], qx, qy, qz, best, k, kb)
+    elif lo < 0:
+        _scan_points(sp, start[base + lo + n_az], start[base + n_az], qx, qy, qz, best, k, kb)
+        _scan_points(sp, start[base], start[base + hi + 1], qx, qy, qz, best, k, kb)
+    elif hi >= n_az:
+        _scan_points(sp, start[base + lo], start[base + n_az], qx, qy, qz, best, k, kb)
+        _scan_points(sp, start[base], start[base + hi - n_az + 1], qx, qy, qz, best, k, kb)
+    else:
+        _scan_points(sp, start[base + lo], start[base + hi + 1], qx, qy, qz, best, k, kb)
 
 
 @nb.njit(inline="always")
@@ -743,17 +744,17 @@ def _row_points(start, n_az, r, lo, hi):  # pragma: no cover - numba
     return start[base + hi + 1] - start[base + lo]
 
 
-@nb.njit(cache=True, nogil=True)
-def _sph_knn_mean(grid, k, budget, queries, out, flag):  # pragma: no cover - numba
+@nb.njit(inline="always")
+def _sph_knn_core(grid, k, kb, budget, queries, out, flag):  # pragma: no cover - numba
     """For the sorted points ``queries`` of ``grid`` (``_sph_build``'s result): mean distance to the k nearest
     points (itself included), summed in ascending order (as the k-d tree kernel and Open3D do), into ``out``;
     or ``flag`` set when the query needed more than ``budget`` distance evaluations (``out`` then undefined).
-    Returns the number of distance evaluations made.
+    Returns the number of distance evaluations made. ``kb`` = ``k``: see ``_scan_points``.
     """
     sp, srho, srr, srow, scol, order, start, edge, below, above, n_az, rmax = grid
     nrows = below.shape[0]
     eps = 1e-10 * (1.0 + rmax)
-    best = np.empty((2, k))
+    best = np.empty(k)
     total = 0
     for qi in range(queries.shape[0]):
         i = queries[qi]
@@ -765,9 +766,9 @@ def _sph_knn_mean(grid, k, budget, queries, out, flag):  # pragma: no cover - nu
         rho = srho[i]
         rng = srr[i]
         for q in range(k):
-            best[0, q] = np.inf
+            best[q] = np.inf
         base = r * n_az
-        p = _scan_points(sp, start[base + c], start[base + c + 1], qx, qy, qz, best, 0, k)
+        _scan_points(sp, start[base + c], start[base + c + 1], qx, qy, qz, best, k, kb)
         ev = start[base + c + 1] - start[base + c]
         r0 = r
         r1 = r
@@ -787,7 +788,7 @@ def _sph_knn_mean(grid, k, budget, queries, out, flag):  # pragma: no cover - nu
             if bnd == np.inf:
                 break
             bnd = bnd * (1.0 - 1e-12) - eps
-            if bnd >= 0.0 and best[p, k - 1] <= bnd * bnd:
+            if bnd >= 0.0 and best[k - 1] <= bnd * bnd:
                 break
             if ev > budget:
                 done = False
@@ -801,7 +802,7 @@ def _sph_knn_mean(grid, k, budget, queries, out, flag):  # pragma: no cover - nu
                     r1 += 1
                     rr = r1
                     bu = _row_bound(above, r1, qz, rho, rng, False) if r1 < nrows - 1 else np.inf
-                p = _scan_row_cols(sp, start, n_az, rr, c - s, c + s, qx, qy, qz, best, p, k)
+                _scan_row_cols(sp, start, n_az, rr, c - s, c + s, qx, qy, qz, best, k, kb)
                 ev += _row_points(start, n_az, rr, c - s, c + s)
             else:
                 s += 1
@@ -810,9 +811,9 @@ def _sph_knn_mean(grid, k, budget, queries, out, flag):  # pragma: no cover - nu
                 for rr in range(r0, r1 + 1):
                     b = rr * n_az
                     if two:
-                        p = _scan_points(sp, start[b + ch], start[b + ch + 1], qx, qy, qz, best, p, k)
+                        _scan_points(sp, start[b + ch], start[b + ch + 1], qx, qy, qz, best, k, kb)
                         ev += start[b + ch + 1] - start[b + ch]
-                    p = _scan_points(sp, start[b + cl], start[b + cl + 1], qx, qy, qz, best, p, k)
+                    _scan_points(sp, start[b + cl], start[b + cl + 1], qx, qy, qz, best, k, kb)
                     ev += start[b + cl + 1] - start[b + cl]
                 ch = ch + 1 if ch + 1 < n_az else 0
                 bl = _edge_bound(edge, cl, qx, qy, rho, True)
@@ -821,12 +822,37 @@ def _sph_knn_mean(grid, k, budget, queries, out, flag):  # pragma: no cover - nu
         if done:
             acc = 0.0
             for q in range(k):
-                acc += math.sqrt(best[p, q])
+                acc += math.sqrt(best[q])
             out[i] = acc / k
             flag[i] = False
         else:
             flag[i] = True
     return total
+
+
+@nb.njit(cache=True, nogil=True)
+def _sph_knn_mean(grid, k, budget, queries, out, flag):  # pragma: no cover - numba
+    """``_sph_knn_core`` for any k."""
+    return _sph_knn_core(grid, k, k, budget, queries, out, flag)
+
+
+@nb.njit(cache=True, nogil=True)
+def _sph_knn_mean_k10(grid, k, budget, queries, out, flag):  # pragma: no cover - numba
+    return _sph_knn_core(grid, k, 10, budget, queries, out, flag)
+
+
+@nb.njit(cache=True, nogil=True)
+def _sph_knn_mean_k20(grid, k, budget, queries, out, flag):  # pragma: no cover - numba
+    return _sph_knn_core(grid, k, 20, budget, queries, out, flag)
+
+
+@nb.njit(cache=True, nogil=True)
+def _sph_knn_mean_k50(grid, k, budget, queries, out, flag):  # pragma: no cover - numba
+    return _sph_knn_core(grid, k, 50, budget, queries, out, flag)
+
+
+# kernels specialised for common k (Open3D's and PCL's tutorial values 20 and 50, and 10): compiled on first use
+_SPH_KERNELS = {10: _sph_knn_mean_k10, 20: _sph_knn_mean_k20, 50: _sph_knn_mean_k50}
 
 
 @nb.njit(inline="always")
@@ -858,8 +884,22 @@ def _run_chunks(n_items: int, n_points: int, kernel: Callable[[int, int], object
     if threads <= 1:
         return [kernel(0, n_items)]
     edges = np.linspace(0, n_items, 8 * threads + 1).astype(np.int64)
-    with ThreadPoolExecutor(max_workers=threads) as pool:
-        return list(pool.map(kernel, edges[:-1].tolist(), edges[1:].tolist()))
+    return list(_pool(threads).map(kernel, edges[:-1].tolist(), edges[1:].tolist()))
+
+
+_POOLS: dict[int, tuple[int, ThreadPoolExecutor]] = {}
+_POOLS_LOCK = threading.Lock()
+
+
+def _pool(threads: int) -> ThreadPoolExecutor:
+    """A persistent pool of ``threads`` workers: starting threads for every call cost ~2 ms a call here (a
+    sizeable part of a 10 ms search). Re-created after a fork (a child inherits the pool but not its threads)."""
+    with _POOLS_LOCK:
+        pid, pool = _POOLS.get(threads, (None, None))
+        if pool is None or pid != os.getpid():
+            pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix=f"lidarnav-knn{threads}")
+            _POOLS[threads] = (os.getpid(), pool)
+        return pool
 
 
 def _sph_knn_means(xyz64: np.ndarray, k: int, force: bool = False) -> np.ndarray | None:
@@ -872,8 +912,10 @@ def _sph_knn_means(xyz64: np.ndarray, k: int, force: bool = False) -> np.ndarray
     out = np.empty(n)
     flag = np.zeros(n, np.bool_)
 
+    fn = _SPH_KERNELS.get(k, _sph_knn_mean)
+
     def kernel(queries: np.ndarray) -> int:
-        return _sph_knn_mean(grid, k, _SPH_BUDGET, queries, out, flag)
+        return fn(grid, k, _SPH_BUDGET, queries, out, flag)
 
     if not force:
         sample = np.unique(np.linspace(0, n - 1, min(n, _SPH_SAMPLE)).astype(np.int64))
