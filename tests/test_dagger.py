@@ -17,7 +17,7 @@ from lidarnav.learning.dataset import SAMPLE_FIELDS, DatasetUnion, open_dataset,
 from lidarnav.learning.expert import ExpertConfig, sample_waypoints
 from lidarnav.learning.il_controller import ILController
 from lidarnav.learning.train_il import load_weights, train
-from lidarnav.planning.geodesic import geodesic_distances
+from lidarnav.planning.astar import geodesic_distances
 from lidarnav.robot import preset
 from lidarnav.world.generators import generate
 
@@ -206,3 +206,26 @@ def test_train_on_union_with_warm_start(tiny_model, tmp_path):
         train({**base, "checkpoint_dir": str(tmp_path / "r1"), "init_from": tiny_model,
                "model": {"kind": "navcnn", "size": "compact", "overrides": {"channels": 16, "fc": [32, 32, 16]}}},
               log=lambda *a: None)
+
+
+# -- on-the-fly mirror -----------------------------------------------------------------------------------------
+def test_mirror_batch_equals_the_consistent_flip_lr_augmentation():
+    from lidarnav.learning.augment import affine
+    from lidarnav.learning.dataset import synthetic_tour
+    from lidarnav.learning.train_il import mirror_batch
+
+    arrays, _ = synthetic_tour(30, seed=4)
+    ref = affine(arrays, "flip_lr", "consistent")
+    flip = torch.zeros(30, dtype=torch.bool)
+    flip[::2] = True
+    for kind, field in (("navcnn", "cloud"), ("pfeiffer", "scan")):
+        x, t, y = (torch.from_numpy(np.ascontiguousarray(arrays[f], np.float32)) for f in (field, "target_gt", "cmd"))
+        mx, mt, my = mirror_batch(x, t, y, flip, kind)
+        f = flip.numpy()
+        np.testing.assert_allclose(mx[f].numpy(), ref[field][f], atol=1e-6)
+        np.testing.assert_allclose(mt[f].numpy(), ref["target_gt"][f], atol=1e-5)
+        np.testing.assert_allclose(my[f].numpy(), ref["cmd"][f], atol=1e-7)
+        assert torch.equal(mx[~flip], x[~flip]) and torch.equal(my[~flip], y[~flip])  # the others untouched
+        assert not torch.equal(mx, x)  # and the inputs were not modified in place
+        ax, at, ay = mirror_batch(mx, mt, my, flip, kind)
+        assert torch.allclose(ax, x) and torch.allclose(at, t) and torch.allclose(ay, y)

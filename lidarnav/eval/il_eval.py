@@ -163,7 +163,7 @@ def sample_start_goal(scene, robot, config: ILEvalConfig, rng: np.random.Generat
         d = np.hypot(*(xy[same] - xy[i0]).T)
         keep = (d >= config.min_leg) & (d <= config.max_leg)
         if config.max_detour is not None and keep.any():
-            from lidarnav.planning.geodesic import geodesic_distances
+            from lidarnav.planning.astar import geodesic_distances
 
             geo = geodesic_distances(conn, (iy[i0], ix[i0]), 0.05)
             keep &= geo[iy[same], ix[same]] <= config.max_detour * d + 1e-9

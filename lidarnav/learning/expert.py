@@ -154,7 +154,7 @@ def sample_waypoints(scene, robot, config: ExpertConfig, rng: np.random.Generato
             sep = np.min(np.hypot(*(xy[same][:, None, :] - xy[stops][None]).transpose(2, 0, 1)), axis=1)
             keep = (d >= config.min_leg) & (d <= config.max_leg) & (sep >= config.min_separation)
             if config.max_detour is not None and keep.any():
-                from lidarnav.planning.geodesic import geodesic_distances
+                from lidarnav.planning.astar import geodesic_distances
 
                 geo = geodesic_distances(conn, (iy[stops[-1]], ix[stops[-1]]), res)
                 keep &= geo[iy[same], ix[same]] <= config.max_detour * d + 1e-9

@@ -133,6 +133,11 @@ class TrainILConfig(BaseModel):
     )
     threads: int | None = Field(2, ge=1, description="torch.set_num_threads; None leaves torch's default")
     max_train_batches: int | None = Field(None, ge=1, description="cap on batches per epoch (smoke runs)")
+    mirror: bool = Field(
+        False,
+        description="on-the-fly consistent left/right mirror of a random half of each training batch (y -> -y in "
+        "the cloud / reversed scan, C_d -> (x, -y, -θ), ω -> -ω): removes a turn bias, doubles the scenes seen",
+    )
     progress: bool = True
     torchscript: bool = True
 
@@ -219,6 +224,20 @@ def _load_arrays(dataset, model_cfg: ModelConfig, cfg: TrainILConfig):
 
 def _batch(a: np.ndarray, idx: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(a[idx], dtype=np.float32))
+
+
+def mirror_batch(x: torch.Tensor, t: torch.Tensor, y: torch.Tensor, flip: torch.Tensor, kind: str):
+    """Mirror the samples ``flip`` (bool (B,)) left/right, labels consistently (``augment``'s ``flip_lr`` in
+    ``consistent`` mode): cloud y -> -y (NavCNN, (B, N, 3)) or the 360° scan reversed (Pfeiffer, (B, n_beams) with
+    bin centres symmetric about 0), C_d (x, y, θ) -> (x, -y, -θ), (v, ω) -> (v, -ω). Returns new tensors."""
+    x, t, y = x.clone(), t.clone(), y.clone()
+    if kind == "navcnn":
+        x[flip, :, 1] = -x[flip, :, 1]
+    else:
+        x[flip] = torch.flip(x[flip], dims=[1])
+    t[flip, 1:] = -t[flip, 1:]
+    y[flip, 1] = -y[flip, 1]
+    return x, t, y
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -421,6 +440,7 @@ def train(config: TrainILConfig | dict, dataset=None, resume: bool = False, log=
             break
         model.train()
         order = np.random.default_rng([cfg.seed, epoch]).permutation(train_idx)
+        mirror_rng = np.random.default_rng([cfg.seed, epoch, 1])
         n_batches = len(order) // cfg.batch_size + (len(order) % cfg.batch_size >= 2)
         if cfg.max_train_batches:
             n_batches = min(n_batches, cfg.max_train_batches)
@@ -428,7 +448,11 @@ def train(config: TrainILConfig | dict, dataset=None, resume: bool = False, log=
         bar = tqdm(range(n_batches), desc=f"epoch {epoch + 1}/{cfg.epochs}", disable=not cfg.progress, leave=False)
         for i in bar:
             b = order[i * cfg.batch_size : (i + 1) * cfg.batch_size]
-            loss = (model(_batch(x, b), _batch(t, b)) - _batch(y, b)).abs().mean()  # eq. 3
+            xb, tb, yb = _batch(x, b), _batch(t, b), _batch(y, b)
+            if cfg.mirror:
+                flip = torch.from_numpy(mirror_rng.random(len(b)) < 0.5)
+                xb, tb, yb = mirror_batch(xb, tb, yb, flip, mcfg.kind)
+            loss = (model(xb, tb) - yb).abs().mean()  # eq. 3
             optim.zero_grad(set_to_none=True)
             loss.backward()
             optim.step()

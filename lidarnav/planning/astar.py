@@ -44,6 +44,7 @@ __all__ = [
     "astar",
     "clear_workspace",
     "dijkstra",
+    "geodesic_distances",
     "improved_astar",
     "improved_astar_weight",
     "line_of_sight",
@@ -291,6 +292,57 @@ def _astar_kernel(passable, extra, use_cost, wp, start, goal, conn8, hkind, weig
     if status != _DONE:
         return np.empty((0, 2), dtype=np.int64), np.inf, expansions, hk, hn
     return _trace(parent, start, goal, wp), cost, expansions, hk, hn
+
+
+@nb.njit(cache=True)
+def _distance_kernel(passable, wp, start, g, parent, touched, hk, hn):
+    """Dijkstra from ``start`` over the whole padded flat grid (``_astar_loop`` with no goal and no heuristic,
+    8-connected, no corner cutting): the path length in cells to every cell, +inf where unreachable."""
+    g[start] = 0.0
+    parent[start] = start
+    touched[0] = start
+    nt = 1
+    size = _heap_push(hk, hn, 0, 0.0, start)
+    expansions = 0
+    extra = np.zeros(1)
+    while True:
+        status, size, expansions, nt = _astar_loop(
+            passable, extra, False, wp, -1, True, 0, 0.0, g, parent, touched, nt, hk, hn, size, expansions
+        )
+        if status != _GROW:
+            break
+        hk, hn = _grow(hk, hn)
+    out = np.full(passable.size, np.inf)
+    for i in range(nt):
+        v = touched[i]
+        out[v] = -1.0 - g[v]  # every reached node is closed when the heap runs empty
+        g[v] = np.inf
+    return out, hk, hn
+
+
+def geodesic_distances(free: np.ndarray, start: tuple[int, int], res: float) -> np.ndarray:
+    """Shortest in-free-space distance (m) from cell ``start`` = (row, col) to every cell of the 2D bool grid
+    ``free`` (True = traversable), 8-connected without corner cutting, steps ``res`` and ``res·√2``; +inf where
+    unreachable. Used to keep mapless-navigation legs to routes not much longer than the straight line."""
+    f = np.asarray(free, dtype=bool)
+    if f.ndim != 2 or f.size == 0:
+        raise ConfigError(f"geodesic_distances: free must be a non-empty 2D grid, got shape {f.shape}")
+    if not (math.isfinite(res) and res > 0):
+        raise ConfigError(f"geodesic_distances: res must be a positive number, got {res}")
+    i, j = int(start[0]), int(start[1])
+    if not (0 <= i < f.shape[0] and 0 <= j < f.shape[1]):
+        raise ConfigError(f"geodesic_distances: start cell {start} outside the {f.shape} grid")
+    if not f[i, j]:
+        raise ConfigError(f"geodesic_distances: start cell {start} is not free")
+    prep = _prepare(~f)
+    ws = _workspace("dijkstra", prep.padded.size)
+    try:
+        out, ws.hk, ws.hn = _distance_kernel(
+            prep.padded, prep.wp, prep.index((j, i)), ws.g, ws.parent, ws.touched, ws.hk, ws.hn
+        )
+    finally:
+        ws.busy = False
+    return out.reshape(f.shape[0] + 2, f.shape[1] + 2)[1:-1, 1:-1] * float(res)
 
 
 @nb.njit(cache=True)
