@@ -435,6 +435,33 @@ def demo(
         )
     ok = sum(r.success for _, _, r in rows)
     typer.echo(f"{ok}/{len(rows)} reached (p3dx, {controller} + A*, seed {seed}); pictures in {out}/")
+    _demo_learned(seed)
+
+
+def _demo_learned(seed: int, per_kind: int = 3) -> None:
+    """The shipped learned controller (paper 000, mapless: VLP-16 cloud + relative target only) next to the classic
+    navigator (map + A* + DWA) on the same held-out episodes (world seeds >= 10^9, never trained on)."""
+    from lidarnav.eval.il_eval import evaluate, make_episodes, summarise
+    from lidarnav.learning.il_controller import SHIPPED_MODELS, WEIGHTS_DIR
+
+    name = "il-cnn-compact"
+    if not (WEIGHTS_DIR / SHIPPED_MODELS[name]).is_file():
+        typer.echo(f"(learned controller: {name} is not installed, skipped)")
+        return
+    kinds = ("corridor", "office", "hall")
+    eps = make_episodes(kinds, per_kind * len(kinds), seed % 1000)
+    typer.echo(
+        f"\nmapless imitation learning (paper 000): {len(eps)} held-out episodes, world seeds "
+        f"{eps[0].world_seed}..{eps[-1].world_seed}, success = stopped within 0.4 m of the goal"
+    )
+    typer.echo(f"{'controller':<22} {'success':>8} {'collision':>9} {'timeout':>8} {'goal err m':>10}")
+    for ctl, model in (("classic", None), ("il-cnn", name)):
+        s = summarise(evaluate(eps, ctl, model))
+        label = "classic (map, A*+DWA)" if ctl == "classic" else f"il-cnn ({name})"
+        typer.echo(
+            f"{label:<22} {s['success']:>8.2f} {s['collision']:>9.2f} {s['timeout']:>8.2f} "
+            f"{s['mean_goal_error_m']:>10.2f}"
+        )
 
 
 def main() -> None:
