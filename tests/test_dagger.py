@@ -229,3 +229,13 @@ def test_mirror_batch_equals_the_consistent_flip_lr_augmentation():
         assert not torch.equal(mx, x)  # and the inputs were not modified in place
         ax, at, ay = mirror_batch(mx, mt, my, flip, kind)
         assert torch.allclose(ax, x) and torch.allclose(at, t) and torch.allclose(ay, y)
+
+
+def test_mirror_batch_paper_mode_keeps_the_labels():
+    from lidarnav.learning.train_il import mirror_batch
+
+    x, t, y = torch.randn(6, 1080, 3), torch.randn(6, 3), torch.randn(6, 2)
+    flip = torch.tensor([True, False, True, False, True, False])
+    mx, mt, my = mirror_batch(x, t, y, flip, "navcnn", labels=False)
+    assert torch.equal(mt, t) and torch.equal(my, y)
+    assert torch.equal(mx[flip][..., 1], -x[flip][..., 1]) and torch.equal(mx[~flip], x[~flip])

@@ -138,6 +138,9 @@ class TrainILConfig(BaseModel):
         description="on-the-fly consistent left/right mirror of a random half of each training batch (y -> -y in "
         "the cloud / reversed scan, C_d -> (x, -y, -θ), ω -> -ω): removes a turn bias, doubles the scenes seen",
     )
+    mirror_labels: Literal["consistent", "paper"] = Field(
+        "consistent", description="'paper': mirror the scene only and keep C_d and ω (paper 000's augmentation)"
+    )
     progress: bool = True
     torchscript: bool = True
 
@@ -226,17 +229,19 @@ def _batch(a: np.ndarray, idx: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(a[idx], dtype=np.float32))
 
 
-def mirror_batch(x: torch.Tensor, t: torch.Tensor, y: torch.Tensor, flip: torch.Tensor, kind: str):
+def mirror_batch(x: torch.Tensor, t: torch.Tensor, y: torch.Tensor, flip: torch.Tensor, kind: str, labels=True):
     """Mirror the samples ``flip`` (bool (B,)) left/right, labels consistently (``augment``'s ``flip_lr`` in
     ``consistent`` mode): cloud y -> -y (NavCNN, (B, N, 3)) or the 360° scan reversed (Pfeiffer, (B, n_beams) with
-    bin centres symmetric about 0), C_d (x, y, θ) -> (x, -y, -θ), (v, ω) -> (v, -ω). Returns new tensors."""
+    bin centres symmetric about 0), C_d (x, y, θ) -> (x, -y, -θ), (v, ω) -> (v, -ω); with ``labels=False`` only the
+    scene (paper 000's label-keeping augmentation). Returns new tensors."""
     x, t, y = x.clone(), t.clone(), y.clone()
     if kind == "navcnn":
         x[flip, :, 1] = -x[flip, :, 1]
     else:
         x[flip] = torch.flip(x[flip], dims=[1])
-    t[flip, 1:] = -t[flip, 1:]
-    y[flip, 1] = -y[flip, 1]
+    if labels:
+        t[flip, 1:] = -t[flip, 1:]
+        y[flip, 1] = -y[flip, 1]
     return x, t, y
 
 
@@ -451,7 +456,7 @@ def train(config: TrainILConfig | dict, dataset=None, resume: bool = False, log=
             xb, tb, yb = _batch(x, b), _batch(t, b), _batch(y, b)
             if cfg.mirror:
                 flip = torch.from_numpy(mirror_rng.random(len(b)) < 0.5)
-                xb, tb, yb = mirror_batch(xb, tb, yb, flip, mcfg.kind)
+                xb, tb, yb = mirror_batch(xb, tb, yb, flip, mcfg.kind, cfg.mirror_labels == "consistent")
             loss = (model(xb, tb) - yb).abs().mean()  # eq. 3
             optim.zero_grad(set_to_none=True)
             loss.backward()

@@ -7,7 +7,7 @@ model: {kind: navcnn, size: compact, overrides: {}}
 target_source: gt
 lr: 0.0005
 batch_size: 64
-epochs: 8
+epochs: 5
 seed: 0
 val_fraction: 0.1
 patience: 3

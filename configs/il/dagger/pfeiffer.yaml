@@ -1,0 +1,18 @@
+# The baseline (Pfeiffer et al. 2017, paper 000's ref. [17]), compact, trained on the same data as the round-2
+# NavCNN (expert tours + both DAgger rounds), from scratch, same split, mirror and seed.
+# Train: lidarnav train il --config configs/il/dagger/pfeiffer.yaml
+dataset: [out/il_data/expert_s1, out/il_data/dagger_r1, out/il_data/dagger_r2]
+dataset_split: train
+model: {kind: pfeiffer, size: compact, overrides: {}}
+target_source: gt
+lr: 0.001
+batch_size: 64
+epochs: 5
+seed: 0
+val_fraction: 0.1
+patience: 3
+mirror: true
+checkpoint_dir: out/il_data/runs/pfeiffer
+threads: 2
+progress: false
+torchscript: true
