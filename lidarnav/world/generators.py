@@ -1876,15 +1876,35 @@ GENERATORS: dict[str, Callable[..., Scene]] = {
 
 
 def generate(kind: str, seed: int, **params: Any) -> Scene:
-    """Generate a world of ``kind`` (a key of :data:`GENERATORS`) from ``seed`` and keyword params."""
+    """Generate a world of ``kind`` (a key of :data:`GENERATORS`) from ``seed`` and keyword params.
+
+    Every kind also takes ``min_height`` (m, default none): floor-standing solids lower than this are removed after
+    generation — the rest of the world is the same solid for solid — e.g. 0.45 for a sensor that cannot see low
+    clutter near the robot (a VLP-16 at 0.6 m loses a 0.4 m box within 0.75 m); ``meta["removed_low"]`` counts them.
+    """
     fn = GENERATORS.get(kind)
     if fn is None:
         raise ConfigError(f"unknown world kind {kind!r}; known kinds: {', '.join(GENERATORS)}")
+    params = dict(params)
+    min_height = params.pop("min_height", None)
     names = [p for p in inspect.signature(fn).parameters if p != "seed"]
     unknown = [k for k in params if k not in names]
     if unknown:
-        raise ConfigError(f"{kind}: unknown parameter(s) {', '.join(unknown)}; known: {', '.join(names)}")
-    return fn(seed, **params)
+        known = ", ".join([*names, "min_height"])
+        raise ConfigError(f"{kind}: unknown parameter(s) {', '.join(unknown)}; known: {known}")
+    scene = fn(seed, **params)
+    if min_height is not None:
+        h = float(min_height)
+        if not (math.isfinite(h) and h >= 0):
+            raise ConfigError(f"{kind}: min_height must be a finite number >= 0, got {min_height!r}")
+        g = scene.ground_z
+        low = [s for s in scene.solids if s.z_min <= g + 1e-6 and s.z_max - g < h]
+        if low:
+            ids = {id(s) for s in low}
+            scene.solids = [s for s in scene.solids if id(s) not in ids]
+            scene._version += 1
+        scene.meta = {**scene.meta, "removed_low": len(low), "min_height": h}
+    return scene
 
 
 def is_connected(scene: Scene, robot_radius: float = 0.3, mode: str = "center") -> bool:
