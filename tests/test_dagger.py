@@ -239,3 +239,17 @@ def test_mirror_batch_paper_mode_keeps_the_labels():
     mx, mt, my = mirror_batch(x, t, y, flip, "navcnn", labels=False)
     assert torch.equal(mt, t) and torch.equal(my, y)
     assert torch.equal(mx[flip][..., 1], -x[flip][..., 1]) and torch.equal(mx[~flip], x[~flip])
+
+
+# -- worlds without clutter the sensor cannot see ----------------------------------------------------------------
+@pytest.mark.parametrize("kind", ["office", "hall"])
+def test_generate_min_height_drops_only_low_floor_solids(kind):
+    a = generate(kind, 1_000_000_002)
+    b = generate(kind, 1_000_000_002, min_height=0.45)
+    low = [s for s in a.solids if s.z_min <= 1e-6 and s.z_max < 0.45]
+    assert low and b.meta["removed_low"] == len(low) and len(b) == len(a) - len(low)
+    assert all(not (s.z_min <= 1e-6 and s.z_max < 0.45) for s in b.solids)
+    kept = {(s.name, s.z_max) for s in b.solids}
+    assert kept == {(s.name, s.z_max) for s in a.solids if s not in low}
+    with pytest.raises(ConfigError, match="min_height"):
+        generate(kind, 1, min_height=-1.0)
