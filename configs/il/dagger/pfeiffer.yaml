@@ -7,12 +7,13 @@ model: {kind: pfeiffer, size: compact, overrides: {}}
 target_source: gt
 lr: 0.001
 batch_size: 64
-epochs: 5
+epochs: 3
 seed: 0
 val_fraction: 0.1
 patience: 3
 mirror: true
 checkpoint_dir: out/il_data/runs/pfeiffer
 threads: 2
+max_train_batches: 2000  # a random 128,000 of the 251,594 training samples per epoch: the scan CNN trains at ~600 samples/s here
 progress: false
 torchscript: true
