@@ -133,25 +133,11 @@ class Episode:
 # ---------------------------------------------------------------------------------------------------------
 # episodes
 # ---------------------------------------------------------------------------------------------------------
-def _free_cells(scene, robot, clearance: float):
-    """World xy of cells with ``clearance`` beyond the bounding radius, their robot-connectivity labels, and
-    (the robot's free-space mask, the cells' (row, col)) for geodesic distances."""
-    from scipy import ndimage
-
-    grid = scene.occupancy_grid(0.05, (scene.ground_z + 0.02, scene.ground_z + robot.height), mode="touch")
-    dist = grid.distance_field()
-    conn = dist >= robot.bounding_radius + 0.05
-    labels, _ = ndimage.label(conn, structure=np.ones((3, 3), dtype=int))
-    iy, ix = np.nonzero(dist >= robot.bounding_radius + clearance)
-    if ix.size == 0:
-        raise SpawnError(f"{scene.name or 'scene'}: no free space with {clearance} m clearance for start and goal")
-    xs, ys = grid.cell_to_world(ix, iy)
-    return np.column_stack([xs, ys]), labels[iy, ix], (conn, iy, ix)
-
-
 def sample_start_goal(scene, robot, config: ILEvalConfig, rng: np.random.Generator, n_goals: int = 1):
     """A start pose and ``n_goals`` goals (x, y, θ_T) for it, as described in the module docstring."""
-    xy, lab, (conn, iy, ix) = _free_cells(scene, robot, config.clearance)
+    from lidarnav.learning.expert import free_cells, within_detour
+
+    xy, lab, cells = free_cells(scene, robot, config.clearance, "start and goal")
     counts = np.bincount(lab).astype(float)
     counts[0] = 0.0
     w = counts[lab]
@@ -162,11 +148,8 @@ def sample_start_goal(scene, robot, config: ILEvalConfig, rng: np.random.Generat
         same = np.flatnonzero(lab == lab[i0])
         d = np.hypot(*(xy[same] - xy[i0]).T)
         keep = (d >= config.min_leg) & (d <= config.max_leg)
-        if config.max_detour is not None and keep.any():
-            from lidarnav.planning.astar import geodesic_distances
-
-            geo = geodesic_distances(conn, (iy[i0], ix[i0]), 0.05)
-            keep &= geo[iy[same], ix[same]] <= config.max_detour * d + 1e-9
+        if keep.any():
+            keep &= within_detour(cells, i0, same, d, config.max_detour)
         ok = same[keep]
         goals_i: list[int] = []
         for j in rng.permutation(ok):  # goals at least min_separation from each other

@@ -120,25 +120,42 @@ class Tour:
 # ---------------------------------------------------------------------------------------------------------
 # waypoints
 # ---------------------------------------------------------------------------------------------------------
-def sample_waypoints(scene, robot, config: ExpertConfig, rng: np.random.Generator) -> np.ndarray:
-    """(n_waypoints, 2) stops in free space with clearance, one connected component (see module doc)."""
+RES = 0.05  # m: the occupancy grid of waypoints, episodes and geodesic distances
+
+
+def free_cells(scene, robot, clearance: float, what: str = "the waypoints"):
+    """Cells of the 0.05 m grid (robot's height band) with ``clearance`` beyond the bounding radius: their world
+    xy (M, 2), robot-connectivity labels (M,), and (the robot's free-space mask, rows, cols) for ``within_detour``.
+    Connectivity is for the robot itself (a stop in a closet behind a 0.5 m door must still be reachable)."""
     from scipy import ndimage
 
-    res = 0.05
-    band = (scene.ground_z + 0.02, scene.ground_z + robot.height)
-    grid = scene.occupancy_grid(res, band, mode="touch")
+    grid = scene.occupancy_grid(RES, (scene.ground_z + 0.02, scene.ground_z + robot.height), mode="touch")
     dist = grid.distance_field()
-    need = robot.bounding_radius + config.waypoint_clearance
-    free = dist >= need
-    # connectivity for the robot itself (a stop in a closet behind a 0.5 m door must still be reachable)
     conn = dist >= robot.bounding_radius + 0.05
     labels, _ = ndimage.label(conn, structure=np.ones((3, 3), dtype=int))
-    iy, ix = np.nonzero(free)
+    need = robot.bounding_radius + clearance
+    iy, ix = np.nonzero(dist >= need)
     if ix.size == 0:
-        raise SpawnError(f"{scene.name or 'scene'}: no free space with {need:.2f} m clearance for the waypoints")
+        raise SpawnError(f"{scene.name or 'scene'}: no free space with {need:.2f} m clearance for {what}")
     xs, ys = grid.cell_to_world(ix, iy)
-    xy = np.column_stack([xs, ys])
-    lab = labels[iy, ix]
+    return np.column_stack([xs, ys]), labels[iy, ix], (conn, iy, ix)
+
+
+def within_detour(cells, src: int, cand: np.ndarray, straight: np.ndarray, max_detour: float | None) -> np.ndarray:
+    """Mask over the candidate cells ``cand`` (indices into ``free_cells``' lists): reachable from cell ``src`` by
+    a route at most ``max_detour`` times their straight-line distance ``straight`` (all True when None)."""
+    if max_detour is None or cand.size == 0:
+        return np.ones(cand.shape, bool)
+    from lidarnav.planning.astar import geodesic_distances
+
+    conn, iy, ix = cells
+    geo = geodesic_distances(conn, (iy[src], ix[src]), RES)
+    return geo[iy[cand], ix[cand]] <= max_detour * straight + 1e-9
+
+
+def sample_waypoints(scene, robot, config: ExpertConfig, rng: np.random.Generator) -> np.ndarray:
+    """(n_waypoints, 2) stops in free space with clearance, one connected component (see module doc)."""
+    xy, lab, cells = free_cells(scene, robot, config.waypoint_clearance)
     counts = np.bincount(lab)
     counts[0] = 0
     best = None
@@ -153,11 +170,8 @@ def sample_waypoints(scene, robot, config: ExpertConfig, rng: np.random.Generato
             d = np.hypot(*(xy[same] - prev).T)
             sep = np.min(np.hypot(*(xy[same][:, None, :] - xy[stops][None]).transpose(2, 0, 1)), axis=1)
             keep = (d >= config.min_leg) & (d <= config.max_leg) & (sep >= config.min_separation)
-            if config.max_detour is not None and keep.any():
-                from lidarnav.planning.astar import geodesic_distances
-
-                geo = geodesic_distances(conn, (iy[stops[-1]], ix[stops[-1]]), res)
-                keep &= geo[iy[same], ix[same]] <= config.max_detour * d + 1e-9
+            if keep.any():
+                keep &= within_detour(cells, stops[-1], same, d, config.max_detour)
             ok = same[keep]
             if ok.size == 0:
                 break
@@ -170,7 +184,8 @@ def sample_waypoints(scene, robot, config: ExpertConfig, rng: np.random.Generato
     if best is None or len(best) < config.n_waypoints:
         raise SpawnError(
             f"{scene.name or 'scene'}: could not place {config.n_waypoints} waypoints {config.min_leg}-"
-            f"{config.max_leg} m apart with {need:.2f} m clearance (found {0 if best is None else len(best)})"
+            f"{config.max_leg} m apart with {robot.bounding_radius + config.waypoint_clearance:.2f} m clearance "
+            f"(found {0 if best is None else len(best)})"
         )
     return xy[best].astype(np.float64)
 
