@@ -253,3 +253,37 @@ def test_generate_min_height_drops_only_low_floor_solids(kind):
     assert kept == {(s.name, s.z_max) for s in a.solids if s not in low}
     with pytest.raises(ConfigError, match="min_height"):
         generate(kind, 1, min_height=-1.0)
+
+
+def test_memory_model_drives_a_tour_and_training_rebuilds_exactly_its_inputs(tmp_path):
+    """The memory a learner saw while driving (online, ring buffer) is what training rebuilds from the shard."""
+    from lidarnav.learning.memory import MemoryConfig, dataset_memory, lidar_poses
+    from lidarnav.planning.base import Goal, Observation
+
+    base = {"dataset": "synthetic", "synthetic": {"episodes": 4, "steps": 8}, "epochs": 1, "batch_size": 8,
+            "threads": 1, "progress": False, "torchscript": False}
+    over = {**TINY, "memory_points": 32, "memory_steps": 6}
+    train({**base, "model": {"kind": "navcnn", "size": "compact", "overrides": over},
+           "checkpoint_dir": str(tmp_path / "mem")}, log=lambda *a: None)
+    weights = str(tmp_path / "mem" / "best.pt")
+    cfg = ExpertConfig(max_steps=30, **SHORT)
+    tour = record_dagger_tour("corridor", 5, cfg, DaggerConfig(model=weights, beta=0.0, safety_clearance=None))
+    a, m = tour.arrays, tour.meta
+    n = len(a["cmd"])
+    model, _ = load_weights(weights)
+    mount = preset("p3dx").lidar_mount
+    mem = dataset_memory(a["cloud"], lidar_poses(a["pose_gt"], (mount[0], mount[1], 0.0)),
+                         np.zeros(n, np.int32), a["t"], MemoryConfig.from_model(model.config))
+    assert mem.shape == (n, 32, 3) and np.abs(mem).sum() > 0  # the low cone near the robot holds points
+    ctl = ILController(model=weights, kind=None, jit=False)
+    seen = []
+    fwd = ctl._net.forward
+    ctl._net.forward = lambda x, t: (seen.append(x[0].numpy().copy()), fwd(x, t))[1]
+    stops = m["waypoints"]
+    for i in range(n):
+        g = stops[a["segment"][i] + 1]
+        obs = Observation(float(a["t"][i]), tuple(a["pose_gt"][i]),
+                          extra={"cloud": a["cloud"][i], "cloud_preprocessed": True})
+        c = ctl.act(obs, Goal(float(g[0]), float(g[1]), float(g[2]), xy_tolerance=0.3))
+        assert np.allclose((c.v, c.omega), a["cmd_exec"][i], atol=1e-4)  # the tour's learner saw the same inputs
+        np.testing.assert_array_equal(seen[-1], np.concatenate([a["cloud"][i], mem[i]]))

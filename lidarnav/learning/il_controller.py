@@ -14,6 +14,9 @@ Inputs. ``Observation`` has no 3D point cloud field, so the cloud travels in ``o
   ``il-pfeiffer`` bins it into the dataset's 720-bin scan (``scan_from_cloud`` with the dataset's z band and
   range limit); without a cloud it uses ``observation.scan`` (a 2D ``LaserScan``, rotated by the mount yaw and
   reduced to the same 720 bins, no return = the dataset's maximum range).
+- A model with memory (``memory_points`` > 0, :mod:`lidarnav.learning.memory`) appends to the 1080 points the
+  remembered points of its last inputs, moved by the change of ``observation.pose`` (composed with
+  ``observation.lidar_mount``); call ``reset()`` between episodes (a time stamp going back also clears it).
 - ``extra["cloud_age"]`` (s, default 0) — like ``scan_age``, too old (> ``max_input_age``) stops the robot.
 
 Each step: C_d by eq. 2 (``relative_target``) from the pose estimate to the goal (a goal without a yaw gets the
@@ -128,15 +131,21 @@ class ILController:
         if c.kind is not None and self.kind != c.kind:
             raise CheckpointError(f"ILController: model holds a {self.kind!r} network, expected {c.kind!r}")
         self._pipeline = None
+        self._memory = None
         if self.kind == "navcnn":
+            from lidarnav.learning.memory import MemoryBuffer, MemoryConfig
             from lidarnav.perception.pipeline import Pipeline
 
             self._pipeline = Pipeline.resolve(c.pipeline)
+            mem = MemoryConfig.from_model(self.model.config)
+            self._memory = MemoryBuffer(mem) if mem is not None else None
         self.last_info: dict = {}
 
     # -- protocol -----------------------------------------------------------------------------------------
     def reset(self) -> None:
         self.last_info = {}
+        if self._memory is not None:
+            self._memory.reset()
 
     def act(self, observation: Observation, goal: Goal) -> Command:
         t0 = time.perf_counter()
@@ -172,7 +181,10 @@ class ILController:
             if xyz is None:
                 return None, f"observation.extra['cloud'] of type {type(cloud).__name__} is not a point cloud"
             if self.kind == "navcnn":
-                return self._cloud_input(xyz, bool(extra.get("cloud_preprocessed", False)))
+                x, problem = self._cloud_input(xyz, bool(extra.get("cloud_preprocessed", False)))
+                if x is not None and self._memory is not None:
+                    x = self._with_memory(x, obs)
+                return x, problem
             return self._scan_from_cloud(xyz), None
         if self.kind == "navcnn":
             return None, "no 3D cloud: il-cnn needs observation.extra['cloud']"
@@ -187,6 +199,15 @@ class ILController:
         if xyz.shape != (n, 3):
             return None, f"cloud has {xyz.shape[0]} points after preprocessing, the model needs {n} (empty crop box?)"
         return np.ascontiguousarray(xyz, dtype=np.float32), None
+
+    def _with_memory(self, x: np.ndarray, obs: Observation) -> np.ndarray:
+        """The current input followed by the memory points (``lidarnav.learning.memory``), then remember it."""
+        from lidarnav.learning.memory import lidar_poses
+
+        m = tuple(float(v) for v in (tuple(obs.lidar_mount) + (0.0, 0.0, 0.0))[:3])
+        lp = lidar_poses(np.asarray(obs.pose, np.float64), m)[0]
+        mem = self._memory.step(float(obs.t), x, lp)
+        return np.ascontiguousarray(np.concatenate([x, mem], axis=0), dtype=np.float32)
 
     def _scan_from_cloud(self, xyz: np.ndarray) -> np.ndarray:
         from lidarnav.learning.dataset import SCAN_RANGE_MAX, SCAN_Z_BAND

@@ -106,12 +106,25 @@ class NavCNNConfig(_ModelConfig):
     cloud_scale: float = Field(6.0, gt=0, description="metres mapped to 1 (the paper000 crop box half-size)")
     cloud_clip: float = Field(50.0, gt=0, description="coordinates are clipped to ±this (m) before scaling")
     target_xy_scale: float = Field(5.0, gt=0, description="metres mapped to 1 for X_d, Y_d")
+    # short-term memory (``lidarnav.learning.memory``; 0 = the paper's memoryless input): the input is the
+    # n_points of the current sweep followed by memory_points remembered points the sweep cannot see now
+    memory_points: int = Field(0, ge=0, description="remembered points appended to the input (0: none)")
+    memory_steps: int = Field(30, ge=1, description="past inputs remembered (10 Hz)")
+    memory_radius: float = Field(2.0, gt=0, description="m around the LiDAR")
+    memory_slope: float = Field(0.2679491924311227, ge=0, description="tan of the lowest beam's depression")
+    memory_margin: float = Field(0.05, description="m above the lowest beam's cone still unseen")
+
+    @property
+    def input_points(self) -> int:
+        """Length of the model's point sequence: the sweep's points plus the memory's."""
+        return self.n_points + self.memory_points
 
     @classmethod
     def _presets(cls) -> dict[str, dict]:
         return {
             "paper": {},
             "compact": {"channels": 32, "fc": (256, 256, 128)},
+            "compact-memory": {"channels": 32, "fc": (256, 256, 128), "memory_points": 192},
         }
 
 

@@ -61,6 +61,9 @@ class SyntheticILDataset:
             "target_odom": (target + rng.normal(0.0, 0.05, target.shape)).astype(np.float32),
             "cmd": np.stack([v, w], axis=1).astype(np.float32),
             "episode": ep,
+            "pose_gt": np.zeros((n, 3)),  # a robot at rest: memory (``memory_points``) sees the past inputs as they are
+            "pose_odom": np.zeros((n, 3)),
+            "t": np.tile(np.arange(steps, dtype=np.float32) * 0.1, episodes),
             "segment": np.zeros(n, dtype=np.int32),
             "behaviour": np.zeros(n, dtype=np.int32),
         }

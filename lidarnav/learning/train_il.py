@@ -216,6 +216,9 @@ def _load_arrays(dataset, model_cfg: ModelConfig, cfg: TrainILConfig):
     x, t, y, ep = arr[x_field], arr[t_field], arr["cmd"], np.asarray(arr["episode"])
     n = len(ep)
     want = (n, model_cfg.n_points, 3) if model_cfg.kind == "navcnn" else (n, model_cfg.n_beams)
+    if model_cfg.kind == "navcnn" and model_cfg.memory_points > 0 and tuple(x.shape) == want:
+        x = np.concatenate([np.asarray(x, np.float32), _dataset_memory(dataset, model_cfg, cfg, x, ep)], axis=1)
+        want = (n, model_cfg.input_points, 3)
     for name, a, shape in ((x_field, x, want), (t_field, t, (n, 3)), ("cmd", y, (n, 2))):
         if tuple(a.shape) != shape:
             raise ConfigError(
@@ -223,6 +226,30 @@ def _load_arrays(dataset, model_cfg: ModelConfig, cfg: TrainILConfig):
             )
     ok = np.isfinite(t).all(axis=1) & np.isfinite(y).all(axis=1)
     return x, np.asarray(t, np.float32), np.asarray(y, np.float32), ep, ok
+
+
+def _dataset_memory(dataset, model_cfg, cfg: TrainILConfig, clouds: np.ndarray, episode: np.ndarray) -> np.ndarray:
+    """Every sample's memory points (``lidarnav.learning.memory``), from the poses its targets came from."""
+    from lidarnav.learning.memory import MemoryConfig, dataset_memory, lidar_poses
+    from lidarnav.robot import preset
+
+    manifests = getattr(dataset, "manifest", None)
+    manifests = manifests if isinstance(manifests, list) else [manifests]
+    robots = set()
+    for m in manifests:
+        d = m.model_dump(mode="json") if hasattr(m, "model_dump") else (m or {})
+        if d.get("kind") not in (None, "demonstrations", "dagger", "synthetic"):
+            raise ConfigError(
+                f"memory_points > 0 needs the tours' consecutive samples; a {d.get('kind')!r} dataset (stage-1/2 "
+                "augmentation) breaks them: train on the collected tours with mirror: true instead"
+            )
+        robots.add(((d.get("config") or {}).get("expert") or {}).get("robot", "p3dx"))
+    if len(robots) != 1:
+        raise ConfigError(f"memory_points > 0: the datasets were driven by different robots {sorted(robots)}")
+    mount = preset(robots.pop()).lidar_mount
+    arr = dataset.arrays([f"pose_{cfg.target_source}", "t"])
+    poses = lidar_poses(arr[f"pose_{cfg.target_source}"], (mount[0], mount[1], 0.0))
+    return dataset_memory(clouds, poses, episode, arr["t"], MemoryConfig.from_model(model_cfg))
 
 
 def _batch(a: np.ndarray, idx: np.ndarray) -> torch.Tensor:
