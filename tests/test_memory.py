@@ -30,11 +30,11 @@ def test_a_low_box_seen_earlier_is_remembered_where_it_now_is():
 @pytest.mark.parametrize(
     ("point", "kept"),
     [
-        ([0.6, 0.0, -0.4], True),  # below the lowest beam at 0.6 m: -0.6 * tan15 = -0.16 (+0.05 margin)
+        ([0.6, 0.0, -0.4], True),  # below the lowest beam at 0.6 m: -0.6 * tan15 = -0.16 (-0.02 margin)
         ([0.6, 0.0, 0.0], False),  # the sweep sees it now
         ([2.5, 0.0, -0.44], False),  # outside the radius
-        ([1.5, 0.0, -0.36], True),  # -1.5 * 0.268 + 0.05 = -0.35
-        ([1.5, 0.0, -0.30], False),
+        ([1.5, 0.0, -0.43], True),  # -1.5 * 0.268 - 0.02 = -0.42
+        ([1.5, 0.0, -0.41], False),  # on the lowest ring's cone: the sweep sees it now
     ],
 )
 def test_selection_keeps_only_near_points_the_sweep_cannot_see(point, kept):

@@ -48,7 +48,7 @@ class MemoryConfig:
     steps: int = 30  # 3 s at 10 Hz: a 0.2 m box leaves the sweep ~1.5 m away, 3 s before the robot reaches it
     radius: float = 2.0  # m, horizontal, around the LiDAR now
     slope: float = math.tan(math.radians(15.0))  # the lowest beam of a VLP-16
-    margin: float = 0.05  # m above the cone still counted as unseen (beam divergence, the robot's pitch)
+    margin: float = -0.02  # m: unseen = below (cone + margin); < 0 leaves out the lowest ring, seen now
     dt: float = 0.1  # s between inputs (the VLP-16 rate); an input older than (steps + 0.5) dt is dropped
 
     def __post_init__(self) -> None:

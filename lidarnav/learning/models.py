@@ -112,7 +112,7 @@ class NavCNNConfig(_ModelConfig):
     memory_steps: int = Field(30, ge=1, description="past inputs remembered (10 Hz)")
     memory_radius: float = Field(2.0, gt=0, description="m around the LiDAR")
     memory_slope: float = Field(0.2679491924311227, ge=0, description="tan of the lowest beam's depression")
-    memory_margin: float = Field(0.05, description="m above the lowest beam's cone still unseen")
+    memory_margin: float = Field(-0.02, description="m: points below (cone + this) count as unseen")
 
     @property
     def input_points(self) -> int:
