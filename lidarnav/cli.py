@@ -444,9 +444,9 @@ def _demo_learned(seed: int, per_kind: int = 3) -> None:
     from lidarnav.eval.il_eval import evaluate, make_episodes, summarise
     from lidarnav.learning.il_controller import SHIPPED_MODELS, WEIGHTS_DIR
 
-    name = "il-cnn-compact"
-    if not (WEIGHTS_DIR / SHIPPED_MODELS[name]).is_file():
-        typer.echo(f"(learned controller: {name} is not installed, skipped)")
+    names = [n for n in ("il-cnn-compact", "il-cnn-memory") if (WEIGHTS_DIR / SHIPPED_MODELS[n]).is_file()]
+    if not names:
+        typer.echo("(learned controllers: no il-cnn model is installed, skipped)")
         return
     kinds = ("corridor", "office", "hall")
     eps = make_episodes(kinds, per_kind * len(kinds), seed % 1000)
@@ -455,9 +455,9 @@ def _demo_learned(seed: int, per_kind: int = 3) -> None:
         f"{eps[0].world_seed}..{eps[-1].world_seed}, success = stopped within 0.4 m of the goal"
     )
     typer.echo(f"{'controller':<22} {'success':>8} {'collision':>9} {'timeout':>8} {'goal err m':>10}")
-    for ctl, model in (("classic", None), ("il-cnn", name)):
+    for ctl, model in [("classic", None)] + [("il-cnn", n) for n in names]:
         s = summarise(evaluate(eps, ctl, model))
-        label = "classic (map, A*+DWA)" if ctl == "classic" else f"il-cnn ({name})"
+        label = "classic (map, A*+DWA)" if ctl == "classic" else f"il-cnn ({model})"
         typer.echo(
             f"{label:<22} {s['success']:>8.2f} {s['collision']:>9.2f} {s['timeout']:>8.2f} "
             f"{s['mean_goal_error_m']:>10.2f}"

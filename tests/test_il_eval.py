@@ -268,15 +268,16 @@ def test_parallel_workers_give_the_same_records():
     assert one == two and [r["episode"] for r in two] == [0, 1]
 
 
-def test_shipped_model_drives_held_out_episodes():
-    """The committed il-cnn-compact in the loop on six held-out worlds (seeds >= 10^9): a regression check of
-    weights, preprocessing and controller together (the shipped weights reach 5 of these 6)."""
+@pytest.mark.parametrize("name", ["il-cnn-compact", "il-cnn-memory"])
+def test_shipped_model_drives_held_out_episodes(name):
+    """A committed model in the loop on ten held-out worlds (seeds >= 10^9): a regression check of weights,
+    preprocessing (and memory) and controller together (measured: il-cnn-compact 9, il-cnn-memory 8 of these 10)."""
     from lidarnav.learning.il_controller import SHIPPED_MODELS, WEIGHTS_DIR
 
-    if not (WEIGHTS_DIR / SHIPPED_MODELS["il-cnn-compact"]).is_file():
-        pytest.skip("il-cnn-compact is not installed")
-    eps = make_episodes(["corridor", "hall"], 6, 3)
+    if not (WEIGHTS_DIR / SHIPPED_MODELS[name]).is_file():
+        pytest.skip(f"{name} is not installed")
+    eps = make_episodes(["corridor", "hall"], 10, 3)
     assert not any(is_training_seed(e.world_seed) for e in eps)
-    recs = evaluate(eps, "il-cnn", "il-cnn-compact")
-    assert sum(r["success"] for r in recs) >= 4
+    recs = evaluate(eps, "il-cnn", name)
+    assert sum(r["success"] for r in recs) >= 7
     assert all(r["goal_error_m"] <= 0.4 for r in recs if r["success"])

@@ -54,6 +54,7 @@ WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 # shipped model name -> weights file in WEIGHTS_DIR (each with its .json beside it)
 SHIPPED_MODELS: dict[str, str] = {
     "il-cnn-compact": "il-cnn-compact.pt",
+    "il-cnn-memory": "il-cnn-memory.pt",  # compact + short-term memory (lidarnav.learning.memory)
     "il-cnn-paper": "il-cnn-paper.pt",
     "il-pfeiffer-compact": "il-pfeiffer-compact.pt",
     "il-pfeiffer-paper": "il-pfeiffer-paper.pt",

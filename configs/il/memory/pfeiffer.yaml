@@ -1,7 +1,7 @@
-# The baseline (Pfeiffer et al. 2017, paper 000's ref. [17]), compact, trained on the same data as the round-2 memory
-# NavCNN (expert tours + both DAgger rounds), from scratch, same split, mirror and seed.
+# The baseline (Pfeiffer et al. 2017, paper 000's ref. [17]), compact, trained on the same data as the round-3 memory
+# NavCNN (expert tours + all three DAgger rounds), from scratch, same split, mirror and seed.
 # Train: lidarnav train il --config configs/il/memory/pfeiffer.yaml
-dataset: [out/il_data/expert_s1, out/il_data/mem_dagger_r1, out/il_data/mem_dagger_r2]
+dataset: [out/il_data/expert_s1, out/il_data/mem_dagger_r1, out/il_data/mem_dagger_r2, out/il_data/mem_dagger_r3]
 dataset_split: train
 model: {kind: pfeiffer, size: compact, overrides: {}}
 target_source: gt

@@ -1,0 +1,19 @@
+# Augmentation comparison (issue 6): round 0 of the memory model with paper 000's label-keeping mirror
+# Data:  lidarnav dataset collect --kinds corridor,office,hall --worlds 40 --seed 1 --out out/il_data/expert_s1 --workers 2 --compress
+# Train: lidarnav train il --config configs/il/memory/round0_paper_mirror.yaml
+dataset: [out/il_data/expert_s1]
+dataset_split: train
+model: {kind: navcnn, size: compact-memory, overrides: {}}
+target_source: gt
+lr: 0.001
+batch_size: 64
+epochs: 12
+seed: 0
+val_fraction: 0.1
+patience: 3
+mirror: true
+mirror_labels: paper  # the scene is mirrored, C_d and omega kept (round0.yaml: consistent)
+checkpoint_dir: out/il_data/runs/mem_round0_paper_mirror
+threads: 1  # ran beside the DAgger chain
+progress: false
+torchscript: true
