@@ -267,15 +267,17 @@ def test_memory_model_drives_a_tour_and_training_rebuilds_exactly_its_inputs(tmp
            "checkpoint_dir": str(tmp_path / "mem")}, log=lambda *a: None)
     weights = str(tmp_path / "mem" / "best.pt")
     cfg = ExpertConfig(max_steps=30, **SHORT)
-    tour = record_dagger_tour("corridor", 5, cfg, DaggerConfig(model=weights, beta=0.0, safety_clearance=None))
+    # beta 1: the expert drives (the tiny learner would barely move, and a robot at rest remembers nothing), the
+    # learner still acts on every step, so its ring buffer sees the whole tour
+    tour = record_dagger_tour("corridor", 5, cfg, DaggerConfig(model=weights, beta=1.0, safety_clearance=None))
     a, m = tour.arrays, tour.meta
     n = len(a["cmd"])
     model, _ = load_weights(weights)
     mount = preset("p3dx").lidar_mount
     mem = dataset_memory(a["cloud"], lidar_poses(a["pose_gt"], (mount[0], mount[1], 0.0)),
                          np.zeros(n, np.int32), a["t"], MemoryConfig.from_model(model.config))
-    assert mem.shape == (n, 32, 3) and np.abs(mem).sum() > 0  # the low cone near the robot holds points
-    ctl = ILController(model=weights, kind=None, jit=False)
+    assert mem.shape == (n, 32, 3) and (np.abs(mem).sum(axis=(1, 2)) > 0).sum() >= n // 2  # walls' lower parts
+    ctl = ILController(model=weights, kind=None, jit=False, stop_at_goal=False)  # a forward pass every step
     seen = []
     fwd = ctl._net.forward
     ctl._net.forward = lambda x, t: (seen.append(x[0].numpy().copy()), fwd(x, t))[1]
@@ -284,6 +286,5 @@ def test_memory_model_drives_a_tour_and_training_rebuilds_exactly_its_inputs(tmp
         g = stops[a["segment"][i] + 1]
         obs = Observation(float(a["t"][i]), tuple(a["pose_gt"][i]),
                           extra={"cloud": a["cloud"][i], "cloud_preprocessed": True})
-        c = ctl.act(obs, Goal(float(g[0]), float(g[1]), float(g[2]), xy_tolerance=0.3))
-        assert np.allclose((c.v, c.omega), a["cmd_exec"][i], atol=1e-4)  # the tour's learner saw the same inputs
+        ctl.act(obs, Goal(float(g[0]), float(g[1]), float(g[2]), xy_tolerance=0.3))
         np.testing.assert_array_equal(seen[-1], np.concatenate([a["cloud"][i], mem[i]]))

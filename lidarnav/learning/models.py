@@ -43,6 +43,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from torch import nn
 
 from lidarnav.errors import ConfigError
+from lidarnav.learning.memory import MemoryConfig as _Memory
 
 __all__ = [
     "NavCNN",
@@ -109,10 +110,10 @@ class NavCNNConfig(_ModelConfig):
     # short-term memory (``lidarnav.learning.memory``; 0 = the paper's memoryless input): the input is the
     # n_points of the current sweep followed by memory_points remembered points the sweep cannot see now
     memory_points: int = Field(0, ge=0, description="remembered points appended to the input (0: none)")
-    memory_steps: int = Field(30, ge=1, description="past inputs remembered (10 Hz)")
-    memory_radius: float = Field(2.0, gt=0, description="m around the LiDAR")
-    memory_slope: float = Field(0.2679491924311227, ge=0, description="tan of the lowest beam's depression")
-    memory_margin: float = Field(-0.02, description="m: points below (cone + this) count as unseen")
+    memory_steps: int = Field(_Memory.steps, ge=1, description="past inputs remembered (10 Hz)")
+    memory_radius: float = Field(_Memory.radius, gt=0, description="m around the LiDAR")
+    memory_slope: float = Field(_Memory.slope, ge=0, description="tan of the lowest beam's depression")
+    memory_margin: float = Field(_Memory.margin, description="m: points below (cone + this) count as unseen")
 
     @property
     def input_points(self) -> int:
