@@ -205,8 +205,7 @@ class ILController:
         """The current input followed by the memory points (``lidarnav.learning.memory``), then remember it."""
         from lidarnav.learning.memory import lidar_poses
 
-        m = tuple(float(v) for v in (tuple(obs.lidar_mount) + (0.0, 0.0, 0.0))[:3])
-        lp = lidar_poses(np.asarray(obs.pose, np.float64), m)[0]
+        lp = lidar_poses(np.asarray(obs.pose, np.float64), obs.lidar_mount)[0]
         mem = self._memory.step(float(obs.t), x, lp)
         return np.ascontiguousarray(np.concatenate([x, mem], axis=0), dtype=np.float32)
 
