@@ -439,12 +439,14 @@ def demo(
 
 
 def _demo_learned(seed: int, per_kind: int = 3) -> None:
-    """The shipped learned controller (paper 000, mapless: VLP-16 cloud + relative target only) next to the classic
-    navigator (map + A* + DWA) on the same held-out episodes (world seeds >= 10^9, never trained on)."""
+    """The shipped learned controllers (paper 000, mapless: VLP-16 cloud + relative target only; its baseline, ref.
+    [17], on a 2D scan) next to the classic navigator (map + A* + DWA) on the same held-out episodes (world seeds
+    >= 10^9, never trained on)."""
     from lidarnav.eval.il_eval import evaluate, make_episodes, summarise
     from lidarnav.learning.il_controller import SHIPPED_MODELS, WEIGHTS_DIR
 
-    names = [n for n in ("il-cnn-compact", "il-cnn-memory") if (WEIGHTS_DIR / SHIPPED_MODELS[n]).is_file()]
+    shipped = (("il-cnn", "il-cnn-compact"), ("il-cnn", "il-cnn-memory"), ("il-pfeiffer", "il-pfeiffer-compact"))
+    names = [(c, n) for c, n in shipped if (WEIGHTS_DIR / SHIPPED_MODELS[n]).is_file()]
     if not names:
         typer.echo("(learned controllers: no il-cnn model is installed, skipped)")
         return
@@ -454,12 +456,12 @@ def _demo_learned(seed: int, per_kind: int = 3) -> None:
         f"\nmapless imitation learning (paper 000): {len(eps)} held-out episodes, world seeds "
         f"{eps[0].world_seed}..{eps[-1].world_seed}, success = stopped within 0.4 m of the goal"
     )
-    typer.echo(f"{'controller':<22} {'success':>8} {'collision':>9} {'timeout':>8} {'goal err m':>10}")
-    for ctl, model in [("classic", None)] + [("il-cnn", n) for n in names]:
+    typer.echo(f"{'controller':<34} {'success':>8} {'collision':>9} {'timeout':>8} {'goal err m':>10}")
+    for ctl, model in [("classic", None)] + names:
         s = summarise(evaluate(eps, ctl, model))
-        label = "classic (map, A*+DWA)" if ctl == "classic" else f"il-cnn ({model})"
+        label = "classic (map, A*+DWA)" if ctl == "classic" else f"{ctl} ({model})"
         typer.echo(
-            f"{label:<22} {s['success']:>8.2f} {s['collision']:>9.2f} {s['timeout']:>8.2f} "
+            f"{label:<34} {s['success']:>8.2f} {s['collision']:>9.2f} {s['timeout']:>8.2f} "
             f"{s['mean_goal_error_m']:>10.2f}"
         )
 

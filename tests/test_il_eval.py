@@ -268,16 +268,20 @@ def test_parallel_workers_give_the_same_records():
     assert one == two and [r["episode"] for r in two] == [0, 1]
 
 
-@pytest.mark.parametrize("name", ["il-cnn-compact", "il-cnn-memory"])
-def test_shipped_model_drives_held_out_episodes(name):
+@pytest.mark.parametrize(
+    "controller, name, least",
+    [("il-cnn", "il-cnn-compact", 7), ("il-cnn", "il-cnn-memory", 7), ("il-pfeiffer", "il-pfeiffer-compact", 5)],
+)
+def test_shipped_model_drives_held_out_episodes(controller, name, least):
     """A committed model in the loop on ten held-out worlds (seeds >= 10^9): a regression check of weights,
-    preprocessing (and memory) and controller together (measured: il-cnn-compact 9, il-cnn-memory 8 of these 10)."""
+    preprocessing (and memory) and controller together (measured: il-cnn-compact 9, il-cnn-memory 8,
+    il-pfeiffer-compact 7 of these 10)."""
     from lidarnav.learning.il_controller import SHIPPED_MODELS, WEIGHTS_DIR
 
     if not (WEIGHTS_DIR / SHIPPED_MODELS[name]).is_file():
         pytest.skip(f"{name} is not installed")
     eps = make_episodes(["corridor", "hall"], 10, 3)
     assert not any(is_training_seed(e.world_seed) for e in eps)
-    recs = evaluate(eps, "il-cnn", name)
-    assert sum(r["success"] for r in recs) >= 7
+    recs = evaluate(eps, controller, name)
+    assert sum(r["success"] for r in recs) >= least
     assert all(r["goal_error_m"] <= 0.4 for r in recs if r["success"])

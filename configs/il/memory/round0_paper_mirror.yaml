@@ -14,6 +14,6 @@ patience: 3
 mirror: true
 mirror_labels: paper  # the scene is mirrored, C_d and omega kept (round0.yaml: consistent)
 checkpoint_dir: out/il_data/runs/mem_round0_paper_mirror
-threads: 1  # ran beside the DAgger chain
+threads: 2  # session 4 ran it with 1 thread beside the DAgger chain (stopped after 3 epochs); session 5 ran it whole with 2
 progress: false
 torchscript: true
