@@ -1,6 +1,7 @@
 # Augmentation comparison (issue 6): round 0 of the memory model with paper 000's label-keeping mirror
 # Data:  lidarnav dataset collect --kinds corridor,office,hall --worlds 40 --seed 1 --out out/il_data/expert_s1 --workers 2 --compress
 # Train: lidarnav train il --config configs/il/memory/round0_paper_mirror.yaml
+# Result (2026-12-20, 150 episodes, seed 0): 0.680 vs 0.580 for round0.yaml (consistent mirror); docs/BENCHMARKS.md
 dataset: [out/il_data/expert_s1]
 dataset_split: train
 model: {kind: navcnn, size: compact-memory, overrides: {}}
