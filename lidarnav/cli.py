@@ -442,13 +442,13 @@ def _demo_learned(seed: int, per_kind: int = 3) -> None:
     """The shipped learned controllers (paper 000, mapless: VLP-16 cloud + relative target only; its baseline, ref.
     [17], on a 2D scan) next to the classic navigator (map + A* + DWA) on the same held-out episodes (world seeds
     >= 10^9, never trained on)."""
-    from lidarnav.eval.il_eval import evaluate, make_episodes, summarise
+    from lidarnav.eval.il_eval import evaluate, make_episodes, resolve_controller, summarise
     from lidarnav.learning.il_controller import SHIPPED_MODELS, WEIGHTS_DIR
 
-    shipped = (("il-cnn", "il-cnn-compact"), ("il-cnn", "il-cnn-memory"), ("il-pfeiffer", "il-pfeiffer-compact"))
-    names = [(c, n) for c, n in shipped if (WEIGHTS_DIR / SHIPPED_MODELS[n]).is_file()]
+    shipped = ("il-cnn-compact", "il-cnn-memory", "il-pfeiffer-compact")
+    names = [(resolve_controller("auto", n), n) for n in shipped if (WEIGHTS_DIR / SHIPPED_MODELS[n]).is_file()]
     if not names:
-        typer.echo("(learned controllers: no il-cnn model is installed, skipped)")
+        typer.echo("(learned controllers: no shipped model is installed, skipped)")
         return
     kinds = ("corridor", "office", "hall")
     eps = make_episodes(kinds, per_kind * len(kinds), seed % 1000)
