@@ -445,8 +445,7 @@ def _demo_learned(seed: int, per_kind: int = 3) -> None:
     from lidarnav.eval.il_eval import evaluate, make_episodes, resolve_controller, summarise
     from lidarnav.learning.il_controller import SHIPPED_MODELS, WEIGHTS_DIR
 
-    shipped = ("il-cnn-compact", "il-cnn-memory", "il-pfeiffer-compact")
-    names = [(resolve_controller("auto", n), n) for n in shipped if (WEIGHTS_DIR / SHIPPED_MODELS[n]).is_file()]
+    names = [(resolve_controller("auto", n), n) for n, f in SHIPPED_MODELS.items() if (WEIGHTS_DIR / f).is_file()]
     if not names:
         typer.echo("(learned controllers: no shipped model is installed, skipped)")
         return
