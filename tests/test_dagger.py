@@ -255,14 +255,17 @@ def test_generate_min_height_drops_only_low_floor_solids(kind):
         generate(kind, 1, min_height=-1.0)
 
 
-def test_memory_model_drives_a_tour_and_training_rebuilds_exactly_its_inputs(tmp_path):
-    """The memory a learner saw while driving (online, ring buffer) is what training rebuilds from the shard."""
+@pytest.mark.parametrize("scan", [0, 180])
+def test_memory_model_drives_a_tour_and_training_rebuilds_exactly_its_inputs(tmp_path, scan):
+    """The memory a learner saw while driving (online, ring buffer) is what training rebuilds from the shard; so
+    is the scan-point block (``scan_points``), from the scan DAgger records and hands the learner."""
     from lidarnav.learning.memory import MemoryConfig, dataset_memory, lidar_poses
+    from lidarnav.learning.scan_points import scan_points
     from lidarnav.planning.base import Goal, Observation
 
     base = {"dataset": "synthetic", "synthetic": {"episodes": 4, "steps": 8}, "epochs": 1, "batch_size": 8,
             "threads": 1, "progress": False, "torchscript": False}
-    over = {**TINY, "memory_points": 32, "memory_steps": 6}
+    over = {**TINY, "memory_points": 32, "memory_steps": 6, "scan_points": scan}
     train({**base, "model": {"kind": "navcnn", "size": "compact", "overrides": over},
            "checkpoint_dir": str(tmp_path / "mem")}, log=lambda *a: None)
     weights = str(tmp_path / "mem" / "best.pt")
@@ -285,6 +288,7 @@ def test_memory_model_drives_a_tour_and_training_rebuilds_exactly_its_inputs(tmp
     for i in range(n):
         g = stops[a["segment"][i] + 1]
         obs = Observation(float(a["t"][i]), tuple(a["pose_gt"][i]),
-                          extra={"cloud": a["cloud"][i], "cloud_preprocessed": True})
+                          extra={"cloud": a["cloud"][i], "cloud_preprocessed": True, "scan_bins": a["scan"][i]})
         ctl.act(obs, Goal(float(g[0]), float(g[1]), float(g[2]), xy_tolerance=0.3))
-        np.testing.assert_array_equal(seen[-1], np.concatenate([a["cloud"][i], mem[i]]))
+        tail = [scan_points(a["scan"][i], scan)] if scan else []
+        np.testing.assert_array_equal(seen[-1], np.concatenate([a["cloud"][i], mem[i], *tail]))

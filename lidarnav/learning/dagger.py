@@ -181,8 +181,10 @@ def record_dagger_tour(kind: str, world_seed: int, expert=None, dagger: DaggerCo
             cloud = np.asarray(e.pipeline(sweep.cloud).xyz, np.float32)
             twist = (st.v, st.omega)
             a = nav.controller.act(Observation(st.t, pose, twist, obs["scan"], 0.0, mount, path), ctrl_goal)
+            scan = e.scan_of(sweep.cloud)
             b = learner.act(
-                Observation(st.t, pose, twist, None, 0.0, mount, None, {"cloud": cloud, "cloud_preprocessed": True}),
+                Observation(st.t, pose, twist, None, 0.0, mount, None,
+                            {"cloud": cloud, "cloud_preprocessed": True, "scan_bins": scan}),
                 l_goal,
             )
             use_expert = bool(rng.random() < dc.beta) or st.t < expert_until
@@ -190,7 +192,7 @@ def record_dagger_tour(kind: str, world_seed: int, expert=None, dagger: DaggerCo
             learner_steps += not use_expert
             rows = R.rows
             rows["cloud"].append(cloud)
-            rows["scan"].append(e.scan_of(sweep.cloud))
+            rows["scan"].append(scan)
             rows["cmd"].append((float(a.v), float(a.omega)))
             rows["cmd_exec"].append((float(ex.v), float(ex.omega)))
             rows["pose_gt"].append(pose)

@@ -17,6 +17,10 @@ Inputs. ``Observation`` has no 3D point cloud field, so the cloud travels in ``o
 - A model with memory (``memory_points`` > 0, :mod:`lidarnav.learning.memory`) appends to the 1080 points the
   remembered points of its last inputs, moved by the change of ``observation.pose`` (composed with
   ``observation.lidar_mount``); call ``reset()`` between episodes (a time stamp going back also clears it).
+- A model with scan points (``scan_points`` > 0, :mod:`lidarnav.learning.scan_points`) appends, after the memory,
+  the planar scan of the whole sweep as points; with a preprocessed cloud the caller passes that scan as
+  ``extra["scan_bins"]`` (the dataset's 720 bins, what DAgger collection does), else the robot stops and says so.
+  ``il-pfeiffer`` uses ``extra["scan_bins"]`` too when given.
 - ``extra["cloud_age"]`` (s, default 0) — like ``scan_age``, too old (> ``max_input_age``) stops the robot.
 
 Each step: C_d by eq. 2 (``relative_target``) from the pose estimate to the goal (a goal without a yaw gets the
@@ -44,6 +48,7 @@ import torch
 
 from lidarnav.errors import CheckpointError, ConfigError
 from lidarnav.geometry import Pose2, relative_target
+from lidarnav.learning.dataset import SCAN_BINS
 from lidarnav.planning.base import Goal, Observation, register_controller
 from lidarnav.robot import Command, RobotConfig
 from lidarnav.robot import preset as robot_preset
@@ -181,11 +186,31 @@ class ILController:
             xyz = _cloud_xyz(cloud)
             if xyz is None:
                 return None, f"observation.extra['cloud'] of type {type(cloud).__name__} is not a point cloud"
+            preprocessed = bool(extra.get("cloud_preprocessed", False))
+            scan = extra.get("scan_bins")
+            if scan is not None:
+                scan = np.asarray(scan, np.float32)
+                if scan.shape != (SCAN_BINS,):
+                    return None, f"observation.extra['scan_bins'] has shape {scan.shape}, expected ({SCAN_BINS},)"
             if self.kind == "navcnn":
-                x, problem = self._cloud_input(xyz, bool(extra.get("cloud_preprocessed", False)))
-                if x is not None and self._memory is not None:
+                x, problem = self._cloud_input(xyz, preprocessed)
+                if x is None:
+                    return x, problem
+                if self._memory is not None:
                     x = self._with_memory(x, obs)
-                return x, problem
+                n_scan = self.model.config.scan_points
+                if n_scan:
+                    if scan is None and preprocessed:
+                        return None, ("this il-cnn reads the scan of the whole sweep: pass the raw sweep or "
+                                      "observation.extra['scan_bins'] with a preprocessed cloud")
+                    from lidarnav.learning.scan_points import scan_points
+
+                    scan = scan if scan is not None else self._scan_from_cloud(xyz, SCAN_BINS)
+                    c = self.model.config
+                    x = np.concatenate([x, scan_points(scan, n_scan, c.scan_range, c.scan_z)], axis=0)
+                return x, None
+            if scan is not None and self.model.config.n_beams == SCAN_BINS:
+                return scan, None
             return self._scan_from_cloud(xyz), None
         if self.kind == "navcnn":
             return None, "no 3D cloud: il-cnn needs observation.extra['cloud']"
@@ -209,12 +234,13 @@ class ILController:
         mem = self._memory.step(float(obs.t), x, lp)
         return np.ascontiguousarray(np.concatenate([x, mem], axis=0), dtype=np.float32)
 
-    def _scan_from_cloud(self, xyz: np.ndarray) -> np.ndarray:
+    def _scan_from_cloud(self, xyz: np.ndarray, n_beams: int | None = None) -> np.ndarray:
+        """The dataset's planar scan (``ExpertRecorder.scan_of``) of the sweep ``xyz``."""
         from lidarnav.learning.dataset import SCAN_RANGE_MAX, SCAN_Z_BAND
         from lidarnav.perception.projection import scan_from_cloud
         from lidarnav.pointcloud import PointCloud
 
-        nb = self.model.config.n_beams
+        nb = n_beams or self.model.config.n_beams
         ok = np.isfinite(xyz).all(axis=1)
         s = scan_from_cloud(PointCloud(xyz[ok]), SCAN_Z_BAND, nb, 2 * math.pi, SCAN_RANGE_MAX, 0.0, 0.0)
         return np.minimum(np.where(np.isfinite(s.ranges), s.ranges, SCAN_RANGE_MAX), SCAN_RANGE_MAX).astype(np.float32)

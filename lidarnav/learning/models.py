@@ -114,11 +114,22 @@ class NavCNNConfig(_ModelConfig):
     memory_radius: float = Field(_Memory.radius, gt=0, description="m around the LiDAR")
     memory_slope: float = Field(_Memory.slope, ge=0, description="tan of the lowest beam's depression")
     memory_margin: float = Field(_Memory.margin, description="m: points below (cone + this) count as unseen")
+    # the planar scan as points (``lidarnav.learning.scan_points``; 0 = none): appended after the memory points
+    scan_points: int = Field(0, ge=0, description="points made from the 720-bin scan (a divisor of 720; 0: none)")
+    scan_range: float = Field(6.0, gt=0, description="m: scan ranges clipped here (the crop box half-size)")
+    scan_z: float = Field(0.0, description="m, LiDAR frame: height given to the scan points")
+
+    @field_validator("scan_points")
+    @classmethod
+    def _scan_points_divide(cls, v: int) -> int:
+        if v and 720 % v:
+            raise ValueError(f"scan_points must divide the scan's 720 bins, got {v}")
+        return v
 
     @property
     def input_points(self) -> int:
-        """Length of the model's point sequence: the sweep's points plus the memory's."""
-        return self.n_points + self.memory_points
+        """Length of the model's point sequence: the sweep's points, the memory's, the scan's."""
+        return self.n_points + self.memory_points + self.scan_points
 
     @classmethod
     def _presets(cls) -> dict[str, dict]:
@@ -126,6 +137,7 @@ class NavCNNConfig(_ModelConfig):
             "paper": {},
             "compact": {"channels": 32, "fc": (256, 256, 128)},
             "compact-memory": {"channels": 32, "fc": (256, 256, 128), "memory_points": 192},
+            "compact-memory-scan": {"channels": 32, "fc": (256, 256, 128), "memory_points": 192, "scan_points": 360},
         }
 
 

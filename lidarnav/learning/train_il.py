@@ -78,6 +78,11 @@ _RESUMABLE_CHANGES = {
     "epochs", "patience", "min_delta", "progress", "threads", "torchscript", "checkpoint_dir", "dataset"
 }
 
+# model-config fields that only change what the input holds, not a parameter's shape (the average pool makes the
+# signal CNN length-free): init_from may start a longer-input model from a shorter-input one's weights
+_INPUT_FIELDS = {"memory_points", "memory_steps", "memory_radius", "memory_slope", "memory_margin", "scan_points",
+                 "scan_range", "scan_z"}
+
 
 # ---------------------------------------------------------------------------------------------------------
 # config
@@ -212,12 +217,20 @@ def split_by_episode(episodes: np.ndarray, val_fraction: float, seed: int) -> tu
 def _load_arrays(dataset, model_cfg: ModelConfig, cfg: TrainILConfig):
     x_field = "cloud" if model_cfg.kind == "navcnn" else "scan"
     t_field = f"target_{cfg.target_source}"
-    arr = dataset.arrays([x_field, t_field, "cmd", "episode"])
+    n_scan = model_cfg.scan_points if model_cfg.kind == "navcnn" else 0
+    arr = dataset.arrays([x_field, t_field, "cmd", "episode"] + (["scan"] if n_scan else []))
     x, t, y, ep = arr[x_field], arr[t_field], arr["cmd"], np.asarray(arr["episode"])
     n = len(ep)
     want = (n, model_cfg.n_points, 3) if model_cfg.kind == "navcnn" else (n, model_cfg.n_beams)
-    if model_cfg.kind == "navcnn" and model_cfg.memory_points > 0 and tuple(x.shape) == want:
-        x = np.concatenate([np.asarray(x, np.float32), _dataset_memory(dataset, model_cfg, cfg, x, ep)], axis=1)
+    if model_cfg.kind == "navcnn" and model_cfg.input_points > model_cfg.n_points and tuple(x.shape) == want:
+        parts = [np.asarray(x, np.float32)]
+        if model_cfg.memory_points > 0:
+            parts.append(_dataset_memory(dataset, model_cfg, cfg, x, ep))
+        if n_scan:
+            from lidarnav.learning.scan_points import scan_points
+
+            parts.append(scan_points(arr["scan"], n_scan, model_cfg.scan_range, model_cfg.scan_z))
+        x = np.concatenate(parts, axis=1)
         want = (n, model_cfg.input_points, 3)
     for name, a, shape in ((x_field, x, want), (t_field, t, (n, 3)), ("cmd", y, (n, 2))):
         if tuple(a.shape) != shape:
@@ -256,14 +269,20 @@ def _batch(a: np.ndarray, idx: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(a[idx], dtype=np.float32))
 
 
-def mirror_batch(x: torch.Tensor, t: torch.Tensor, y: torch.Tensor, flip: torch.Tensor, kind: str, labels=True):
+def mirror_batch(
+    x: torch.Tensor, t: torch.Tensor, y: torch.Tensor, flip: torch.Tensor, kind: str, labels=True, scan_points: int = 0
+):
     """Mirror the samples ``flip`` (bool (B,)) left/right, labels consistently (``augment``'s ``flip_lr`` in
     ``consistent`` mode): cloud y -> -y (NavCNN, (B, N, 3)) or the 360° scan reversed (Pfeiffer, (B, n_beams) with
     bin centres symmetric about 0), C_d (x, y, θ) -> (x, -y, -θ), (v, ω) -> (v, -ω); with ``labels=False`` only the
-    scene (paper 000's label-keeping augmentation). Returns new tensors."""
+    scene (paper 000's label-keeping augmentation). A NavCNN input ending in ``scan_points`` bearing-ordered scan
+    points (``lidarnav.learning.scan_points``) also has that block reversed, so the mirrored block is again in
+    bearing order — what the scan of the mirrored scene gives. Returns new tensors."""
     x, t, y = x.clone(), t.clone(), y.clone()
     if kind == "navcnn":
         x[flip, :, 1] = -x[flip, :, 1]
+        if scan_points:
+            x[flip, -scan_points:] = torch.flip(x[flip, -scan_points:], dims=[1])
     else:
         x[flip] = torch.flip(x[flip], dims=[1])
     if labels:
@@ -434,11 +453,14 @@ def train(config: TrainILConfig | dict, dataset=None, resume: bool = False, log=
     model = build_model(mcfg)
     if cfg.init_from and not (resume and last_path.exists()):
         init, _ = load_weights(cfg.init_from, expect_kind=mcfg.kind)
-        if init.config.model_dump(mode="json") != mcfg.model_dump(mode="json"):
-            diff = _config_diff(init.config.model_dump(mode="json"), mcfg.model_dump(mode="json"))
+        a, b = init.config.model_dump(mode="json"), mcfg.model_dump(mode="json")
+        diff = _config_diff(a, b, ignore=_INPUT_FIELDS)
+        if diff:
             raise CheckpointError(f"init_from {cfg.init_from}: another model config ({'; '.join(diff)})")
+        check_state_dict(model, init.state_dict(), f"init_from {cfg.init_from}")
         model.load_state_dict(init.state_dict())
-        log(f"initialised from {cfg.init_from}")
+        changed = _config_diff(a, b)
+        log(f"initialised from {cfg.init_from}" + (f" (input changed: {'; '.join(changed)})" if changed else ""))
     optim = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     log(describe(model))
     log(
@@ -483,7 +505,8 @@ def train(config: TrainILConfig | dict, dataset=None, resume: bool = False, log=
             xb, tb, yb = _batch(x, b), _batch(t, b), _batch(y, b)
             if cfg.mirror:
                 flip = torch.from_numpy(mirror_rng.random(len(b)) < 0.5)
-                xb, tb, yb = mirror_batch(xb, tb, yb, flip, mcfg.kind, cfg.mirror_labels == "consistent")
+                xb, tb, yb = mirror_batch(xb, tb, yb, flip, mcfg.kind, cfg.mirror_labels == "consistent",
+                                          getattr(mcfg, "scan_points", 0))
             loss = (model(xb, tb) - yb).abs().mean()  # eq. 3
             optim.zero_grad(set_to_none=True)
             loss.backward()
