@@ -1,6 +1,7 @@
 """Paper-000 model benchmark: ``python benchmarks/bench_il_models.py [--threads 2] [--steps 20] [--quick]``.
 
-For NavCNN and PfeifferNet at the ``paper`` and ``compact`` sizes: parameter count, training throughput
+For NavCNN at the ``paper``, ``compact``, ``compact-memory`` and ``compact-memory-scan`` sizes and PfeifferNet
+at ``paper`` and ``compact``: parameter count, training throughput
 (samples/s of forward + MAE + backward + Adam step at batch 64, random inputs, ``torch.set_num_threads(threads)``,
 after warm-up steps) and the ``il-cnn`` / ``il-pfeiffer`` controller step at batch 1 with one thread, on a real
 VLP-16 sweep (28,800 points) of a generated office: paper000 preprocessing (or the 720-bin scan) + inference.
@@ -31,7 +32,7 @@ def train_throughput(kind: str, size: str, batch: int, steps: int, threads: int)
     torch.manual_seed(0)
     m = build_model(kind, size)
     c = m.config
-    x = torch.randn(batch, c.n_points, 3) * 3 if kind == "navcnn" else torch.rand(batch, c.n_beams) * 10
+    x = torch.randn(batch, c.input_points, 3) * 3 if kind == "navcnn" else torch.rand(batch, c.n_beams) * 10
     t, y = torch.randn(batch, 3), torch.randn(batch, 2)
     opt = torch.optim.Adam(m.parameters(), lr=1e-3)
 
@@ -52,14 +53,15 @@ def train_throughput(kind: str, size: str, batch: int, steps: int, threads: int)
 def controller_step_ms(kind: str, size: str, sweep, pose, steps: int) -> dict:
     torch.manual_seed(0)
     ctl = ILController(model_object=build_model(kind, size), kind=kind, threads=1)
-    obs = Observation(t=0.0, pose=pose, extra={"cloud": sweep})
     goal = Goal(pose[0] + 4.0, pose[1] + 1.0)
-    for _ in range(5):
-        ctl.act(obs, goal)
+    # time advances 0.1 s a step: a memory model's ring buffer fills (30 inputs) and its kernel runs every step
+    obs = [Observation(t=0.1 * i, pose=pose, extra={"cloud": sweep}) for i in range(35 + steps)]
+    for o in obs[:35]:
+        ctl.act(o, goal)
     ts, cpu = [], []
-    for _ in range(steps):
+    for o in obs[35:]:
         t0, c0 = time.perf_counter(), time.thread_time()
-        ctl.act(obs, goal)
+        ctl.act(o, goal)
         ts.append((time.perf_counter() - t0) * 1e3)
         cpu.append((time.thread_time() - c0) * 1e3)
     return {"median_ms": float(np.median(ts)), "p95_ms": float(np.percentile(ts, 95)), "cpu_ms": float(np.median(cpu))}
@@ -90,27 +92,27 @@ def main(argv=None) -> dict:
         a.steps, a.ctl_steps = 5, 20
     sweep, pose = office_sweep()
     rows = []
-    for kind in ("navcnn", "pfeiffer"):
-        for size in ("paper", "compact"):
-            sps = train_throughput(kind, size, a.batch, a.steps, a.threads)
-            lat = controller_step_ms(kind, size, sweep, pose, a.ctl_steps)
-            rows.append(
-                {
-                    "model": kind,
-                    "size": size,
-                    "parameters": count_parameters(build_model(kind, size)),
-                    "train_samples_per_s": round(sps, 1),
-                    "step_median_ms": round(lat["median_ms"], 3),
-                    "step_p95_ms": round(lat["p95_ms"], 3),
-                    "step_cpu_ms": round(lat["cpu_ms"], 3),
-                }
-            )
-            r = rows[-1]
-            print(
-                f"{kind:9s} {size:8s} {r['parameters']:>10,d} params  train {r['train_samples_per_s']:8.1f} samples/s "
-                f"(batch {a.batch}, {a.threads} threads)  step {r['step_median_ms']:.2f} ms median, "
-                f"{r['step_p95_ms']:.2f} ms p95, {r['step_cpu_ms']:.2f} ms CPU (batch 1, 1 thread)"
-            )
+    models = [("navcnn", s) for s in ("paper", "compact", "compact-memory", "compact-memory-scan")]
+    for kind, size in models + [("pfeiffer", "paper"), ("pfeiffer", "compact")]:
+        sps = train_throughput(kind, size, a.batch, a.steps, a.threads)
+        lat = controller_step_ms(kind, size, sweep, pose, a.ctl_steps)
+        rows.append(
+            {
+                "model": kind,
+                "size": size,
+                "parameters": count_parameters(build_model(kind, size)),
+                "train_samples_per_s": round(sps, 1),
+                "step_median_ms": round(lat["median_ms"], 3),
+                "step_p95_ms": round(lat["p95_ms"], 3),
+                "step_cpu_ms": round(lat["cpu_ms"], 3),
+            }
+        )
+        r = rows[-1]
+        print(
+            f"{kind:9s} {size:19s} {r['parameters']:>10,d} params  train {r['train_samples_per_s']:8.1f} samples/s "
+            f"(batch {a.batch}, {a.threads} threads)  step {r['step_median_ms']:.2f} ms median, "
+            f"{r['step_p95_ms']:.2f} ms p95, {r['step_cpu_ms']:.2f} ms CPU (batch 1, 1 thread)"
+        )
     result = {
         "rows": rows,
         "load_average": list(os.getloadavg()),

@@ -270,12 +270,13 @@ def test_parallel_workers_give_the_same_records():
 
 @pytest.mark.parametrize(
     "controller, name, least",
-    [("il-cnn", "il-cnn-compact", 7), ("il-cnn", "il-cnn-memory", 7), ("il-pfeiffer", "il-pfeiffer-compact", 5)],
+    [("il-cnn", "il-cnn-compact", 7), ("il-cnn", "il-cnn-memory", 7), ("il-cnn", "il-cnn-scan", 7),
+     ("il-pfeiffer", "il-pfeiffer-compact", 5)],
 )
 def test_shipped_model_drives_held_out_episodes(controller, name, least):
     """A committed model in the loop on ten held-out worlds (seeds >= 10^9): a regression check of weights,
-    preprocessing (and memory) and controller together (measured: il-cnn-compact 9, il-cnn-memory 8,
-    il-pfeiffer-compact 7 of these 10)."""
+    preprocessing (memory, scan points) and controller together (measured: il-cnn-compact 9, il-cnn-memory 8,
+    il-cnn-scan 9, il-pfeiffer-compact 7 of these 10)."""
     from lidarnav.learning.il_controller import SHIPPED_MODELS, WEIGHTS_DIR
 
     if not (WEIGHTS_DIR / SHIPPED_MODELS[name]).is_file():
