@@ -13,8 +13,9 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from lidarnav.errors import CheckpointError, ConfigError
+from lidarnav.learning.dataset import SCAN_BINS as SCAN_BINS_IN
 from lidarnav.learning.models import NavCNNConfig
-from lidarnav.learning.scan_points import SCAN_BINS_IN, scan_points
+from lidarnav.learning.scan_points import scan_points
 
 DIVISORS = [1, 2, 90, 180, 360, 720]
 ranges = arrays(np.float32, SCAN_BINS_IN, elements=st.floats(0.0, 12.0, width=32))

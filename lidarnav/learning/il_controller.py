@@ -236,7 +236,7 @@ class ILController:
         return np.ascontiguousarray(np.concatenate([x, mem], axis=0), dtype=np.float32)
 
     def _scan_from_cloud(self, xyz: np.ndarray, n_beams: int | None = None) -> np.ndarray:
-        """The dataset's planar scan (``ExpertRecorder.scan_of``) of the sweep ``xyz``."""
+        """The dataset's planar scan (``ExpertTourer.scan_of``) of the sweep ``xyz``."""
         from lidarnav.learning.dataset import SCAN_RANGE_MAX, SCAN_Z_BAND
         from lidarnav.perception.projection import scan_from_cloud
         from lidarnav.pointcloud import PointCloud

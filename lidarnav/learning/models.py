@@ -43,6 +43,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from torch import nn
 
 from lidarnav.errors import ConfigError
+from lidarnav.learning.dataset import SCAN_BINS
 from lidarnav.learning.memory import MemoryConfig as _Memory
 
 __all__ = [
@@ -122,8 +123,8 @@ class NavCNNConfig(_ModelConfig):
     @field_validator("scan_points")
     @classmethod
     def _scan_points_divide(cls, v: int) -> int:
-        if v and 720 % v:
-            raise ValueError(f"scan_points must divide the scan's 720 bins, got {v}")
+        if v and SCAN_BINS % v:
+            raise ValueError(f"scan_points must divide the scan's {SCAN_BINS} bins, got {v}")
         return v
 
     @property

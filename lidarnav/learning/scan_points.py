@@ -23,26 +23,25 @@ import math
 import numpy as np
 
 from lidarnav.errors import ConfigError
+from lidarnav.learning.dataset import SCAN_BINS
 
-__all__ = ["SCAN_BINS_IN", "scan_points"]
-
-SCAN_BINS_IN = 720  # the dataset's scan: 360° at 0.5° (lidarnav.learning.dataset.SCAN_BINS)
+__all__ = ["scan_points"]
 
 
 def scan_points(scan, k: int, r_max: float = 6.0, z: float = 0.0) -> np.ndarray:
     """``(..., 720)`` ranges [m] -> ``(..., k, 3)`` float32 points (see the module docstring). NaN / inf / ranges
     beyond ``r_max`` become ``r_max``; negative ranges are refused."""
     s = np.asarray(scan, dtype=np.float32)
-    if s.ndim < 1 or s.shape[-1] != SCAN_BINS_IN:
-        raise ConfigError(f"scan_points: scans of {SCAN_BINS_IN} bins needed, got shape {s.shape}")
-    if k < 1 or SCAN_BINS_IN % k:
-        raise ConfigError(f"scan_points: k must divide {SCAN_BINS_IN}, got {k}")
+    if s.ndim < 1 or s.shape[-1] != SCAN_BINS:
+        raise ConfigError(f"scan_points: scans of {SCAN_BINS} bins needed, got shape {s.shape}")
+    if k < 1 or SCAN_BINS % k:
+        raise ConfigError(f"scan_points: k must divide {SCAN_BINS}, got {k}")
     if not (math.isfinite(r_max) and r_max > 0):
         raise ConfigError(f"scan_points: r_max must be finite and > 0, got {r_max}")
     if (s < 0).any():
         raise ConfigError("scan_points: negative range in the scan")
     r = np.where(np.isfinite(s), s, np.float32(r_max))
-    r = np.minimum(r.reshape(*s.shape[:-1], k, SCAN_BINS_IN // k).min(axis=-1), np.float32(r_max))
+    r = np.minimum(r.reshape(*s.shape[:-1], k, SCAN_BINS // k).min(axis=-1), np.float32(r_max))
     phi = -math.pi + (np.arange(k) + 0.5) * (2.0 * math.pi / k)
     out = np.empty((*r.shape, 3), np.float32)
     out[..., 0] = r * np.cos(phi).astype(np.float32)
