@@ -57,6 +57,16 @@ SCAN_Z_BAND = (-0.45, 0.4)  # m, LiDAR frame: 0.15 m .. 1.0 m above the floor fo
 SCAN_RANGE_MAX = 10.0  # m
 MANIFEST = "manifest.json"
 
+
+def planar_scan(cloud, z_band=SCAN_Z_BAND, range_max: float = SCAN_RANGE_MAX, n_bins: int = SCAN_BINS) -> np.ndarray:
+    """The ``scan`` field of a sweep (a ``PointCloud`` in the LiDAR frame): per bin over 360° the smallest
+    horizontal range of the points in ``z_band``, no return = ``range_max`` (also the clip), float32. What the
+    expert records and what the learned controllers compute on the sweep they drive on."""
+    from lidarnav.perception.projection import scan_from_cloud
+
+    s = scan_from_cloud(cloud, z_band, n_bins, 2 * math.pi, range_max, 0.0, 0.0)
+    return np.minimum(np.where(np.isfinite(s.ranges), s.ranges, range_max), range_max).astype(np.float32)
+
 SAMPLE_FIELDS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
     "cloud": (np.dtype(np.float32), (CLOUD_POINTS, 3)),
     "scan": (np.dtype(np.float32), (SCAN_BINS,)),

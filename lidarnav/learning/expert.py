@@ -43,6 +43,7 @@ from lidarnav.learning.dataset import (
     SCAN_BINS,
     SCAN_RANGE_MAX,
     SCAN_Z_BAND,
+    planar_scan,
     quantise_behaviour,
     relative_targets,
 )
@@ -298,13 +299,7 @@ class ExpertTourer:
         self.pipeline = Pipeline.preset(c.pipeline) if c.pipeline in ("paper000",) else Pipeline.resolve(c.pipeline)
 
     def scan_of(self, sweep_cloud) -> np.ndarray:
-        from lidarnav.perception.projection import scan_from_cloud
-
-        c = self.config
-        s = scan_from_cloud(sweep_cloud, c.scan_z_band, SCAN_BINS, 2 * math.pi, c.scan_range_max, 0.0, 0.0)
-        return np.minimum(np.where(np.isfinite(s.ranges), s.ranges, c.scan_range_max), c.scan_range_max).astype(
-            np.float32
-        )
+        return planar_scan(sweep_cloud, self.config.scan_z_band, self.config.scan_range_max)
 
     def run(self, rng_seed: int | None = None) -> Tour:
         from lidarnav.planning.base import Goal

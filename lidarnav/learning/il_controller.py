@@ -236,15 +236,12 @@ class ILController:
         return np.ascontiguousarray(np.concatenate([x, mem], axis=0), dtype=np.float32)
 
     def _scan_from_cloud(self, xyz: np.ndarray, n_beams: int | None = None) -> np.ndarray:
-        """The dataset's planar scan (``ExpertTourer.scan_of``) of the sweep ``xyz``."""
-        from lidarnav.learning.dataset import SCAN_RANGE_MAX, SCAN_Z_BAND
-        from lidarnav.perception.projection import scan_from_cloud
+        """The dataset's planar scan (``dataset.planar_scan``, as the expert records it) of the sweep ``xyz``."""
+        from lidarnav.learning.dataset import planar_scan
         from lidarnav.pointcloud import PointCloud
 
-        nb = n_beams or self.model.config.n_beams
         ok = np.isfinite(xyz).all(axis=1)
-        s = scan_from_cloud(PointCloud(xyz[ok]), SCAN_Z_BAND, nb, 2 * math.pi, SCAN_RANGE_MAX, 0.0, 0.0)
-        return np.minimum(np.where(np.isfinite(s.ranges), s.ranges, SCAN_RANGE_MAX), SCAN_RANGE_MAX).astype(np.float32)
+        return planar_scan(PointCloud(xyz[ok]), n_bins=n_beams or self.model.config.n_beams)
 
     def _scan_from_laserscan(self, obs: Observation) -> tuple[np.ndarray | None, str | None]:
         from lidarnav.learning.dataset import SCAN_RANGE_MAX
