@@ -183,3 +183,22 @@ def test_shipped_names_point_into_the_package():
     for name, fname in il_controller.SHIPPED_MODELS.items():
         assert name.startswith(("il-cnn", "il-pfeiffer")) and fname.endswith(".pt")
     assert Path(il_controller.WEIGHTS_DIR).parent.name == "learning"
+
+
+@pytest.mark.parametrize("name", sorted(il_controller.SHIPPED_MODELS))
+def test_committed_weights_match_their_provenance(name):
+    """Each committed weights file has a provenance record whose sha256 is that file's (a retrained file swapped in
+    without its record would fail here), naming configs that exist and the commands that rebuild it."""
+    import hashlib
+    import json
+
+    weights = Path(il_controller.WEIGHTS_DIR) / il_controller.SHIPPED_MODELS[name]
+    if not weights.is_file():
+        pytest.skip(f"{name} is not committed")
+    prov = json.loads((weights.parent / f"{name}.provenance.json").read_text())
+    assert prov["weights"] == weights.name
+    assert prov["weights_sha256"] == hashlib.sha256(weights.read_bytes()).hexdigest()
+    repo = Path(__file__).resolve().parents[1]
+    assert prov["configs"] and all((repo / c).is_file() for c in prov["configs"])
+    assert any(cmd.startswith("lidarnav train il --config ") for cmd in prov["reproduce"])
+    assert any(weights.name in cmd for cmd in prov["reproduce"])  # the last step puts the file here
