@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import time
 from pathlib import Path
@@ -189,9 +191,6 @@ def test_shipped_names_point_into_the_package():
 def test_committed_weights_match_their_provenance(name):
     """Each committed weights file has a provenance record whose sha256 is that file's (a retrained file swapped in
     without its record would fail here), naming configs that exist and the commands that rebuild it."""
-    import hashlib
-    import json
-
     weights = Path(il_controller.WEIGHTS_DIR) / il_controller.SHIPPED_MODELS[name]
     if not weights.is_file():
         pytest.skip(f"{name} is not committed")
