@@ -1,11 +1,12 @@
-"""The ``il-cnn`` / ``il-pfeiffer`` controllers: loading, preprocessing, limits, NaN safety, latency."""
+"""The ``il-cnn`` / ``il-pfeiffer`` controllers: loading, preprocessing, limits, NaN safety, reproducibility.
+
+Step time is a benchmark, not a test: ``python benchmarks/bench_il_models.py``."""
 
 from __future__ import annotations
 
 import hashlib
 import json
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -166,19 +167,19 @@ def test_load_by_path_registry_and_errors(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("size", ["compact", "paper"])
-def test_step_latency(size):
-    """One step (paper000 preprocessing of a 28,800-point sweep + batch-1 inference, 1 thread). Target <= 10 ms;
-    the bound here is loose because the test machine is shared and loaded."""
-    ctl = _ctl("navcnn", size)
+def test_full_size_sweep_step_is_reproducible(size):
+    """A VLP-16-sized sweep (28,800 points) through the paper000 preprocessing and the network, step after step:
+    finite commands within the robot's limits, and two fresh controllers give the same commands (the 1080-point
+    sampling is seeded, so an evaluation replays). The <= 10 ms step goal is measured, not asserted here:
+    ``python benchmarks/bench_il_models.py``."""
+    r = preset("p3dx")
     obs, g = _obs(_sweep(0, 28800)), Goal(4.0, -1.0)
-    for _ in range(3):
-        ctl.act(obs, g)
-    ts = []
-    for _ in range(20):
-        t0 = time.perf_counter()
-        ctl.act(obs, g)
-        ts.append(time.perf_counter() - t0)
-    assert np.median(ts) < 0.05, f"median step {np.median(ts) * 1e3:.1f} ms"
+    one, two = _ctl("navcnn", size), _ctl("navcnn", size)
+    cmds = [one.act(obs, g) for _ in range(3)]
+    assert cmds == [two.act(obs, g) for _ in range(3)]
+    for c in cmds:
+        assert math.isfinite(c.v) and math.isfinite(c.omega)
+        assert r.min_v <= c.v <= r.max_v and -r.max_omega <= c.omega <= r.max_omega
 
 
 def test_shipped_names_point_into_the_package():
