@@ -13,12 +13,12 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from lidarnav.errors import CheckpointError, ConfigError
-from lidarnav.learning.dataset import SCAN_BINS as SCAN_BINS_IN
+from lidarnav.learning.dataset import SCAN_BINS
 from lidarnav.learning.models import NavCNNConfig
 from lidarnav.learning.scan_points import scan_points
 
 DIVISORS = [1, 2, 90, 180, 360, 720]
-ranges = arrays(np.float32, SCAN_BINS_IN, elements=st.floats(0.0, 12.0, width=32))
+ranges = arrays(np.float32, SCAN_BINS, elements=st.floats(0.0, 12.0, width=32))
 
 
 @settings(max_examples=40, deadline=None)
@@ -51,7 +51,7 @@ def test_the_mirrored_scene_gives_the_reversed_block_with_y_negated(scan, k):
 
 
 def test_no_return_and_non_finite_bins_read_the_clip_range_and_batches_keep_their_shape():
-    s = np.full((2, 4, SCAN_BINS_IN), 10.0, np.float32)
+    s = np.full((2, 4, SCAN_BINS), 10.0, np.float32)
     s[0, 0, :4] = [np.nan, np.inf, 7.0, 0.4]
     p = scan_points(s, 180, r_max=6.0)
     assert p.shape == (2, 4, 180, 3)
@@ -125,7 +125,7 @@ def test_the_controller_bins_a_raw_sweep_exactly_as_the_expert_recorded_it():
     ctl = ILController(model_object=NavCNN(NavCNNConfig.preset("compact", scan_points=360)), jit=False)
     rec = ExpertTourer.__new__(ExpertTourer)  # scan_of reads the config only
     rec.config = ExpertConfig()
-    np.testing.assert_array_equal(ctl._scan_from_cloud(xyz, SCAN_BINS_IN), rec.scan_of(PointCloud(xyz)))
+    np.testing.assert_array_equal(ctl._scan_from_cloud(xyz, SCAN_BINS), rec.scan_of(PointCloud(xyz)))
 
 
 def test_init_from_may_lengthen_the_input_but_not_change_a_layer(tmp_path):

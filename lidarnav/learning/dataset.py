@@ -67,6 +67,7 @@ def planar_scan(cloud, z_band=SCAN_Z_BAND, range_max: float = SCAN_RANGE_MAX, n_
     s = scan_from_cloud(cloud, z_band, n_bins, 2 * math.pi, range_max, 0.0, 0.0)
     return np.minimum(np.where(np.isfinite(s.ranges), s.ranges, range_max), range_max).astype(np.float32)
 
+
 SAMPLE_FIELDS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
     "cloud": (np.dtype(np.float32), (CLOUD_POINTS, 3)),
     "scan": (np.dtype(np.float32), (SCAN_BINS,)),
