@@ -21,6 +21,7 @@ from lidarnav.learning.train_il import (
     load_checkpoint,
     load_config,
     load_weights,
+    near_weights,
     split_by_episode,
     train,
 )
@@ -110,6 +111,49 @@ def test_training_lowers_validation_mae(tmp_path):
     assert min(h["val_mae"] for h in hist) < hist[0]["val_mae"]
 
 
+@settings(max_examples=60, deadline=None)
+@given(
+    scans=st.lists(st.lists(st.floats(0.0, 10.0), min_size=1, max_size=12), min_size=1, max_size=30).filter(
+        lambda rows: len({len(r) for r in rows}) == 1
+    ),
+    rng=st.floats(0.05, 5.0),
+    extra=st.floats(0.0, 10.0),
+)
+def test_near_weights_mark_exactly_the_samples_with_a_near_return(scans, rng, extra):
+    a = np.asarray(scans, np.float32)
+    w = near_weights(a, rng, extra)
+    assert w.dtype == np.float32 and w.shape == (len(a),)
+    for row, wi in zip(a, w, strict=True):
+        assert wi == pytest.approx(1.0 + extra if row.min() < rng else 1.0)
+    with pytest.raises(ConfigError, match="shape"):
+        near_weights(a[0], rng, extra)
+
+
+def _final_state(cfg):
+    train(cfg, log=_quiet)
+    return torch.load(Path(cfg["checkpoint_dir"]) / "last.pt", weights_only=True)
+
+
+def test_near_weighting_changes_the_fit_and_uniform_weights_do_not(tmp_path):
+    """The synthetic scans' nearest returns lie between 0.36 m and 3.7 m: a range of 1.5 m weights ~30 % of the
+    samples (the fit changes); a range of 0.1 m (nobody near) or 50 m (everybody near) weighs all alike, and the
+    weighted mean is then the plain loss of eq. 3 — the same run as without weighting."""
+    plain = _final_state(_cfg(tmp_path, "plain", epochs=1))
+    logs = []
+    cfg = _cfg(tmp_path, "near", epochs=1, near_weight=4.0, near_range=1.5)
+    train(cfg, log=logs.append)
+    assert any(m.startswith("near weighting:") and "weigh 5" in m for m in logs)
+    near = torch.load(Path(cfg["checkpoint_dir"]) / "last.pt", weights_only=True)
+    diff = max(float((near["model_state"][k].float() - v.float()).abs().max()) for k, v in plain["model_state"].items())
+    assert diff > 1e-4
+    for name, r in (("none", 0.1), ("all", 50.0)):
+        same = _final_state(_cfg(tmp_path, name, epochs=1, near_weight=4.0, near_range=r))
+        for k, v in plain["model_state"].items():
+            torch.testing.assert_close(same["model_state"][k], v, rtol=1e-4, atol=1e-5)
+        # the logged training MAE is the unweighted one in every case
+        assert same["history"][0]["train_mae"] == pytest.approx(plain["history"][0]["train_mae"], rel=1e-4)
+
+
 def test_resume_continues_at_the_right_epoch_and_matches(tmp_path):
     straight = _cfg(tmp_path, "straight", epochs=3)
     train(straight, log=_quiet)
@@ -136,6 +180,8 @@ def test_existing_run_needs_resume_and_resume_refuses_changes(tmp_path):
         train(cfg, log=_quiet)
     with pytest.raises(CheckpointError, match="lr"):
         train({**cfg, "epochs": 2, "lr": 1e-2}, resume=True, log=_quiet)
+    with pytest.raises(CheckpointError, match="near_weight"):
+        train({**cfg, "epochs": 2, "near_weight": 2.0}, resume=True, log=_quiet)
     other = {**cfg, "model": {"kind": "navcnn", "size": "compact", "overrides": {"channels": 12, "fc": [32, 32, 16]}}}
     with pytest.raises(CheckpointError, match="channels"):
         train({**other, "epochs": 2}, resume=True, log=_quiet)
@@ -222,6 +268,18 @@ def test_config_validation_and_shipped_yaml():
         c = load_config(REPO / "configs" / "il" / f"{name}.yaml")
         assert (c.model.kind, c.model.size) == (kind, size)
         assert c.optimiser == "adam" and c.val_fraction == 0.2
+
+
+@pytest.mark.parametrize(
+    "path", sorted(p.relative_to(REPO).as_posix() for p in (REPO / "configs" / "il").rglob("*.yaml")), ids=str
+)
+def test_every_committed_training_config_loads(path):
+    """Every recipe a README or provenance record points to is a valid TrainILConfig (a typo fails here, not an hour
+    into a run), and a DAgger-style fine-tune names weights to start from inside out/ (never a committed file)."""
+    c = load_config(REPO / path)
+    assert c.model.kind in ("navcnn", "pfeiffer")
+    assert c.checkpoint_dir.startswith("out/")
+    assert c.init_from is None or c.init_from.startswith("out/")
 
 
 class _BadDataset(SyntheticILDataset):

@@ -7,6 +7,10 @@ commands with the MAE loss of eq. 3 (mean of |ĉ - c| over the batch and the two
   ``dataset: synthetic`` (``SyntheticILDataset``, for smoke runs). Samples whose target or command is not finite
   are dropped and counted. The validation split is **by episode** (whole episodes, drawn with ``seed``), never
   by sample: neighbouring samples of one drive are near copies, and a split by sample would measure memory.
+- ``near_weight`` > 0 weights the loss of the samples whose planar scan (the dataset's ``scan`` field) has a
+  return nearer than ``near_range`` by ``1 + near_weight`` (:func:`near_weights`; the loss is the weighted mean):
+  the few steps beside a table or a door jamb decide a collision, the many in free space do not. The reported
+  training and validation MAE stay unweighted, so runs with and without it compare.
 - Each epoch: a progress bar over shuffled batches (order from ``default_rng([seed, epoch])``, so a resumed run
   draws the same batches as an uninterrupted one), then the validation MAE (total, v, ω).
 - ``checkpoint_dir/last.pt`` after every epoch: model + optimiser state, epochs done, best so far, history,
@@ -146,6 +150,10 @@ class TrainILConfig(BaseModel):
     mirror_labels: Literal["consistent", "paper"] = Field(
         "consistent", description="'paper': mirror the scene only and keep C_d and ω (paper 000's augmentation)"
     )
+    near_weight: float = Field(
+        0.0, ge=0, description="extra loss weight of samples with a scan return nearer than near_range (0 = off)"
+    )
+    near_range: float = Field(0.6, gt=0, description="m, horizontal range from the LiDAR that counts as near")
     progress: bool = True
     torchscript: bool = True
 
@@ -214,11 +222,24 @@ def split_by_episode(episodes: np.ndarray, val_fraction: float, seed: int) -> tu
     return np.flatnonzero(~is_val), np.flatnonzero(is_val)
 
 
+def near_weights(scan: np.ndarray, near_range: float, near_weight: float) -> np.ndarray:
+    """Per-sample loss weights (float32 (N,)): ``1 + near_weight`` where the scan (N, bins) has a return nearer
+    than ``near_range``, else 1."""
+    scan = np.asarray(scan)
+    if scan.ndim != 2:
+        raise ConfigError(f"near_weights needs (N, bins) scans, got shape {scan.shape}")
+    near = scan.min(axis=1) < near_range if scan.shape[1] else np.zeros(len(scan), bool)
+    return (1.0 + near_weight * near).astype(np.float32)
+
+
 def _load_arrays(dataset, model_cfg: ModelConfig, cfg: TrainILConfig):
+    """Inputs, targets, commands, episode ids, the finite-sample mask and the loss weights (None: unweighted)."""
     x_field = "cloud" if model_cfg.kind == "navcnn" else "scan"
     t_field = f"target_{cfg.target_source}"
     n_scan = model_cfg.scan_points if model_cfg.kind == "navcnn" else 0
-    arr = dataset.arrays([x_field, t_field, "cmd", "episode"] + (["scan"] if n_scan else []))
+    want_scan = bool(n_scan or cfg.near_weight > 0) and x_field != "scan"
+    arr = dataset.arrays([x_field, t_field, "cmd", "episode"] + (["scan"] if want_scan else []))
+    w = near_weights(arr["scan"], cfg.near_range, cfg.near_weight) if cfg.near_weight > 0 else None
     x, t, y, ep = arr[x_field], arr[t_field], arr["cmd"], np.asarray(arr["episode"])
     n = len(ep)
     want = (n, model_cfg.n_points, 3) if model_cfg.kind == "navcnn" else (n, model_cfg.n_beams)
@@ -238,7 +259,7 @@ def _load_arrays(dataset, model_cfg: ModelConfig, cfg: TrainILConfig):
                 f"dataset field {name!r}: shape {tuple(a.shape)}, the {model_cfg.kind} model needs {shape}"
             )
     ok = np.isfinite(t).all(axis=1) & np.isfinite(y).all(axis=1)
-    return x, np.asarray(t, np.float32), np.asarray(y, np.float32), ep, ok
+    return x, np.asarray(t, np.float32), np.asarray(y, np.float32), ep, ok, w
 
 
 def _dataset_memory(dataset, model_cfg, cfg: TrainILConfig, clouds: np.ndarray, episode: np.ndarray) -> np.ndarray:
@@ -442,7 +463,7 @@ def train(config: TrainILConfig | dict, dataset=None, resume: bool = False, log=
     one_dir = isinstance(cfg.dataset, str) and cfg.dataset != "synthetic"
     manifest = dataset_fingerprint(ds, cfg.dataset if one_dir else None)
     mcfg = cfg.model.build_config()
-    x, t, y, ep, ok = _load_arrays(ds, mcfg, cfg)
+    x, t, y, ep, ok, weights = _load_arrays(ds, mcfg, cfg)
     train_idx, val_idx = split_by_episode(ep, cfg.val_fraction, cfg.seed)
     dropped = int((~ok).sum())
     train_idx, val_idx = train_idx[ok[train_idx]], val_idx[ok[val_idx]]
@@ -467,6 +488,10 @@ def train(config: TrainILConfig | dict, dataset=None, resume: bool = False, log=
         f"samples: {len(train_idx)} train / {len(val_idx)} validation in {len(np.unique(ep))} episodes "
         f"(split by episode, seed {cfg.seed}); {dropped} dropped (non-finite target or command)"
     )
+    if weights is not None:
+        near = float(np.mean(weights[train_idx] > 1.0))
+        log(f"near weighting: {near:.1%} of the training samples (a return within {cfg.near_range} m) weigh "
+            f"{1 + cfg.near_weight:g}")
 
     start, best, best_epoch, bad, history, stopped = 0, math.inf, -1, 0, [], False
     if resume and last_path.exists():
@@ -507,11 +532,16 @@ def train(config: TrainILConfig | dict, dataset=None, resume: bool = False, log=
                 flip = torch.from_numpy(mirror_rng.random(len(b)) < 0.5)
                 xb, tb, yb = mirror_batch(xb, tb, yb, flip, mcfg.kind, cfg.mirror_labels == "consistent",
                                           getattr(mcfg, "scan_points", 0))
-            loss = (model(xb, tb) - yb).abs().mean()  # eq. 3
+            err = (model(xb, tb) - yb).abs()
+            if weights is None:
+                loss = err.mean()  # eq. 3
+            else:  # eq. 3 as a weighted mean over the batch
+                wb = _batch(weights, b)
+                loss = (err.mean(dim=1) * wb).sum() / wb.sum()
             optim.zero_grad(set_to_none=True)
             loss.backward()
             optim.step()
-            loss_sum += float(loss.detach()) * len(b)
+            loss_sum += float(err.detach().mean()) * len(b)
             seen += len(b)
             bar.set_postfix(mae=f"{loss_sum / seen:.4f}")
         bar.close()
