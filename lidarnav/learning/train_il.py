@@ -226,10 +226,9 @@ def near_weights(scan: np.ndarray, near_range: float, near_weight: float) -> np.
     """Per-sample loss weights (float32 (N,)): ``1 + near_weight`` where the scan (N, bins) has a return nearer
     than ``near_range``, else 1."""
     scan = np.asarray(scan)
-    if scan.ndim != 2:
-        raise ConfigError(f"near_weights needs (N, bins) scans, got shape {scan.shape}")
-    near = scan.min(axis=1) < near_range if scan.shape[1] else np.zeros(len(scan), bool)
-    return (1.0 + near_weight * near).astype(np.float32)
+    if scan.ndim != 2 or scan.shape[1] == 0:
+        raise ConfigError(f"near_weights needs (N, bins) scans with bins > 0, got shape {scan.shape}")
+    return (1.0 + near_weight * (scan.min(axis=1) < near_range)).astype(np.float32)
 
 
 def _load_arrays(dataset, model_cfg: ModelConfig, cfg: TrainILConfig):
