@@ -20,6 +20,7 @@ from lidarnav.learning.dataset import (
     BEHAVIOURS,
     SAMPLE_FIELDS,
     SCHEMA_VERSION,
+    DatasetUnion,
     Manifest,
     ShardEntry,
     open_dataset,
@@ -137,6 +138,35 @@ def test_open_dataset_split_and_unknown_field(tmp_path):
     assert json.loads((tmp_path / "manifest.json").read_text())["counts"]["per_split"] == {"train": 20, "test": 7}
     with pytest.raises(CheckpointError, match="unknown field 'lidar'"):
         open_dataset(tmp_path).arrays(["lidar"])
+
+
+def test_arrays_fill_one_allocation_and_views(tmp_path):
+    """Fields read shard by shard into one array (or the caller's view) equal the shards concatenated; a union
+    renumbers episodes apart; a wrong ``out`` and a shard shorter than its manifest entry are named."""
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    _dataset(tmp_path / "a", 3, 11)
+    _dataset(tmp_path / "b", 2, 7)
+    a, b = open_dataset(tmp_path / "a"), open_dataset(tmp_path / "b")
+    want = {f: np.concatenate([read_shard(tmp_path / "a" / s.file)[f] for s in a.shards]) for f in SAMPLE_FIELDS}
+    got = a.arrays()
+    for f in SAMPLE_FIELDS:
+        assert got[f].dtype == SAMPLE_FIELDS[f][0] and np.array_equal(got[f], want[f]), f
+    u = DatasetUnion([a, b])
+    wide = np.full((len(u), SAMPLE_FIELDS["cloud"][1][0] + 5, 3), 7.0, np.float32)
+    r = u.arrays(["cloud", "episode", "cmd"], out={"cloud": wide[:, :-5]})
+    assert r["cloud"].base is wide and np.all(wide[:, -5:] == 7.0)
+    assert np.array_equal(wide[:33, :-5], want["cloud"]) and np.array_equal(r["cmd"][:33], want["cmd"])
+    ep = r["episode"]
+    assert np.array_equal(ep[:33], want["episode"]) and ep[33:].min() == want["episode"].max() + 1
+    assert np.array_equal(ep[33:] - ep[33:].min(), b.arrays(["episode"])["episode"])
+    with pytest.raises(ConfigError, match=r"out\['cmd'\] is float64"):
+        a.arrays(["cmd"], out={"cmd": np.zeros((len(a), 2), np.float64)})
+    with pytest.raises(ConfigError, match=r"out\['cmd'\] is float32\(32, 2\)"):
+        a.arrays(["cmd"], out={"cmd": np.zeros((len(a) - 1, 2), np.float32)})
+    a.shards[1] = a.shards[1].model_copy(update={"samples": 12})  # a manifest that lies about a shard
+    with pytest.raises(CheckpointError, match="s1.npz: field 'cmd' has 11 samples, the manifest says 12"):
+        a.arrays(["cmd"])
 
 
 @pytest.mark.parametrize(

@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from lidarnav.errors import CheckpointError
+from lidarnav.errors import CheckpointError, ConfigError
 from lidarnav.fileio import atomic_write_bytes, atomic_write_text
 
 SCHEMA_VERSION = 1
@@ -375,27 +375,29 @@ class ILDataset:
     def fields(self) -> list[str]:
         return list(SAMPLE_FIELDS)
 
-    def arrays(self, fields=None) -> dict[str, np.ndarray]:
+    def arrays(self, fields=None, out: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+        """The ``fields`` of every shard, in manifest order, each one array of ``len(self)`` samples. Each field is
+        allocated once and filled shard by shard (no per-shard copies held beside the whole); ``out`` may give,
+        per field, an array (or a view, e.g. the first columns of a wider input) to fill instead."""
         fields = list(SAMPLE_FIELDS) if fields is None else list(fields)
         for f in fields:
             if f not in SAMPLE_FIELDS and f not in OPTIONAL_FIELDS:
                 raise CheckpointError(f"{self.root}: unknown field {f!r}; fields: {', '.join(SAMPLE_FIELDS)}")
-        parts: dict[str, list[np.ndarray]] = {f: [] for f in fields}
+        res = _allocate(fields, len(self), out, str(self.root))
+        o = 0
         for s in self.shards:
             path = self.root / s.file
             z = _load_npz(path, [f for f in fields if f in SAMPLE_FIELDS or self._has(path, f)])
             n = s.samples
             for f in fields:
-                if f in z:
-                    parts[f].append(z[f])
-                else:  # optional field absent in an un-augmented shard: identity / not merged
-                    dt, shape = OPTIONAL_FIELDS[f]
-                    parts[f].append(np.zeros((n, *shape), dt))
-        out = {}
-        for f in fields:
-            dt, shape = SAMPLE_FIELDS.get(f) or OPTIONAL_FIELDS[f]
-            out[f] = np.concatenate(parts[f]) if parts[f] else np.zeros((0, *shape), dt)
-        return out
+                if f not in z:  # optional field absent in an un-augmented shard: identity / not merged
+                    res[f][o : o + n] = 0
+                elif len(z[f]) != n:
+                    raise CheckpointError(f"{path}: field {f!r} has {len(z[f])} samples, the manifest says {n}")
+                else:
+                    res[f][o : o + n] = z[f]
+            o += n
+        return res
 
     def _has(self, path: Path, f: str) -> bool:
         try:
@@ -464,16 +466,35 @@ class DatasetUnion:
     def fields(self) -> list[str]:
         return list(SAMPLE_FIELDS)
 
-    def arrays(self, fields=None) -> dict[str, np.ndarray]:
+    def arrays(self, fields=None, out: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+        """As :meth:`ILDataset.arrays`, the parts one after another, each filling its slice of one allocation."""
         fields = list(SAMPLE_FIELDS) if fields is None else list(fields)
-        got = [p.arrays(fields) for p in self.parts]
-        if "episode" in fields:
-            offset = 0
-            for g in got:
-                ep = g["episode"].astype(np.int64)
-                g["episode"] = (ep + offset).astype(np.int32)
-                offset += int(ep.max()) + 1 if ep.size else 0
-        return {f: np.concatenate([g[f] for g in got]) for f in fields}
+        res = _allocate(fields, len(self), out, "dataset union")
+        o, offset = 0, 0
+        for p in self.parts:
+            n = len(p)
+            p.arrays(fields, out={f: res[f][o : o + n] for f in fields})
+            if "episode" in fields and n:
+                ep = res["episode"][o : o + n]
+                top = int(ep.max()) + 1
+                ep += offset
+                offset += top
+            o += n
+        return res
+
+
+def _allocate(fields, n: int, out: dict[str, np.ndarray] | None, where: str) -> dict[str, np.ndarray]:
+    """An (n, *shape) array of each field's dtype, or the caller's ``out`` array after checking its shape and dtype."""
+    res = {}
+    for f in fields:
+        dt, shape = SAMPLE_FIELDS.get(f) or OPTIONAL_FIELDS[f]
+        a = (out or {}).get(f)
+        if a is None:
+            a = np.empty((n, *shape), dt)
+        elif a.shape != (n, *shape) or a.dtype != dt:
+            raise ConfigError(f"{where}: out[{f!r}] is {a.dtype}{a.shape}, the field needs {dt}{(n, *shape)}")
+        res[f] = a
+    return res
 
 
 def open_datasets(directories, split: str | None = None, verify: bool = True) -> ILDataset | DatasetUnion:

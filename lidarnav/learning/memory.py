@@ -154,7 +154,7 @@ def memory_points(clouds, poses, current_pose, config: MemoryConfig) -> np.ndarr
     LiDAR pose ``current_pose``; ``K = 0`` gives zeros."""
     if len(clouds) == 0:
         return np.zeros((config.points, 3), np.float32)
-    cl = np.ascontiguousarray(clouds, np.float32)
+    cl = np.asarray(clouds, np.float32)  # a view (the first columns of a wider input) is read in place
     po = np.ascontiguousarray(poses, np.float64).reshape(-1, 3)
     if cl.ndim != 3 or cl.shape[2] != 3 or len(cl) != len(po):
         raise ConfigError(f"memory_points: clouds (K, P, 3) and poses (K, 3) needed, got {cl.shape}, {po.shape}")
@@ -168,7 +168,7 @@ def dataset_memory(clouds, lidar_pose, episode, t, config: MemoryConfig) -> np.n
     """(N, M, 3) memory of every sample of a dataset: sample ``i`` remembers the samples ``i-1, i-2, …`` of its
     own tour (same ``episode``, earlier ``t`` within the horizon), at most ``steps`` of them. The samples of a tour
     must be consecutive and in time order (shards are written so)."""
-    cl = np.ascontiguousarray(clouds, np.float32)
+    cl = np.asarray(clouds, np.float32)  # a view (the first columns of a wider input) is read in place
     po = np.ascontiguousarray(lidar_pose, np.float64)
     ep = np.ascontiguousarray(episode, np.int64)
     tt = np.ascontiguousarray(t, np.float64)

@@ -71,8 +71,13 @@ class SyntheticILDataset:
     def __len__(self) -> int:
         return len(self._data["episode"])
 
-    def arrays(self, fields) -> dict[str, np.ndarray]:
+    def arrays(self, fields, out: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+        """The fields (the stored arrays); a field in ``out`` is copied into that array, as the on-disk datasets do."""
         missing = [f for f in fields if f not in self._data]
         if missing:
             raise KeyError(f"synthetic dataset has no field(s) {missing}; fields: {sorted(self._data)}")
-        return {f: self._data[f] for f in fields}
+        res = {f: self._data[f] for f in fields}
+        for f, a in (out or {}).items():
+            a[...] = self._data[f]
+            res[f] = a
+        return res

@@ -237,21 +237,34 @@ def _load_arrays(dataset, model_cfg: ModelConfig, cfg: TrainILConfig):
     t_field = f"target_{cfg.target_source}"
     n_scan = model_cfg.scan_points if model_cfg.kind == "navcnn" else 0
     want_scan = bool(n_scan or cfg.near_weight > 0) and x_field != "scan"
-    arr = dataset.arrays([x_field, t_field, "cmd", "episode"] + (["scan"] if want_scan else []))
+    from lidarnav.learning.dataset import SAMPLE_FIELDS
+
+    n = len(dataset)
+    wide = (
+        model_cfg.kind == "navcnn"
+        and model_cfg.input_points > model_cfg.n_points
+        and model_cfg.n_points == SAMPLE_FIELDS["cloud"][1][0]
+    )
+    # A wider input (cloud + memory + scan points) is allocated once and the clouds are read into its first
+    # columns: a concatenation would hold the clouds twice (≈ 13 KB a sample each; 640k samples overflow 24 GB).
+    x = np.empty((n, model_cfg.input_points, 3), np.float32) if wide else None
+    fields = [x_field, t_field, "cmd", "episode"] + (["scan"] if want_scan else [])
+    arr = dataset.arrays(fields, out={"cloud": x[:, : model_cfg.n_points]} if wide else None)
     w = near_weights(arr["scan"], cfg.near_range, cfg.near_weight) if cfg.near_weight > 0 else None
-    x, t, y, ep = arr[x_field], arr[t_field], arr["cmd"], np.asarray(arr["episode"])
-    n = len(ep)
+    t, y, ep = arr[t_field], arr["cmd"], np.asarray(arr["episode"])
     want = (n, model_cfg.n_points, 3) if model_cfg.kind == "navcnn" else (n, model_cfg.n_beams)
-    if model_cfg.kind == "navcnn" and model_cfg.input_points > model_cfg.n_points and tuple(x.shape) == want:
-        parts = [np.asarray(x, np.float32)]
+    if wide:
+        k = model_cfg.n_points
         if model_cfg.memory_points > 0:
-            parts.append(_dataset_memory(dataset, model_cfg, cfg, x, ep))
+            x[:, k : k + model_cfg.memory_points] = _dataset_memory(dataset, model_cfg, cfg, x[:, :k], ep)
+            k += model_cfg.memory_points
         if n_scan:
             from lidarnav.learning.scan_points import scan_points
 
-            parts.append(scan_points(arr["scan"], n_scan, model_cfg.scan_range, model_cfg.scan_z))
-        x = np.concatenate(parts, axis=1)
+            x[:, k:] = scan_points(arr["scan"], n_scan, model_cfg.scan_range, model_cfg.scan_z)
         want = (n, model_cfg.input_points, 3)
+    else:
+        x = arr[x_field]
     for name, a, shape in ((x_field, x, want), (t_field, t, (n, 3)), ("cmd", y, (n, 2))):
         if tuple(a.shape) != shape:
             raise ConfigError(
