@@ -181,3 +181,25 @@ def il_cmd(
     if not json_only:
         typer.echo(text)
     typer.echo(json.dumps(summary))
+
+
+@eval_app.command("compare")
+def compare_cmd(
+    a: Path = typer.Argument(..., help="`lidarnav eval il --out` file of controller A"),
+    b: Path = typer.Argument(..., help="the same episodes, controller B"),
+    json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
+) -> None:
+    """Paired comparison of two evaluations of the same episodes: the episodes one succeeds in and the other does
+    not, and McNemar's exact test, overall and per kind.
+
+    Example: lidarnav eval compare scan2_s0.json scan6s_s0.json
+    """
+    from lidarnav.eval.il_compare import compare, compare_text, load_eval
+
+    try:
+        res = compare(load_eval(a), load_eval(b), str(a), str(b))
+    except LidarnavError as e:
+        _fail(e)
+    if not json_only:
+        typer.echo(compare_text(res))
+    typer.echo(json.dumps(res))
