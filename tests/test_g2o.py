@@ -56,10 +56,18 @@ def test_se2_ops_match_pose2(a, b):
 def test_se2_log_matches_gtsam(p):
     import gtsam
 
-    # scaled tolerance: near w = 1e-7 GTSAM's own formula loses ~1e-9 relative to |t| (hypothesis found
-    # p = (0, 32.5, 1.19e-7): ours w/2 * y = 1.937e-6 exactly, GTSAM 1.907e-6)
-    tol = 1e-8 * (1.0 + abs(p[0]) + abs(p[1]))
-    np.testing.assert_allclose(se2_log(np.array(p)), gtsam.Pose2.Logmap(gtsam.Pose2(*p)), rtol=0, atol=tol)
+    x, y, w = p
+    got = se2_log(np.array(p))
+    # GTSAM's closed form cancels for tiny w (hypothesis found p = (0, 32.5, 1.19e-7): ours w/2 * y = 1.937e-6
+    # exactly, GTSAM 1.907e-6; and p = (1, 1, 1e-10): GTSAM 1 + 8e-8 where the log is 1 + 5e-11), so below
+    # |w| = 1e-4 the reference is the series V(w)^-1 t = (1 - w^2/12) t + (w/2) (y, -x), exact to O(w^4 |t|)
+    if abs(w) < 1e-4:
+        c = 1.0 - w * w / 12.0
+        ref = np.array([c * x + 0.5 * w * y, -0.5 * w * x + c * y, w])
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * (1.0 + abs(x) + abs(y)))
+    else:
+        tol = 1e-8 * (1.0 + abs(x) + abs(y))
+        np.testing.assert_allclose(got, gtsam.Pose2.Logmap(gtsam.Pose2(*p)), rtol=0, atol=tol)
 
 
 @pytest.mark.parametrize("n", [3, 6])

@@ -36,15 +36,15 @@ def se2_log(d: np.ndarray) -> np.ndarray:
     """SE(2) logarithm (…, 3) → (…, 3) tangent (vx, vy, w), GTSAM's Pose2.Logmap ordering."""
     d = np.asarray(d, dtype=float)
     w = d[..., 2]
-    small = np.abs(w) < 1e-9
-    ws = np.where(small, 1.0, w)
-    half = 0.5 * ws
-    cot_half = np.where(small, 0.0, half * np.cos(half) / np.where(small, 1.0, np.sin(half)))
+    half = 0.5 * w
+    # (w/2) cot(w/2) does not cancel for small w (cos → 1, sin(h) → h, both to full relative precision); only
+    # w = 0 (0/0, limit 1) needs its own branch
+    zero = w == 0
+    hs = np.where(zero, 1.0, half)
+    hc = np.where(zero, 1.0, hs * np.cos(hs) / np.sin(hs))
     out = np.empty_like(d)
-    vx = np.where(small, d[..., 0], cot_half * d[..., 0] + half * d[..., 1])
-    vy = np.where(small, d[..., 1], -half * d[..., 0] + cot_half * d[..., 1])
-    out[..., 0] = vx
-    out[..., 1] = vy
+    out[..., 0] = hc * d[..., 0] + half * d[..., 1]
+    out[..., 1] = -half * d[..., 0] + hc * d[..., 1]
     out[..., 2] = w
     return out
 
