@@ -191,7 +191,11 @@ def test_reset_seed_reproducible(env_id, kw):
 def test_train_and_test_pools_are_disjoint():
     train = world_pool(NavTaskConfig(pool_size=2, world_seed=TRAIN_WORLD_SEED))
     test = world_pool(NavTaskConfig(pool_size=2, world_seed=TEST_WORLD_SEED))
-    assert TRAIN_WORLD_SEED != TEST_WORLD_SEED
+    from lidarnav.learning.collect import EVAL_SEED_BASE, is_training_seed
+
+    # the test pool lies in the evaluation range that no training collection (any method) can produce
+    assert not is_training_seed(TEST_WORLD_SEED) and TEST_WORLD_SEED >= EVAL_SEED_BASE
+    assert is_training_seed(TRAIN_WORLD_SEED)
     key = [repr(s.to_dict()["solids"]) for s in train]
     assert key[0] != key[1]
     for s in test:

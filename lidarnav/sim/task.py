@@ -4,7 +4,9 @@ paper-003 reward (eq. 4: r_goal at the goal, r_collision on contact, v − |ω| 
 
 Train and test worlds are different seeds: a pool is ``world_seed, world_seed + 1, ...``; keep the
 training and evaluation ``world_seed`` ranges disjoint (see :data:`TRAIN_WORLD_SEED` and
-:data:`TEST_WORLD_SEED`).
+:data:`TEST_WORLD_SEED`). The project-wide rule (``lidarnav.learning.collect``): training worlds lie below
+10⁹, evaluation worlds at 10⁹ and above; the test pool starts inside the evaluation range, so no training
+collection of any method can produce one of its worlds.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from lidarnav.errors import ConfigError, SpawnError
 from lidarnav.robot import RobotConfig, preset
 
 TRAIN_WORLD_SEED = 0
-TEST_WORLD_SEED = 1_000_000
+TEST_WORLD_SEED = 1_500_000_000  # >= 10⁹: the evaluation range (it was 1_000_000, a paper-000 training world)
 
 
 @dataclass(frozen=True)
