@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from lidarnav.data import data_path
@@ -53,6 +53,10 @@ def test_se2_ops_match_pose2(a, b):
 
 @settings(max_examples=60, deadline=None)
 @given(st.tuples(finite, finite, st.floats(-3.1, 3.1)))
+@example((1.0, 1.0, 1e-10))
+@example((0.0, 0.0, 5e-324))
+@example((50.0, -50.0, -5e-10))
+@example((3.0, 4.0, 0.0))
 def test_se2_log_matches_gtsam(p):
     import gtsam
 

@@ -37,11 +37,11 @@ def se2_log(d: np.ndarray) -> np.ndarray:
     d = np.asarray(d, dtype=float)
     w = d[..., 2]
     half = 0.5 * w
-    # (w/2) cot(w/2) does not cancel for small w (cos → 1, sin(h) → h, both to full relative precision); only
-    # w = 0 (0/0, limit 1) needs its own branch
-    zero = w == 0
-    hs = np.where(zero, 1.0, half)
-    hc = np.where(zero, 1.0, hs * np.cos(hs) / np.sin(hs))
+    # h cot(h), h = w/2, does not cancel for small w (cos → 1, sin(h) → h at full relative precision); below
+    # |h| = 1e-8 it is 1 - h²/3 = 1.0 in double, which also covers h = 0 and the subnormal w whose half underflows
+    tiny = np.abs(half) < 1e-8
+    hs = np.where(tiny, 1.0, half)
+    hc = np.where(tiny, 1.0, hs * np.cos(hs) / np.sin(hs))
     out = np.empty_like(d)
     out[..., 0] = hc * d[..., 0] + half * d[..., 1]
     out[..., 1] = -half * d[..., 0] + hc * d[..., 1]
