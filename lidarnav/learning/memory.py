@@ -154,7 +154,7 @@ def memory_points(clouds, poses, current_pose, config: MemoryConfig) -> np.ndarr
     LiDAR pose ``current_pose``; ``K = 0`` gives zeros."""
     if len(clouds) == 0:
         return np.zeros((config.points, 3), np.float32)
-    cl = np.asarray(clouds, np.float32)  # a view (the first columns of a wider input) is read in place
+    cl = np.ascontiguousarray(clouds, np.float32)
     po = np.ascontiguousarray(poses, np.float64).reshape(-1, 3)
     if cl.ndim != 3 or cl.shape[2] != 3 or len(cl) != len(po):
         raise ConfigError(f"memory_points: clouds (K, P, 3) and poses (K, 3) needed, got {cl.shape}, {po.shape}")
