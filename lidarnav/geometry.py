@@ -56,6 +56,41 @@ def se2_between(a, b) -> np.ndarray:
     return out
 
 
+def se2_log(d: np.ndarray) -> np.ndarray:
+    """SE(2) logarithm (…, 3) → (…, 3) tangent (vx, vy, w), GTSAM's Pose2.Logmap ordering."""
+    d = np.asarray(d, dtype=float)
+    w = d[..., 2]
+    half = 0.5 * w
+    # h cot(h), h = w/2, does not cancel for small w (cos → 1, sin(h) → h at full relative precision); below
+    # |h| = 1e-8 it is 1 - h²/3 = 1.0 in double, which also covers h = 0 and the subnormal w whose half underflows
+    tiny = np.abs(half) < 1e-8
+    hs = np.where(tiny, 1.0, half)
+    hc = np.where(tiny, 1.0, hs * np.cos(hs) / np.sin(hs))
+    out = np.empty_like(d)
+    out[..., 0] = hc * d[..., 0] + half * d[..., 1]
+    out[..., 1] = -half * d[..., 0] + hc * d[..., 1]
+    out[..., 2] = w
+    return out
+
+
+def se2_exp(xi) -> np.ndarray:
+    """SE(2) exponential of (…, 3) tangents (vx, vy, w) → (…, 3) poses (x, y, theta); the inverse of se2_log."""
+    xi = np.asarray(xi, dtype=float)
+    w = xi[..., 2]
+    # a = sin(w)/w, b = (1 - cos w)/w written as 2 sin²(w/2)/w (1 - cos w cancels to 0 for |w| below ~1e-8); their
+    # series below |w| = 1e-8, which also covers w = 0 and the subnormal w whose half underflows
+    tiny = np.abs(w) < 1e-8
+    ws = np.where(tiny, 1.0, w)
+    sh = np.sin(0.5 * ws)
+    a = np.where(tiny, 1.0, np.sin(ws) / ws)
+    b = np.where(tiny, 0.5 * w, 2.0 * sh * sh / ws)
+    out = np.empty_like(xi)
+    out[..., 0] = a * xi[..., 0] - b * xi[..., 1]
+    out[..., 1] = b * xi[..., 0] + a * xi[..., 1]
+    out[..., 2] = w
+    return out
+
+
 def se2_transform_points(points, pose) -> np.ndarray:
     """(K, 2) points given in the frame of ``pose`` (x, y, theta), expressed in the pose's parent frame."""
     p = np.asarray(points, dtype=float)

@@ -25,30 +25,13 @@ import numpy as np
 
 from lidarnav.errors import ConfigError, LogFileError
 from lidarnav.fileio import atomic_write_text
-from lidarnav.geometry import se2_between, se2_compose, se2_inverse
+from lidarnav.geometry import se2_between, se2_compose, se2_inverse, se2_log  # noqa: F401 (re-exported)
 
 TAGS_2D = ("VERTEX_SE2", "EDGE_SE2", "FIX")
 TAGS_3D = ("VERTEX_SE3:QUAT", "EDGE_SE3:QUAT")
 
 
-# --------------------------------------------------------------------------------------------- SE(2) helpers
-def se2_log(d: np.ndarray) -> np.ndarray:
-    """SE(2) logarithm (…, 3) → (…, 3) tangent (vx, vy, w), GTSAM's Pose2.Logmap ordering."""
-    d = np.asarray(d, dtype=float)
-    w = d[..., 2]
-    half = 0.5 * w
-    # h cot(h), h = w/2, does not cancel for small w (cos → 1, sin(h) → h at full relative precision); below
-    # |h| = 1e-8 it is 1 - h²/3 = 1.0 in double, which also covers h = 0 and the subnormal w whose half underflows
-    tiny = np.abs(half) < 1e-8
-    hs = np.where(tiny, 1.0, half)
-    hc = np.where(tiny, 1.0, hs * np.cos(hs) / np.sin(hs))
-    out = np.empty_like(d)
-    out[..., 0] = hc * d[..., 0] + half * d[..., 1]
-    out[..., 1] = -half * d[..., 0] + hc * d[..., 1]
-    out[..., 2] = w
-    return out
-
-
+# --------------------------------------------------------------------------------------------- information matrices
 def info_from_upper(v) -> np.ndarray:
     """Symmetric (n, n) matrix from its row-major upper triangle (n(n+1)/2 values)."""
     v = np.asarray(v, dtype=float)

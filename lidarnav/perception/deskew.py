@@ -25,6 +25,7 @@ import numba as nb
 import numpy as np
 
 from lidarnav.errors import ConfigError
+from lidarnav.geometry import se2_between, se2_exp, se2_log
 from lidarnav.perception.base import Stage, positive, register_stage
 from lidarnav.pointcloud import PointCloud
 from lidarnav.robot import integrate_arc
@@ -131,37 +132,15 @@ def _apply_per_point(xyz, rel, which, out):
 # ---------------------------------------------------------------------------------------------------------
 # poses over time
 # ---------------------------------------------------------------------------------------------------------
-def _se2_log(dx: np.ndarray, dy: np.ndarray, dth: np.ndarray) -> np.ndarray:
-    """Twists (vx, vy, ω) (per unit time) whose exponential is the relative pose (dx, dy, dth)."""
-    small = np.abs(dth) < 1e-9
-    th = np.where(small, 1.0, dth)
-    a = np.where(small, 1.0 - dth**2 / 6.0, np.sin(th) / th)
-    b = np.where(small, dth / 2.0, (1.0 - np.cos(th)) / th)
-    # [dx, dy] = [[a, -b], [b, a]] @ [vx, vy]
-    det = a * a + b * b
-    return np.column_stack([(a * dx + b * dy) / det, (-b * dx + a * dy) / det, dth])
-
-
-def _se2_exp(vx, vy, w):
-    small = np.abs(w) < 1e-9
-    th = np.where(small, 1.0, w)
-    a = np.where(small, 1.0 - w**2 / 6.0, np.sin(th) / th)
-    b = np.where(small, w / 2.0, (1.0 - np.cos(th)) / th)
-    return a * vx - b * vy, b * vx + a * vy, w
-
-
 def _planar_at(poses: np.ndarray, times: np.ndarray, tq: np.ndarray) -> np.ndarray:
     """Planar poses (K, 3) at query times: constant twist between samples, end segments extrapolated."""
     seg = np.clip(np.searchsorted(times, tq, side="right") - 1, 0, len(times) - 2)
     p0 = poses[:-1]
-    d = poses[1:] - p0
     c, s = np.cos(p0[:, 2]), np.sin(p0[:, 2])
-    dth = (d[:, 2] + np.pi) % (2 * np.pi) - np.pi
-    local = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], dth])
     dt = np.diff(times)
-    xi = _se2_log(local[:, 0], local[:, 1], local[:, 2]) / dt[:, None]
+    xi = se2_log(se2_between(p0, poses[1:])) / dt[:, None]
     tau = tq - times[seg]
-    lx, ly, lth = _se2_exp(xi[seg, 0] * tau, xi[seg, 1] * tau, xi[seg, 2] * tau)
+    lx, ly, lth = se2_exp(xi[seg] * tau[:, None]).T
     cs, ss = c[seg], s[seg]
     return np.column_stack([p0[seg, 0] + cs * lx - ss * ly, p0[seg, 1] + ss * lx + cs * ly, p0[seg, 2] + lth])
 

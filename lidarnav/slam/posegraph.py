@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from lidarnav.errors import ConfigError
-from lidarnav.io.g2o import G2OGraph2D, se2_between, se2_log
+from lidarnav.geometry import se2_between, se2_log
+from lidarnav.io.g2o import G2OGraph2D
 
 KERNELS = ("huber", "cauchy", "dcs", "gm", "tukey")
 
