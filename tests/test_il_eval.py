@@ -276,7 +276,8 @@ def test_parallel_workers_give_the_same_records():
 def test_shipped_model_drives_held_out_episodes(controller, name, least):
     """A committed model in the loop on ten held-out worlds (seeds >= 10^9): a regression check of weights,
     preprocessing (memory, scan points) and controller together (measured: il-cnn-compact 9, il-cnn-memory 8,
-    il-cnn-scan 9, il-pfeiffer-compact 7 of these 10)."""
+    il-cnn-scan 9 — both the compact scan2 of sessions 7-9 and the paper-size model shipped in session 10 —,
+    il-pfeiffer-compact 7 of these 10)."""
     from lidarnav.learning.il_controller import SHIPPED_MODELS, WEIGHTS_DIR
 
     if not (WEIGHTS_DIR / SHIPPED_MODELS[name]).is_file():

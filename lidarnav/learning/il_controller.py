@@ -60,7 +60,7 @@ WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 SHIPPED_MODELS: dict[str, str] = {
     "il-cnn-compact": "il-cnn-compact.pt",
     "il-cnn-memory": "il-cnn-memory.pt",  # compact + short-term memory (lidarnav.learning.memory)
-    "il-cnn-scan": "il-cnn-scan.pt",  # compact + memory + the planar scan as points (lidarnav.learning.scan_points)
+    "il-cnn-scan": "il-cnn-scan.pt",  # paper size + memory + the planar scan as points (lidarnav.learning.scan_points)
     "il-cnn-paper": "il-cnn-paper.pt",
     "il-pfeiffer-compact": "il-pfeiffer-compact.pt",
     "il-pfeiffer-paper": "il-pfeiffer-paper.pt",
