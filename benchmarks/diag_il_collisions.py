@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections import Counter
 from pathlib import Path
@@ -26,6 +25,7 @@ import numpy as np
 from lidarnav.eval.il_compare import load_eval
 from lidarnav.eval.il_eval import ILEvalConfig, build_controller, make_episodes, run_episode
 from lidarnav.geometry import se2_transform_points
+from lidarnav.learning.memory import lidar_poses
 from lidarnav.robot import preset
 from lidarnav.sim.simulator import Simulator
 
@@ -60,9 +60,7 @@ def returns_on(solid, steps, sensor_z: float, tol: float) -> tuple[int, list[int
     """Returns on ``solid`` per step (world frame: pose ⊕ mount, z + sensor height)."""
     per_step = []
     for _t, pose, mount, xyz in steps:
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        lidar_pose = (pose[0] + c * mount[0] - s * mount[1], pose[1] + s * mount[0] + c * mount[1], pose[2] + mount[2])
-        xy = se2_transform_points(xyz[:, :2], lidar_pose)
+        xy = se2_transform_points(xyz[:, :2], lidar_poses(np.asarray([pose]), mount)[0])
         z = xyz[:, 2] + sensor_z
         near = (z >= solid.z_min - tol) & (z <= solid.z_max + tol)
         per_step.append(int(np.count_nonzero(solid_distance(solid, xy[near]) <= tol)) if near.any() else 0)

@@ -25,7 +25,7 @@ import numba as nb
 import numpy as np
 
 from lidarnav.errors import ConfigError
-from lidarnav.geometry import se2_between, se2_exp, se2_log
+from lidarnav.geometry import se2_between, se2_compose, se2_exp, se2_log
 from lidarnav.perception.base import Stage, positive, register_stage
 from lidarnav.pointcloud import PointCloud
 from lidarnav.robot import integrate_arc
@@ -133,16 +133,11 @@ def _apply_per_point(xyz, rel, which, out):
 # poses over time
 # ---------------------------------------------------------------------------------------------------------
 def _planar_at(poses: np.ndarray, times: np.ndarray, tq: np.ndarray) -> np.ndarray:
-    """Planar poses (K, 3) at query times: constant twist between samples, end segments extrapolated."""
+    """Planar poses (K, 3) at query times (θ wrapped): constant twist between samples, end segments extrapolated."""
     seg = np.clip(np.searchsorted(times, tq, side="right") - 1, 0, len(times) - 2)
     p0 = poses[:-1]
-    c, s = np.cos(p0[:, 2]), np.sin(p0[:, 2])
-    dt = np.diff(times)
-    xi = se2_log(se2_between(p0, poses[1:])) / dt[:, None]
-    tau = tq - times[seg]
-    lx, ly, lth = se2_exp(xi[seg] * tau[:, None]).T
-    cs, ss = c[seg], s[seg]
-    return np.column_stack([p0[seg, 0] + cs * lx - ss * ly, p0[seg, 1] + ss * lx + cs * ly, p0[seg, 2] + lth])
+    xi = se2_log(se2_between(p0, poses[1:])) / np.diff(times)[:, None]
+    return se2_compose(p0[seg], se2_exp(xi[seg] * (tq - times[seg])[:, None]))
 
 
 def _planar_matrices(p: np.ndarray) -> np.ndarray:
