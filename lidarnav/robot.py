@@ -171,6 +171,15 @@ class RobotState:
     a: float = 0.0
     alpha: float = 0.0
     t: float = 0.0
+    # what the wheels turn at (the body twist before slip); NaN = the same as (v, omega). Wheel odometry reads
+    # these, so slip (sim/realism.py) is drift the robot cannot see in its wheels.
+    wheel_v: float = math.nan
+    wheel_omega: float = math.nan
+
+    def wheel_twist(self) -> tuple[float, float]:
+        if math.isnan(self.wheel_v):
+            return (self.v, self.omega)
+        return (self.wheel_v, self.wheel_omega)
 
     def pose(self) -> np.ndarray:
         return np.array([self.x, self.y, self.theta])

@@ -144,10 +144,14 @@ def test_plan_radius_sets_the_global_costmap_band():
     scene = Scene(bounds=(0.0, 0.0, 4.0, 4.0))
     scene.add(Solid.rect(1.9, 0.0, 2.1, 1.5))
     jackal = preset("jackal")
-    assert Navigator(scene, jackal).costmap.inscribed_radius == pytest.approx(jackal.inscribed_radius)
-    cfg = barn_config("dwa")
+    true_map = NavigatorConfig(map="true")
+    assert Navigator(scene, jackal, true_map).costmap.inscribed_radius == pytest.approx(jackal.inscribed_radius)
+    cfg = barn_config("dwa", privileged_map=True)
     assert cfg.plan_radius == pytest.approx(jackal.bounding_radius)
     assert Navigator(scene, jackal, cfg).costmap.inscribed_radius == pytest.approx(jackal.bounding_radius)
+    # the sensed map (the default) inflates its obstacles by the same band
+    sensed = Navigator(scene, jackal, barn_config("dwa"))
+    assert sensed.config.map == "sensed" and sensed.plan_inscribed_radius == pytest.approx(jackal.bounding_radius)
     with pytest.raises(ConfigError):
         NavigatorConfig(plan_radius=-0.1)
 

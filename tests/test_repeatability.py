@@ -75,7 +75,8 @@ def test_multi_point_carries_the_localisation_between_legs():
     _, _, _, pose, odom = ses.leg(start, (2.0, 0.0, 0.0), 11, None)
     biased = odom + np.array([0.3, 0.0, 0.0])
     res, te, ee, _, _ = ses.leg(pose, (2.0, 2.0, math.pi / 2), 12, biased)
-    assert res.success
+    # the navigator arrived in its own frame; judged on the true pose it stopped off the goal
+    assert not res.success and res.reason.startswith("stopped off the goal")
     assert math.hypot(*ee[:2]) <= 0.05
     assert te[0] == pytest.approx(-0.3, abs=0.06)
 

@@ -28,6 +28,20 @@ the local goal lose progress). When no arc is admissible the robot brakes straig
 is enough: nearly every run is then within 2x the optimal time, the score's cap; faster costs more
 near-misses than it gains.
 
+Conditions (the JSON says which were used: ``"map"``, ``"localization"``, ``"realism"``). By default the
+robot is judged as a real one lives: its global costmap is built from its own scans only (``map="sensed"``),
+its pose is wheel odometry + scan matching (``localization="scan_matching"``), the simulator's realism
+layer is on (command latency and jitter, scan delay, motor lag, skid-steer slip, odometry noise;
+:mod:`lidarnav.sim.realism`) and the LiDAR is the UST-10LX of the datasheet (720 beams over 270°,
+0.1–30 m, σ = 0.02 m). Success and collision are judged on the true pose and the swept footprint. As the
+official ``run.py``, a trial ends when the true pose enters the goal circle, and its time counts from
+the moment the robot has moved 0.1 m from the start. ``privileged_map=True`` plans on the true world's
+costmap, ``ideal=True`` removes the realism layer and uses the ground-truth pose and the old 10 m,
+σ = 0.01 m scanner (the conditions of the first BARN figures, for comparison).
+
+This is a kinematic 2.5D simulator, not Gazebo: the figures are not directly comparable to the published
+Gazebo results (no wheel–ground contact dynamics, no physics of the cylinders).
+
 ``run_barn(barn_dir)`` returns ``{"worlds", "trials", "success", "collision", "timeout", "mean_score", ...,
 "records": [...]}``; trials run in ``workers`` processes, each trial seeded from (seed, world, trial) only,
 so the figures do not depend on the number of workers. From the shell: ``lidarnav eval barn BARN_DIR``.
@@ -52,6 +66,7 @@ import numpy as np
 from lidarnav.errors import ConfigError
 from lidarnav.fileio import atomic_write_text
 from lidarnav.robot import PRESETS
+from lidarnav.sim.realism import LIDAR_DATASHEETS
 from lidarnav.world.importers import (
     BARN_GOAL,
     BARN_GOAL_TOLERANCE,
@@ -96,7 +111,23 @@ BARN_NAV: dict = {
     "lidar_height": LIDAR_HEIGHT,
     # DWA checks a circle: plan only through gaps that circle (the Jackal's bounding circle) passes
     "plan_radius": PRESETS[ROBOT].bounding_radius,
+    "end_on_true_goal": True,  # run.py watches the true pose: entering the circle ends the trial
+    "motion_start_distance": 0.1,  # run.py starts the clock after 0.1 m of motion
 }
+
+# The real conditions (default) and the old ideal ones (``ideal=True``); the scanner is Jackal's UST-10LX.
+_UST = LIDAR_DATASHEETS["ust-10lx"]
+BARN_REAL: dict = {
+    "map": "sensed",
+    "localization": "scan_matching",
+    "realism": True,
+    "lidar_beams": _UST["n_beams"],
+    "lidar_fov": _UST["fov"],
+    "lidar_range": _UST["max_range"],
+    "lidar_min_range": _UST["min_range"],
+    "lidar_noise": _UST["noise_std"],
+}
+BARN_IDEAL: dict = {"localization": "ground_truth", "realism": False}
 
 # DWA parameters for BARN, merged under ``controller_params`` when the controller is "dwa".
 BARN_DWA: dict = {
@@ -122,6 +153,7 @@ RECORD_FIELDS = (
     "path_length_m",
     "goal_error_m",
     "recoveries",
+    "estimate_error_m",
     "wall_s",
 )
 
@@ -194,9 +226,10 @@ def find_barn_worlds(barn_dir, worlds: str | Iterable[int] | None = None) -> lis
     return out
 
 
-def barn_config(controller: str = "dwa", **overrides):
-    """The NavigatorConfig of a BARN trial: :data:`BARN_NAV` (and :data:`BARN_DWA` for DWA) with
-    ``overrides`` (NavigatorConfig fields) on top; ``controller_params`` are merged, not replaced."""
+def barn_config(controller: str = "dwa", privileged_map: bool = False, ideal: bool = False, **overrides):
+    """The NavigatorConfig of a BARN trial: :data:`BARN_NAV` + the real conditions :data:`BARN_REAL` (or the
+    ideal ones, ``ideal``; the true map, ``privileged_map``), :data:`BARN_DWA` for DWA, and ``overrides``
+    (NavigatorConfig fields) on top; ``controller_params`` are merged, not replaced."""
     from lidarnav.navigation.navigator import NavigatorConfig
 
     names = {f.name for f in fields(NavigatorConfig)}
@@ -205,7 +238,12 @@ def barn_config(controller: str = "dwa", **overrides):
         raise ConfigError(f"unknown navigator setting(s) {unknown}; known: {sorted(names)}")
     params = dict(BARN_DWA) if controller == "dwa" else {}
     params.update(overrides.pop("controller_params", None) or {})
-    kw = {**BARN_NAV, **overrides, "controller": controller, "controller_params": params}
+    cond = {**BARN_NAV, **BARN_REAL}
+    if ideal:
+        cond = {**BARN_NAV, **BARN_IDEAL}
+    if privileged_map:
+        cond["map"] = "true"
+    kw = {**cond, **overrides, "controller": controller, "controller_params": params}
     return NavigatorConfig(**kw)
 
 
@@ -218,23 +256,35 @@ def trial_seed(seed: int, world: int, trial: int) -> int:
 # running
 # ---------------------------------------------------------------------------------------------------------
 def run_barn_trial(
-    world: int, world_file, path_file, controller: str = "dwa", trial: int = 0, seed: int = 0, **overrides
+    world: int,
+    world_file,
+    path_file,
+    controller: str = "dwa",
+    trial: int = 0,
+    seed: int = 0,
+    privileged_map: bool = False,
+    ideal: bool = False,
+    **overrides,
 ) -> dict:
     """One BARN trial; a record with the fields of :data:`RECORD_FIELDS`."""
     from lidarnav.navigation.navigator import Navigator
     from lidarnav.planning.base import Goal
 
     t0 = time.perf_counter()
-    cfg = barn_config(controller, **overrides)
+    cfg = barn_config(controller, privileged_map, ideal, **overrides)
     ref = barn_reference_length(load_barn_path(path_file))
     scene = load_barn_world(world_file)
     s = trial_seed(seed, world, trial)
     nav = Navigator(scene, ROBOT, cfg, seed=s)
     goal = Goal(BARN_GOAL[0], BARN_GOAL[1], None, xy_tolerance=BARN_GOAL_TOLERANCE)
     res = nav.run((BARN_START[0], BARN_START[1], BARN_START_YAW), goal)
-    # the rules: within 1 m of the goal, no contact, within the time limit
+    # the rules: the true pose within 1 m of the goal, no contact, within the time limit; the clock starts
+    # once the robot has moved 0.1 m
+    goal_err = math.hypot(BARN_GOAL[0] - res.trajectory[-1, 1], BARN_GOAL[1] - res.trajectory[-1, 2])
     success = bool(res.success and not res.collided and res.time_s <= TIME_LIMIT + 1e-9)
+    success = success and goal_err <= BARN_GOAL_TOLERANCE + 1e-9
     collision = bool(res.collided)
+    t_trial = max(0.0, float(res.time_s) - float(res.motion_start_s))
     return {
         "world": int(world),
         "trial": int(trial),
@@ -243,20 +293,50 @@ def run_barn_trial(
         "collision": collision,
         "timeout": not success and not collision,
         "reason": res.reason,
-        "time_s": round(float(res.time_s), 3),
-        "score": round(barn_score(success, res.time_s, ref), 6),
+        "time_s": round(t_trial, 3),
+        "sim_time_s": round(float(res.time_s), 3),
+        "score": round(barn_score(success, t_trial, ref), 6),
         "optimal_time_s": round(ref / REFERENCE_SPEED, 4),
         "reference_length_m": round(ref, 4),
         "path_length_m": round(float(res.path_length_m), 4),
         "goal_error_m": round(float(res.goal_error_m), 4),
         "recoveries": int(res.recoveries),
+        "estimate_error_m": round(float(res.estimate_error_m), 4),
         "wall_s": round(time.perf_counter() - t0, 3),
     }
 
 
 def _run_job(job: tuple) -> dict:
-    world, wf, pf, controller, trial, seed, overrides = job
-    return run_barn_trial(world, wf, pf, controller, trial, seed, **overrides)
+    world, wf, pf, controller, trial, seed, privileged_map, ideal, overrides = job
+    return run_barn_trial(world, wf, pf, controller, trial, seed, privileged_map, ideal, **overrides)
+
+
+def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95 % Wilson score interval of a proportion k / n."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return (max(0.0, c - h), min(1.0, c + h))
+
+
+def world_bootstrap(records: list[dict], key: str, n_boot: int = 2000, seed: int = 0) -> tuple[float, float]:
+    """95 % percentile interval of the mean of ``key`` by resampling worlds (the trials of a world are not
+    independent of each other: a hard world is hard in every trial)."""
+    by: dict[int, list[float]] = {}
+    for r in records:
+        by.setdefault(int(r["world"]), []).append(float(r[key]))
+    if not by:
+        return (0.0, 0.0)
+    sums = np.array([sum(v) for v in by.values()])
+    cnts = np.array([len(v) for v in by.values()])
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(sums), size=(n_boot, len(sums)))
+    means = sums[idx].sum(axis=1) / cnts[idx].sum(axis=1)
+    lo, hi = np.percentile(means, [2.5, 97.5])
+    return (float(lo), float(hi))
 
 
 def summarize(records: list[dict]) -> dict:
@@ -267,6 +347,8 @@ def summarize(records: list[dict]) -> dict:
         return round(sum(bool(r[key]) for r in records) / n, 4) if n else 0.0
 
     ok = [r["time_s"] for r in records if r["success"]]
+    ks = sum(bool(r["success"]) for r in records)
+    kc = sum(bool(r["collision"]) for r in records)
     return {
         "worlds": len({r["world"] for r in records}),
         "trials": n,
@@ -275,6 +357,11 @@ def summarize(records: list[dict]) -> dict:
         "timeout": frac("timeout"),
         "mean_score": round(float(np.mean([r["score"] for r in records])), 4) if n else 0.0,
         "mean_time_success_s": round(float(np.mean(ok)), 3) if ok else None,
+        # 95 % intervals: Wilson over trials for the rates; mean score and success by resampling worlds
+        "success_ci": [round(v, 4) for v in wilson_interval(ks, n)],
+        "collision_ci": [round(v, 4) for v in wilson_interval(kc, n)],
+        "success_ci_worlds": [round(v, 4) for v in world_bootstrap(records, "success")] if n else [0.0, 0.0],
+        "mean_score_ci": [round(v, 4) for v in world_bootstrap(records, "score")] if n else [0.0, 0.0],
     }
 
 
@@ -287,6 +374,8 @@ def run_barn(
     workers: int = 1,
     out=None,
     progress=None,
+    privileged_map: bool = False,
+    ideal: bool = False,
     **nav_overrides,
 ) -> dict:
     """Run ``trials`` trials of every BARN world in ``barn_dir/worlds`` (restricted to ``worlds``, e.g.
@@ -301,11 +390,13 @@ def run_barn(
         raise ConfigError(f"workers must be an integer >= 1, got {workers!r}")
     from lidarnav.planning.base import make_controller
 
-    cfg = barn_config(controller, **dict(nav_overrides))  # refuse bad settings before any work
+    cfg = barn_config(controller, privileged_map, ideal, **dict(nav_overrides))  # refuse bad settings first
     make_controller(controller, robot=ROBOT, **cfg.controller_params)
     found = find_barn_worlds(barn_dir, worlds)
     jobs = [
-        (n, str(wf), str(pf), controller, k, seed, dict(nav_overrides)) for n, wf, pf in found for k in range(trials)
+        (n, str(wf), str(pf), controller, k, seed, privileged_map, ideal, dict(nav_overrides))
+        for n, wf, pf in found
+        for k in range(trials)
     ]
     t0 = time.perf_counter()
     records: list[dict] = []
@@ -331,6 +422,10 @@ def run_barn(
         **summarize(records),
         "controller": controller,
         "seed": seed,
+        "map": cfg.map,
+        "localization": cfg.localization,
+        "realism": bool(cfg.realism),
+        "simulator": "lidarnav kinematic 2.5D simulator (not Gazebo: not directly comparable to Gazebo results)",
         "wall_s": round(time.perf_counter() - t0, 2),
         "settings": {
             "robot": ROBOT,

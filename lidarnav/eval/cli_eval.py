@@ -27,7 +27,8 @@ def _eval_group() -> None:
     """Benchmark suites (BARN); a table, then one JSON line."""
 
 
-SUMMARY_KEYS = ("worlds", "trials", "success", "collision", "timeout", "mean_score", "mean_time_success_s")
+SUMMARY_KEYS = ("worlds", "trials", "success", "collision", "timeout", "mean_score", "mean_time_success_s",
+                "success_ci", "mean_score_ci", "map", "localization", "realism")
 
 
 def _fail(e: Exception) -> None:
@@ -69,14 +70,21 @@ def summary_table(res: dict) -> str:
         ("worlds", f"{res['worlds']}"),
         ("trials", f"{res['trials']}"),
         ("success", f"{res['success']:.3f}"),
+        ("  95 % interval", "[{:.3f}, {:.3f}]".format(*res.get("success_ci", (0, 0)))),
         ("collision", f"{res['collision']:.3f}"),
         ("timeout", f"{res['timeout']:.3f}"),
         ("mean score", f"{res['mean_score']:.4f}"),
+        ("  95 % interval (worlds)", "[{:.3f}, {:.3f}]".format(*res.get("mean_score_ci", (0, 0)))),
         ("mean time (successes)", "-" if res["mean_time_success_s"] is None else f"{res['mean_time_success_s']:.2f} s"),
         ("wall time", f"{res['wall_s']:.1f} s"),
     ]
     w = max(len(k) for k, _ in rows)
-    lines = [f"BARN, controller {res['controller']}, seed {res['seed']}", "-" * (w + 14)]
+    lines = [
+        f"BARN, controller {res['controller']}, seed {res['seed']}; map {res.get('map')}, localization "
+        f"{res.get('localization')}, realism {'on' if res.get('realism') else 'off'}",
+        "(kinematic 2.5D simulator, not Gazebo: not directly comparable to the published Gazebo results)",
+        "-" * (w + 14),
+    ]
     lines += [f"{k:<{w}}  {v:>10}" for k, v in rows]
     fails = [r for r in res["records"] if not r["success"]]
     if fails:
@@ -100,8 +108,18 @@ def barn_cmd(
     out: Path | None = typer.Option(None, "--out", "-o", help="write all records here (.json, or .csv)"),
     json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
     progress: bool = typer.Option(False, "--progress", help="one line per finished trial on stderr"),
+    privileged_map: bool = typer.Option(
+        False, "--privileged-map", help="plan on the true world's map (not a real robot's knowledge; comparison)"
+    ),
+    ideal: bool = typer.Option(
+        False, "--ideal", help="no realism layer, ground-truth pose, ideal scanner (the old conditions; comparison)"
+    ),
 ) -> None:
-    """Run the BARN benchmark under the official rules; prints a table, then one JSON summary line."""
+    """Run the BARN benchmark under the official rules; prints a table, then one JSON summary line.
+
+    By default the robot maps from its own scans, localises by odometry + scan matching, and the simulator's
+    realism layer (latency, scan delay, motor lag, slip) is on; the official test runs 10 trials per world:
+    lidarnav eval barn --trials 10 --workers 2 --json"""
     from lidarnav.data import data_path
     from lidarnav.eval.barn import find_barn_worlds, run_barn
 
@@ -127,6 +145,8 @@ def barn_cmd(
             workers=workers,
             out=out,
             progress=report if progress else None,
+            privileged_map=privileged_map,
+            ideal=ideal,
             **overrides,
         )
     except LidarnavError as e:
@@ -148,7 +168,13 @@ def il_cmd(
     seed: int = typer.Option(0, "--seed", min=0, help="evaluation seed S: world seeds eval_world_seed(S, i)"),
     controller: str = typer.Option("auto", "--controller", help="auto | il-cnn | il-pfeiffer | classic"),
     workers: int = typer.Option(1, "--workers", min=1, help="parallel processes"),
-    localization: str = typer.Option("ground_truth", "--localization", help="ground_truth | odometry"),
+    localization: str = typer.Option(
+        "scan_matching", "--localization", help="scan_matching (odometry + PL-ICP) | odometry | ground_truth (oracle)"
+    ),
+    ideal: bool = typer.Option(False, "--ideal", help="no realism layer (latency, scan delay, motor lag, slip)"),
+    privileged_map: bool = typer.Option(
+        False, "--privileged-map", help="the classic navigator plans on the true map (comparison)"
+    ),
     paper_protocol: bool = typer.Option(False, "--paper-protocol", help="UE1-UE4 x 5 goals, Tables 2-6"),
     out: Path | None = typer.Option(None, "--out", "-o", help="write summary + per-episode records (.json)"),
     json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
@@ -175,7 +201,7 @@ def il_cmd(
             k, v = (s.strip() for s in it.split("=", 1))
             sets[k] = yaml.safe_load(v)
         text, summary = run_cli(model, kinds, episodes, seed, controller, workers, localization, paper_protocol,
-                                out, report if progress else None, sets)
+                                out, report if progress else None, sets, ideal=ideal, privileged_map=privileged_map)
     except LidarnavError as e:
         _fail(e)
     if not json_only:

@@ -72,8 +72,14 @@ class ILEvalConfig:
 
     robot: str = "p3dx"
     dt: float = 0.1  # s, the VLP-16 rate
-    localization: str = "ground_truth"  # ground_truth | odometry (drifting wheel odometry, as the paper's robot)
-    odometry_slip: float = 0.02  # the expert's setting
+    # the relative target comes from the robot's estimated pose: scan_matching (wheel odometry + PL-ICP on the
+    # VLP-16's most horizontal ring, as the paper's laser_scan_matcher), odometry (wheel odometry alone, drifting)
+    # or ground_truth (an oracle)
+    localization: str = "scan_matching"
+    realism: bool = True  # the simulator's realism layer (latency, scan delay, motor lag, slip): sim/realism.py
+    realism_params: dict = field(default_factory=dict)  # RealismConfig fields over the robot's preset
+    classic_map: str = "sensed"  # the classic navigator's map: sensed (its scans) | true (privileged, comparison)
+    odometry_slip: float = 0.02  # the expert's setting (per-wheel noise; the realism layer's odometry_noise if on)
     lidar_noise: float = 0.01  # m
     success_radius: float = 0.4  # m: the paper's success criterion on the final position error
     goal_radius: float = 0.3  # m: the controller's stop tolerance (the expert's xy_goal_tolerance)
@@ -92,8 +98,12 @@ class ILEvalConfig:
     classic_controller: str = "dwa"
 
     def __post_init__(self) -> None:
-        if self.localization not in ("ground_truth", "odometry"):
-            raise ConfigError(f"ILEvalConfig.localization must be ground_truth or odometry, got {self.localization!r}")
+        if self.localization not in ("ground_truth", "odometry", "scan_matching"):
+            raise ConfigError(
+                f"ILEvalConfig.localization must be scan_matching, odometry or ground_truth, got {self.localization!r}"
+            )
+        if self.classic_map not in ("sensed", "true"):
+            raise ConfigError(f"ILEvalConfig.classic_map must be sensed or true, got {self.classic_map!r}")
         if not (0 < self.min_leg < self.max_leg):
             raise ConfigError(f"ILEvalConfig needs 0 < min_leg < max_leg, got {self.min_leg}, {self.max_leg}")
         for name in ("dt", "success_radius", "goal_radius", "stall_time"):
@@ -248,6 +258,7 @@ def run_episode(ep: Episode, controller, config: ILEvalConfig | None = None, sce
 
 
 def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
+    from lidarnav.navigation.localization import Localizer
     from lidarnav.planning.base import Goal, Observation
     from lidarnav.robot import preset
     from lidarnav.sensors import Mount, WheelOdometry
@@ -258,6 +269,7 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
     wall0 = time.perf_counter()
     r = preset(cfg.robot)
     base = int(ep.world_seed) % (2**31)
+    real = _realism(cfg, base)
     lidar = Lidar3D(
         Lidar3DConfig(
             mount=Mount(r.lidar_mount[0], r.lidar_mount[1], r.lidar_mount[2], 0.0),
@@ -265,11 +277,25 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
             seed=base + 2,
         )
     )
-    odom = WheelOdometry(WheelOdometryConfig(slip_std=cfg.odometry_slip, robot=r, seed=base + 3))
-    sim = Simulator(scene, r, {}, dt=cfg.dt, goal_tolerance=0.0)
+    slip = real.odometry_noise if real is not None else cfg.odometry_slip
+    odom = WheelOdometry(WheelOdometryConfig(slip_std=slip, robot=r, seed=base + 3))
+    sim = Simulator(scene, r, {}, dt=cfg.dt, goal_tolerance=0.0, realism=real)
     sim.reset(ep.start)
     odom.reset()
-    odom.read(sim.packed, 0, sim.state)
+    reading = odom.read(sim.packed, 0, sim.state)
+    loc = Localizer(cfg.localization)
+    delay = real.scan_delay if real is not None else 0.0
+    ring = int(np.argmin(np.abs(lidar.elevations)))  # the most horizontal ring: the scan matcher's planar scan
+
+    def sweep_now():
+        st = sim.state
+        sw = lidar.read(sim.packed, 0, sim.state_at(st.t - delay) if delay > 0 else st)
+        pts = _planar_points(sw, lidar, ring) if cfg.localization == "scan_matching" else None
+        return sw, pts, st.t - delay
+
+    sweep, pts, ts = sweep_now()
+    loc.reset(sim.state.t, odom.pose, (sim.state.x, sim.state.y, sim.state.theta)
+              if cfg.localization == "ground_truth" else None, pts, ts)
     controller.reset()
     goal = Goal(ep.goal[0], ep.goal[1], ep.goal[2], xy_tolerance=cfg.goal_radius)
     limit = cfg.time_limit(ep.distance)
@@ -279,8 +305,9 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
     ms: list[float] = []
     while True:
         st = sim.state
-        pose = (st.x, st.y, st.theta) if cfg.localization == "ground_truth" else tuple(float(v) for v in odom.pose)
-        at_rest = abs(st.v) <= cfg.stop_speed and abs(st.omega) <= cfg.stop_omega
+        pose = loc.pose
+        mv, mw = (st.v, st.omega) if cfg.localization == "ground_truth" else tuple(float(v) for v in reading.twist)
+        at_rest = abs(mv) <= cfg.stop_speed and abs(mw) <= cfg.stop_omega  # as the wheels measure it
         if at_rest and st.t > 0:
             rest_since = st.t if rest_since is None else rest_since
             est = math.hypot(goal.x - pose[0], goal.y - pose[1])
@@ -293,15 +320,16 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
             rest_since = None
         if st.t >= limit - 1e-9:
             break
-        sweep = lidar.read(sim.packed, 0, st)
         obs = Observation(
-            t=st.t, pose=pose, twist=(st.v, st.omega), lidar_mount=mount, extra={"cloud": sweep.cloud}
+            t=st.t, pose=pose, twist=(mv, mw), lidar_mount=mount, scan_age=delay, extra={"cloud": sweep.cloud}
         )
         t0 = time.perf_counter()
         cmd = controller.act(obs, goal)
         ms.append((time.perf_counter() - t0) * 1e3)
         step = sim.step(cmd)
-        odom.read(sim.packed, 0, step.state)
+        reading = odom.read(sim.packed, 0, step.state)
+        sweep, pts, ts = sweep_now()
+        loc.update(step.state.t, odom.pose, (step.state.x, step.state.y, step.state.theta), pts, ts)
         if step.collided:
             outcome, reason = "collision", "collision"
             break
@@ -319,7 +347,34 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
         time.perf_counter() - wall0,
         final=[round(st.x, 4), round(st.y, 4), round(st.theta, 4)],
         control_ms_mean=round(float(np.mean(ms)), 3) if ms else 0.0,
+        estimate_error_m=round(math.hypot(loc.pose[0] - st.x, loc.pose[1] - st.y), 4),
     )
+
+
+def _realism(cfg: ILEvalConfig, base: int):
+    """The RealismConfig of an episode (the robot's preset, ``realism_params`` on top), or None when off."""
+    if not cfg.realism:
+        return None
+    from lidarnav.sim.realism import realism_for
+
+    try:
+        return realism_for(cfg.robot).with_(**{**cfg.realism_params, "seed": base + 5})
+    except TypeError as e:
+        raise ConfigError(f"unknown realism setting in {sorted(cfg.realism_params)}: {e}") from None
+
+
+def _planar_points(sweep, lidar, ring: int, step: int = 4) -> np.ndarray:
+    """(M, 2) base-frame points of one ring of a VLP-16 sweep (every ``step``-th azimuth, in azimuth order):
+    the planar scan a scan matcher registers."""
+    r = np.asarray(sweep.range_image[ring, ::step], dtype=np.float64)
+    gnd = np.asarray(sweep.ground[ring, ::step], dtype=bool)
+    az = np.asarray(lidar.azimuths[::step], dtype=np.float64)
+    ok = np.isfinite(r) & ~gnd
+    h = r[ok] * math.cos(float(lidar.elevations[ring]))
+    m = lidar.mount
+    x = h * np.cos(az[ok] + m.yaw)
+    y = h * np.sin(az[ok] + m.yaw)
+    return np.column_stack([x + m.x, y + m.y])
 
 
 def _run_classic(ep: Episode, scene, cfg: ILEvalConfig) -> dict:
@@ -333,6 +388,9 @@ def _run_classic(ep: Episode, scene, cfg: ILEvalConfig) -> dict:
         controller=cfg.classic_controller,
         dt=cfg.dt,
         localization=cfg.localization,
+        map=cfg.classic_map,
+        realism=cfg.realism,
+        realism_params=dict(cfg.realism_params),
         odometry_slip=cfg.odometry_slip,
         inflation_radius=e.inflation_radius,
         cost_scaling_factor=e.cost_scaling_factor,
@@ -363,6 +421,7 @@ def _run_classic(ep: Episode, scene, cfg: ILEvalConfig) -> dict:
         time.perf_counter() - wall0,
         final=[round(st.x, 4), round(st.y, 4), round(st.theta, 4)],
         control_ms_mean=round(res.control_ms_mean, 3),
+        estimate_error_m=round(res.estimate_error_m, 4),
     )
 
 
@@ -554,7 +613,8 @@ def summary_text(s: dict) -> str:
     head = f"{'':<10} {'n':>4}  {'success [95% CI]':>19}  {'collision [95% CI]':>19}  {'timeout':>7}  " \
            f"{'stopped':>7}  {'goal err':>8}  {'path (succ)':>11}"
     lines = [f"lidarnav eval il: controller {s.get('controller')}, model {s.get('model')}, seed {s.get('seed')}, "
-             f"localization {s.get('localization')}", head, "-" * len(head)]
+             f"localization {s.get('localization')}, realism {'on' if s.get('realism') else 'off'}",
+             head, "-" * len(head)]
     for name, d in [("all", s), *s["per_kind"].items()]:
         lines.append(
             f"{name:<10} {d['episodes']:>4}  {ci(d, 'success'):>19}  {ci(d, 'collision'):>19}  {d['timeout']:>7.3f}  "
@@ -570,11 +630,13 @@ def run_cli(
     seed: int,
     controller: str = "auto",
     workers: int = 1,
-    localization: str = "ground_truth",
+    localization: str = "scan_matching",
     paper: bool = False,
     out=None,
     progress=None,
     overrides: dict | None = None,
+    ideal: bool = False,
+    privileged_map: bool = False,
 ) -> tuple[str, dict]:
     """Everything ``lidarnav eval il`` does; returns (human-readable text, JSON summary). ``overrides``: fields
     of :class:`ILEvalConfig` (``--set time_base=10``)."""
@@ -587,7 +649,12 @@ def run_cli(
     bad = sorted(set(overrides or {}) - known)
     if bad:
         raise ConfigError(f"--set: unknown ILEvalConfig field(s) {', '.join(bad)}; known: {', '.join(sorted(known))}")
-    cfg = ILEvalConfig(**{"localization": localization, **(overrides or {})})
+    cond = {"localization": localization}
+    if ideal:
+        cond["realism"] = False
+    if privileged_map:
+        cond["classic_map"] = "true"
+    cfg = ILEvalConfig(**{**cond, **(overrides or {})})
     name = resolve_controller(controller, model)
     wall0 = time.perf_counter()
     if paper:
@@ -598,7 +665,8 @@ def run_cli(
         recs = evaluate(eps, name, model, cfg, workers, progress=progress)
         summary = summarise(recs, controller=name, model=model, seed=seed)
         text = ""
-    summary.update(localization=localization, workers=workers, wall_s=round(time.perf_counter() - wall0, 2))
+    summary.update(localization=cfg.localization, realism=cfg.realism, classic_map=cfg.classic_map, workers=workers,
+                   wall_s=round(time.perf_counter() - wall0, 2))
     text = "\n\n".join(t for t in (text, summary_text(summary)) if t)
     if out is not None:
         atomic_write_text(out, json.dumps({"summary": summary, "config": config_dict(cfg), "records": recs},

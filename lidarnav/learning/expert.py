@@ -273,7 +273,11 @@ class ExpertTourer:
         self.seed = int(seed)
         self.robot = preset(c.robot)
         ctrl = {"max_vel_x": c.max_speed, **c.controller_params}
+        # the demonstrator is an oracle: the privileged true map and pose (never the robot under evaluation)
         self.nav_config = NavigatorConfig(
+            map="true",
+            localization="ground_truth",
+            realism=False,
             dt=c.dt,
             inflation_radius=c.inflation_radius,
             cost_scaling_factor=c.cost_scaling_factor,

@@ -2,8 +2,12 @@
 
 Each control step (``control_period`` = the simulator's dt) the controller gets an :class:`Observation`
 (pose estimate, measured twist, the latest 2D scan, the current global path) and returns a Command.
-The global path is re-planned every ``replan_period`` seconds on the static costmap of the known map
-(as Nav2 with a map), from the pose estimate. A goal is reached within ``xy_goal_tolerance`` (and
+The global path is re-planned every ``replan_period`` seconds from the pose estimate on the robot's own
+costmap (``map``): ``"sensed"`` (default) — built from its scans only (obstacle layer with ray-traced clearing,
+unknown space plannable, :mod:`lidarnav.navigation.costmap_layers`); ``"given"`` — a map the task provides
+(``static_map``) as the static layer with the sensed obstacles on top; ``"true"`` — the privileged map of the
+true world (experts and oracles only, ``--privileged-map``: no real robot has it).
+A goal is reached within ``xy_goal_tolerance`` (and
 ``yaw_goal_tolerance`` when the goal has a yaw) and, with ``stopped_goal_check`` (Nav2's stopped goal
 checker), only once the robot is at rest (``trans_stopped_velocity``, ``rot_stopped_velocity``).
 Progress is checked: without ``progress_distance`` of progress in ``progress_timeout`` seconds the
@@ -12,8 +16,16 @@ most ``max_recoveries`` times. A start inside the
 inflation zone is handled by planning from the nearest free cell (``start_tolerance``) and letting the
 controller drive out of it, not by failing.
 
-Localisation: "ground_truth", "odometry" (wheel odometry, drifting) or "scan_matching" (the odometry
-corrected by PL-ICP matches of each scan against the last keyframe scan, :mod:`lidarnav.slam.icp2d`).
+Localisation (:mod:`lidarnav.navigation.localization`): "scan_matching" (default: the wheel odometry corrected
+by PL-ICP matches of each scan against the last keyframe scan), "odometry" (wheel odometry, drifting) or
+"ground_truth" (an oracle). The navigator decides on its estimate; the result is judged on the true pose:
+``success`` needs the true position within ``xy_goal_tolerance`` of the goal when the navigator stops, and a
+collision is the true footprint touching the true world. ``end_on_true_goal`` ends the run when the true pose
+enters the goal circle (the BARN rule, judged from outside the robot). ``realism`` runs the simulator with the
+realism layer (:mod:`lidarnav.sim.realism`: latency, scan delay, motor lag, slip, odometry noise).
+
+``time_limit`` None: the limit follows the route — 30 s + 3 × (first planned route length) / ``max_vel_x`` of
+the controller (or the robot's top speed), at least 60 s.
 """
 
 from __future__ import annotations
@@ -25,6 +37,11 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from lidarnav.errors import ConfigError
+from lidarnav.geometry import se2_compose
+from lidarnav.navigation.costmap_layers import SensedMap, SensedMapConfig
+from lidarnav.navigation.localization import MODES as LOCALIZATION_MODES
+from lidarnav.navigation.localization import Localizer
+from lidarnav.perception.scan_filter import filter_scan
 from lidarnav.planning.astar import GridPlanner
 from lidarnav.planning.base import Goal, Observation, make_controller
 from lidarnav.planning.costmap import Costmap
@@ -32,7 +49,11 @@ from lidarnav.robot import Command, RobotConfig, preset
 from lidarnav.sensors import Lidar2D, Mount, WheelOdometry
 from lidarnav.sensors.proprio import WheelOdometryConfig
 from lidarnav.sensors.raycast import clearance
+from lidarnav.sim.realism import RealismConfig, realism_for
 from lidarnav.sim.simulator import Simulator
+from lidarnav.world.grid import OccupancyGrid
+
+MAP_SOURCES = ("sensed", "given", "true")
 
 
 @dataclass
@@ -40,7 +61,12 @@ class NavigatorConfig:
     planner: str = "astar"  # astar | improved_astar | dijkstra
     controller: str = "dwa"
     controller_params: dict = field(default_factory=dict)
-    localization: str = "ground_truth"  # ground_truth | odometry | scan_matching
+    localization: str = "scan_matching"  # scan_matching | odometry | ground_truth (an oracle)
+    map: str = "sensed"  # sensed | given (static_map + sensed) | true (privileged: experts, oracles)
+    realism: bool = False  # the simulator's realism layer (evaluations turn it on)
+    realism_params: dict = field(default_factory=dict)  # RealismConfig fields over the robot's preset
+    end_on_true_goal: bool = False  # BARN: the run ends when the true pose enters the goal circle
+    motion_start_distance: float = 0.1  # m: the result's motion_start_s is when the robot first got this far
     # scan_matching: each scan is registered (PL-ICP, lidarnav.slam.icp2d) against the last keyframe scan with
     # the odometry as the initial guess, and the match corrects the odometry pose; a new keyframe is taken
     # after this much motion from the last one
@@ -64,22 +90,26 @@ class NavigatorConfig:
     progress_distance: float = 0.3  # m
     progress_timeout: float = 8.0  # s
     max_recoveries: int = 6
-    time_limit: float = 120.0  # s of simulated time
+    time_limit: float | None = 120.0  # s of simulated time; None: from the first route (module docstring)
     lidar_beams: int = 360
     lidar_fov: float = 2 * math.pi
     lidar_range: float = 10.0
     lidar_noise: float = 0.01
+    lidar_min_range: float = 0.05
+    # laser filter before mapping, localisation and the controller: running median over this many beams (1 = off)
+    scan_median: int = 1
+    sensed_map: dict = field(default_factory=dict)  # SensedMapConfig fields (obstacle_range, raytrace_range, ...)
     lidar_height: float = 0.2  # m: a planar scanner low enough to see furniture (the p3dx preset's 0.6 m is its VLP-16)
 
     def __post_init__(self) -> None:
-        if self.localization not in ("ground_truth", "odometry", "scan_matching"):
-            raise ConfigError(
-                f"localization must be ground_truth, odometry or scan_matching, got {self.localization!r}"
-            )
+        if self.localization not in LOCALIZATION_MODES:
+            raise ConfigError(f"localization must be one of {LOCALIZATION_MODES}, got {self.localization!r}")
+        if self.map not in MAP_SOURCES:
+            raise ConfigError(f"map must be one of {MAP_SOURCES}, got {self.map!r}")
         if not (self.keyframe_distance > 0 and self.keyframe_angle > 0):
             raise ConfigError("keyframe_distance and keyframe_angle must be > 0")
-        if not (self.dt > 0 and self.replan_period >= self.dt and self.time_limit > 0):
-            raise ConfigError("need dt > 0, replan_period >= dt and time_limit > 0")
+        if not (self.dt > 0 and self.replan_period >= self.dt and (self.time_limit is None or self.time_limit > 0)):
+            raise ConfigError("need dt > 0, replan_period >= dt and time_limit > 0 (or None)")
         if not (self.trans_stopped_velocity >= 0 and self.rot_stopped_velocity >= 0):
             raise ConfigError("trans_stopped_velocity and rot_stopped_velocity must be >= 0")
         if self.plan_radius is not None and not (math.isfinite(self.plan_radius) and self.plan_radius >= 0):
@@ -101,6 +131,12 @@ class NavResult:
     planning_ms_mean: float
     control_ms_mean: float
     wall_s: float
+    motion_start_s: float = 0.0  # when the robot had first moved motion_start_distance from its start
+    time_limit_s: float = 0.0
+    estimate_error_m: float = 0.0  # |estimated - true position| at the end
+    map: str = "sensed"
+    localization: str = "scan_matching"
+    realism: bool = False
     trajectory: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 6)))
     global_path: np.ndarray | None = field(repr=False, default=None)
 
@@ -110,107 +146,175 @@ class NavResult:
 
 
 class Navigator:
+    """``Navigator(scene, robot, config, seed, static_map=None)``; ``run(start, goal)`` drives one mission.
+
+    ``scene`` is the true world: the simulator moves the robot and judges collisions in it; the robot's map
+    comes from ``config.map`` (the true scene only with ``map="true"``). ``static_map``: the
+    :class:`OccupancyGrid` a task gives (``map="given"``), resolution ``costmap_resolution``."""
+
     def __init__(
-        self, scene, robot: RobotConfig | str = "p3dx", config: NavigatorConfig | None = None, seed: int = 0
+        self,
+        scene,
+        robot: RobotConfig | str = "p3dx",
+        config: NavigatorConfig | None = None,
+        seed: int = 0,
+        static_map: OccupancyGrid | None = None,
+        static_unknown: np.ndarray | None = None,
     ) -> None:
         self.scene = scene
         self.robot = preset(robot) if isinstance(robot, str) else robot
         self.config = c = config or NavigatorConfig()
         r = self.robot
+        if c.map == "given" and static_map is None:
+            raise ConfigError('map="given" needs the static_map the task provides')
+        self.realism: RealismConfig | None = None
+        if c.realism:
+            base = realism_for(r.name)
+            try:
+                self.realism = base.with_(**{**c.realism_params, "seed": seed + 2})
+            except TypeError as e:
+                raise ConfigError(f"unknown realism setting in {sorted(c.realism_params)}: {e}") from None
         self.lidar = Lidar2D(
             fov=c.lidar_fov,
             n_beams=c.lidar_beams,
             max_range=c.lidar_range,
+            min_range=c.lidar_min_range,
             noise_std=c.lidar_noise,
             mount=Mount(r.lidar_mount[0], r.lidar_mount[1], c.lidar_height, 0.0),
             seed=seed,
         )
-        self.odom = WheelOdometry(WheelOdometryConfig(slip_std=c.odometry_slip, robot=r, seed=seed + 1))
-        self.sim = Simulator(scene, r, {"scan": self.lidar, "odom": self.odom}, dt=c.dt, goal_tolerance=0.0)
+        slip = self.realism.odometry_noise if self.realism is not None else c.odometry_slip
+        self.odom = WheelOdometry(WheelOdometryConfig(slip_std=slip, robot=r, seed=seed + 1))
+        self.sim = Simulator(
+            scene, r, {"scan": self.lidar, "odom": self.odom}, dt=c.dt, goal_tolerance=0.0, realism=self.realism
+        )
         band = (scene.ground_z + 0.02, scene.ground_z + r.height)
         # the inscribed band of the global costmap: the robot's inscribed radius, or plan_radius when set (a
         # rectangular robot driven by a circular-footprint controller plans with its bounding radius)
         self._plan_robot = r if c.plan_radius is None else float(c.plan_radius)
-        self.costmap = Costmap.from_scene(
-            scene,
-            c.costmap_resolution,
-            band,
-            self._plan_robot,
-            inflation_radius=c.inflation_radius,
-            cost_scaling_factor=c.cost_scaling_factor,
-        )
-        self._static = self.costmap
+        self._plan_inscribed = r.inscribed_radius if c.plan_radius is None else float(c.plan_radius)
+        self._static_map = static_map
+        self._static_unknown = static_unknown
+        self._true_costmap: Costmap | None = None
+        if c.map == "true":
+            # privileged: every obstacle of the true world, seen or not (experts and oracles only)
+            self._true_costmap = Costmap.from_scene(
+                scene,
+                c.costmap_resolution,
+                band,
+                self._plan_robot,
+                inflation_radius=c.inflation_radius,
+                cost_scaling_factor=c.cost_scaling_factor,
+            )
+        self.sensed: SensedMap | None = None
+        self.costmap: Costmap | None = self._true_costmap
         self.planner = GridPlanner(c.planner, start_tolerance=c.start_tolerance, goal_tolerance=c.goal_tolerance_plan)
         self.controller = make_controller(c.controller, robot=r, **c.controller_params)
         self._band = band
-        self._keyframe = None
+        self.localizer = Localizer(c.localization, c.keyframe_distance, c.keyframe_angle)
         self.match_stats: dict = {}
+        self._last_scan = None
 
     # -- pieces ---------------------------------------------------------------------------------
+    @property
+    def plan_inscribed_radius(self) -> float:
+        """The inscribed band of the global costmap (m)."""
+        return self._plan_inscribed
+
     def pose_estimate(self) -> tuple[float, float, float]:
-        st = self.sim.state
-        if self.config.localization == "ground_truth" or self.odom.pose is None:
-            return (st.x, st.y, st.theta)
-        x, y, th = self.odom.pose
-        return (float(x), float(y), float(th))
+        return self.localizer.pose
 
-    def _localize(self, scan, reset: bool = False) -> None:
-        """Scan-matching localisation: register ``scan`` on the keyframe scan, the odometry's pose (the last
-        estimate plus this step's wheel increment) as the initial guess, and write the result back into the
-        odometry, so that the next increment starts from the corrected pose. A failed match keeps the
-        odometry's guess. New keyframe after ``keyframe_distance`` / ``keyframe_angle`` of motion."""
+    def _scan_base_points(self, scan) -> np.ndarray:
         from lidarnav.planning.dwa import scan_points_base
-        from lidarnav.slam.icp2d import ReferenceScan, match_scans
 
-        c = self.config
-        if c.localization != "scan_matching" or self.odom.pose is None:
-            return
         m = self.lidar.mount
-        pts = scan_points_base(scan, (m.x, m.y, m.yaw))
-        guess = np.asarray(self.odom.pose, dtype=float)
-        if reset or self._keyframe is None:
-            self._keyframe = (ReferenceScan(pts), guess.copy())
-            self.match_stats = {"matches": 0, "failed": 0}
-            return
-        ref, kf = self._keyframe
-        ck, sk = math.cos(kf[2]), math.sin(kf[2])
-        dx, dy = guess[0] - kf[0], guess[1] - kf[1]
-        init = (ck * dx + sk * dy, -sk * dx + ck * dy, (guess[2] - kf[2] + math.pi) % (2 * math.pi) - math.pi)
-        res = match_scans(ref, pts, init)
-        self.match_stats["matches"] += 1
-        if not res.valid:
-            self.match_stats["failed"] += 1
-            est = guess
+        return scan_points_base(scan, (m.x, m.y, m.yaw))
+
+    def _sense(self, scan, reset: bool = False, bounds=None) -> None:
+        """Localise with this step's odometry and scan, then put the scan into the robot's map at the pose
+        estimated for the scan's time stamp."""
+        st = self.sim.state
+        if self.config.scan_median > 1:
+            scan = filter_scan(scan, self.config.scan_median)
+        odom_pose = self.odom.pose if self.odom.pose is not None else st.pose()
+        pts = self._scan_base_points(scan) if self.config.localization == "scan_matching" else None
+        ts = float(getattr(scan, "t", st.t))
+        true = (st.x, st.y, st.theta)
+        if reset:
+            self.localizer.reset(st.t, odom_pose, true if self.config.localization == "ground_truth" else None,
+                                 pts, ts)
         else:
-            rx, ry, rth = (float(v) for v in res.pose)
-            est = np.array([kf[0] + ck * rx - sk * ry, kf[1] + sk * rx + ck * ry, kf[2] + rth])
-            est[2] = (est[2] + math.pi) % (2 * math.pi) - math.pi
-            self.odom.pose = est
-        moved = math.hypot(est[0] - kf[0], est[1] - kf[1])
-        turned = abs((est[2] - kf[2] + math.pi) % (2 * math.pi) - math.pi)
-        if moved >= c.keyframe_distance or turned >= c.keyframe_angle:
-            self._keyframe = (ReferenceScan(pts), est.copy())
+            self.localizer.update(st.t, odom_pose, true, pts, ts)
+        self.match_stats = dict(self.localizer.stats)
+        self._last_scan = scan
+        if self.sensed is None:
+            return
+        if self.config.localization == "ground_truth":
+            sp = self.sim.state_at(ts).pose()
+        else:
+            sp = se2_compose(self.localizer._corr, self.localizer.odom_at(ts))
+        m = self.lidar.mount
+        c, s = math.cos(sp[2]), math.sin(sp[2])
+        sensor = (sp[0] + c * m.x - s * m.y, sp[1] + s * m.x + c * m.y, sp[2] + m.yaw)
+        self.sensed.update(sensor, scan.ranges, scan.angles, scan.range_min, scan.range_max)
+        pe = self.localizer.pose
+        self.sensed.clear_footprint(pe[0], pe[1])
+
+    def _new_map(self, start, goal: Goal) -> None:
+        c = self.config
+        if c.map == "true":
+            self.costmap = self._true_costmap
+            self.sensed = None
+            return
+        xs = (start[0], goal.x)
+        ys = (start[1], goal.y)
+        self.sensed = SensedMap(
+            SensedMapConfig(**{"resolution": c.costmap_resolution, **c.sensed_map}),
+            inscribed_radius=self._plan_inscribed,
+            inflation_radius=c.inflation_radius,
+            cost_scaling_factor=c.cost_scaling_factor,
+            static=self._static_map if c.map == "given" else None,
+            static_unknown=self._static_unknown if c.map == "given" else None,
+            bounds=(min(xs), min(ys), max(xs), max(ys)),
+        )
+
+    def _current_costmap(self) -> Costmap:
+        if self.sensed is not None:
+            self.costmap = self.sensed.costmap()
+        return self.costmap
 
     def clearance_now(self) -> float:
+        """The true clearance (a metric for the judge, not the robot's knowledge)."""
         st = self.sim.state
         d = clearance(self.sim.packed.arrays, 0, st.x, st.y, self._band[0], self._band[1], 5.0)
         return float(d - self.robot.bounding_radius)
 
     def plan(self, start_xy, goal: Goal):
-        return self.planner.plan(self.costmap, start_xy, (goal.x, goal.y))
+        return self.planner.plan(self._current_costmap(), start_xy, (goal.x, goal.y))
+
+    def _max_speed(self) -> float:
+        v = self.config.controller_params.get("max_vel_x", self.robot.max_v)
+        return max(float(v), 0.05)
 
     # -- the mission ----------------------------------------------------------------------------
     def run(self, start, goal: Goal, frames: list | None = None, frame_every: int = 5) -> NavResult:
         c = self.config
         wall0 = time.perf_counter()
         obs = self.sim.reset(start, (goal.x, goal.y))
-        self._keyframe = None
-        self._localize(obs["scan"], reset=True)
+        start_xy = (self.sim.state.x, self.sim.state.y)
+        self._new_map(start_xy, goal)
+        self._sense(obs["scan"], reset=True)
         self.controller.reset()
-        self.costmap = self._static
         res = self.plan(self.pose_estimate()[:2], goal)
         plan_ms = [res.time_ms]
         replans = 1
+        if c.time_limit is not None:
+            limit = float(c.time_limit)
+        else:
+            route = float(np.sum(np.hypot(*np.diff(res.path, axis=0).T))) if res.success else 0.0
+            limit = max(60.0, 30.0 + 3.0 * route / self._max_speed())
+        self._limit = limit
+        self._motion_start = None
         if not res.success:
             return self._result(False, f"no path: {res.reason}", goal, 0, replans, plan_ms, [], wall0, None)
         path = res.path
@@ -233,17 +337,28 @@ class Navigator:
             xy_tolerance=0.8 * c.xy_goal_tolerance,
             yaw_tolerance=0.8 * c.yaw_goal_tolerance if goal.yaw is not None else math.pi,
         )
-        while self.sim.state.t < c.time_limit:
+        while self.sim.state.t < limit - 1e-9:
             pose = self.pose_estimate()
-            t = self.sim.state.t
+            st = self.sim.state
+            t = st.t
+            if self._motion_start is None and math.hypot(st.x - start_xy[0], st.y - start_xy[1]) >= (
+                c.motion_start_distance
+            ):
+                self._motion_start = t
+            if c.end_on_true_goal and math.hypot(goal.x - st.x, goal.y - st.y) <= c.xy_goal_tolerance:
+                success, reason = True, "goal reached"
+                break
             d_goal = math.hypot(goal.x - pose[0], goal.y - pose[1])
             yaw_err = None if goal.yaw is None else abs((pose[2] - goal.yaw + math.pi) % (2 * math.pi) - math.pi)
-            if d_goal <= c.xy_goal_tolerance and (yaw_err is None or yaw_err <= c.yaw_goal_tolerance):
-                st = self.sim.state
+            if not c.end_on_true_goal and d_goal <= c.xy_goal_tolerance and (
+                yaw_err is None or yaw_err <= c.yaw_goal_tolerance
+            ):
+                # the robot believes it has arrived (its wheels report rest); the judge checks the true pose
+                ov, ow = self._measured_twist(obs)
                 if not c.stopped_goal_check or (
-                    abs(st.v) <= c.trans_stopped_velocity and abs(st.omega) <= c.rot_stopped_velocity
+                    abs(ov) <= c.trans_stopped_velocity and abs(ow) <= c.rot_stopped_velocity
                 ):
-                    success, reason = True, "goal reached"
+                    success, reason = self._judge_arrival(goal)
                     break
             # progress is measured along the global path (distance still to drive), not in a straight line:
             # in a U-shaped corridor the straight-line distance grows while the robot does the right thing
@@ -258,14 +373,7 @@ class Navigator:
                 recoveries += 1
                 best_t = t
                 if recoveries % 3 == 0:  # third stage: clear the costmap around the robot and re-plan
-                    self.costmap = Costmap.from_scene(
-                        self.scene,
-                        c.costmap_resolution,
-                        self._band,
-                        self._plan_robot,
-                        inflation_radius=max(0.05, c.inflation_radius * 0.5),
-                        cost_scaling_factor=c.cost_scaling_factor,
-                    )
+                    self._clear_costmap(pose)
                     last_plan_t = -math.inf
             if t - last_plan_t >= c.replan_period - 1e-9:
                 r2 = self.plan(pose[:2], goal)
@@ -277,12 +385,13 @@ class Navigator:
             if recovery:
                 cmd = recovery.pop(0)
             else:
+                scan = self._last_scan
                 o = Observation(
                     t=t,
                     pose=pose,
-                    twist=(self.sim.state.v, self.sim.state.omega),
-                    scan=obs["scan"],
-                    scan_age=0.0,
+                    twist=self._measured_twist(obs),
+                    scan=scan,
+                    scan_age=max(0.0, t - float(getattr(scan, "t", t))),
                     lidar_mount=(self.lidar.mount.x, self.lidar.mount.y, self.lidar.mount.yaw),
                     path=path,
                 )
@@ -291,7 +400,7 @@ class Navigator:
                 ctrl_ms.append((time.perf_counter() - t0) * 1e3)
             step = self.sim.step(cmd)
             obs = step.observation
-            self._localize(obs["scan"])
+            self._sense(obs["scan"])
             min_clear = min(min_clear, self.clearance_now())
             if frames is not None and k % frame_every == 0:
                 from lidarnav.sim.render import render_episode_frame
@@ -302,6 +411,38 @@ class Navigator:
                 reason = "collision"
                 break
         return self._result(success, reason, goal, recoveries, replans, plan_ms, ctrl_ms, wall0, path, min_clear)
+
+    def _measured_twist(self, obs) -> tuple[float, float]:
+        """The twist the robot measures (wheel odometry's; the true one under ground-truth localisation)."""
+        od = obs.get("odom") if isinstance(obs, dict) else None
+        if self.config.localization == "ground_truth" or od is None:
+            return (self.sim.state.v, self.sim.state.omega)
+        return (float(od.twist[0]), float(od.twist[1]))
+
+    def _judge_arrival(self, goal: Goal) -> tuple[bool, str]:
+        st = self.sim.state
+        c = self.config
+        err = math.hypot(goal.x - st.x, goal.y - st.y)
+        yaw_ok = goal.yaw is None or abs((st.theta - goal.yaw + math.pi) % (2 * math.pi) - math.pi) <= (
+            c.yaw_goal_tolerance
+        )
+        if err <= c.xy_goal_tolerance and yaw_ok:
+            return True, "goal reached"
+        return False, f"stopped off the goal (true error {err:.2f} m)"
+
+    def _clear_costmap(self, pose) -> None:
+        if self.sensed is not None:
+            self.sensed.clear_around(pose[0], pose[1], 1.5)
+        else:
+            c = self.config
+            self.costmap = Costmap.from_scene(
+                self.scene,
+                c.costmap_resolution,
+                self._band,
+                self._plan_robot,
+                inflation_radius=max(0.05, c.inflation_radius * 0.5),
+                cost_scaling_factor=c.cost_scaling_factor,
+            )
 
     def _recovery_sequence(self, n: int) -> list[Command]:
         """Stage n % 3: 0 rotate in place (about half a turn), 1 back up 0.3 m when the scan shows the space
@@ -317,23 +458,46 @@ class Navigator:
         return [Command(0.0, sign * w)] * int(math.ceil(math.pi / w / dt))
 
     def _rear_clear(self, distance: float) -> bool:
-        """No scan return in the strip behind the robot (its width, ``distance`` beyond its back)."""
-        scan = self.sim.sensors["scan"].read(self.sim.packed, 0, self.sim.state)
+        """Nothing in the strip behind the robot (its width, ``distance`` beyond its back): no return of the
+        last scan there, and, where the scanner does not cover the rear (a 270° scanner), no obstacle cell of
+        the robot's own map there (it saw that space when it drove through it; unknown cells count as blocked)."""
+        scan = self._last_scan
+        if scan is None:
+            return False
         pts = scan.points()
-        if not len(pts):
-            return True
         m = self.lidar.mount
-        bx = m.x + math.cos(m.yaw) * pts[:, 0] - math.sin(m.yaw) * pts[:, 1]
-        by = m.y + math.sin(m.yaw) * pts[:, 0] + math.cos(m.yaw) * pts[:, 1]
         half = self.robot.bounding_radius + 0.05
-        behind = (bx < 0) & (bx > -(half + distance)) & (np.abs(by) < half)
-        return not bool(behind.any())
+        if len(pts):
+            bx = m.x + math.cos(m.yaw) * pts[:, 0] - math.sin(m.yaw) * pts[:, 1]
+            by = m.y + math.sin(m.yaw) * pts[:, 0] + math.cos(m.yaw) * pts[:, 1]
+            behind = (bx < 0) & (bx > -(half + distance)) & (np.abs(by) < half)
+            if behind.any():
+                return False
+        if float(self.lidar.config.fov) >= 2 * math.pi - 1e-6:
+            return True
+        cm = self._current_costmap()
+        if cm is None:
+            return False
+        x, y, th = self.pose_estimate()
+        u = np.linspace(-(half + distance), 0.0, 12)
+        v = np.linspace(-half, half, 9)
+        U, V = np.meshgrid(u, v)
+        wx = x + math.cos(th) * U - math.sin(th) * V
+        wy = y + math.sin(th) * U + math.cos(th) * V
+        ix, iy = cm.world_to_cell(wx.ravel(), wy.ravel())
+        ok = cm.in_bounds(ix, iy)
+        if not ok.all():
+            return False
+        blocked = cm.obstacles[iy, ix] | cm.unknown[iy, ix]
+        return not bool(blocked.any())
 
     def _result(self, success, reason, goal, recoveries, replans, plan_ms, ctrl_ms, wall0, path, min_clear=math.nan):
         st = self.sim.state
         tr = self.sim.trajectory
         length = float(np.sum(np.hypot(*np.diff(tr[:, 1:3], axis=0).T))) if len(tr) > 1 else 0.0
         yaw_err = None if goal.yaw is None else abs((st.theta - goal.yaw + math.pi) % (2 * math.pi) - math.pi)
+        est = self.pose_estimate()
+        c = self.config
         return NavResult(
             success,
             reason,
@@ -348,8 +512,14 @@ class Navigator:
             float(np.mean(plan_ms)) if plan_ms else 0.0,
             float(np.mean(ctrl_ms)) if ctrl_ms else 0.0,
             time.perf_counter() - wall0,
-            tr,
-            path,
+            motion_start_s=float(self._motion_start if getattr(self, "_motion_start", None) is not None else st.t),
+            time_limit_s=float(getattr(self, "_limit", c.time_limit or 0.0)),
+            estimate_error_m=math.hypot(est[0] - st.x, est[1] - st.y),
+            map=c.map,
+            localization=c.localization,
+            realism=self.realism is not None,
+            trajectory=tr,
+            global_path=path,
         )
 
 
@@ -374,7 +544,7 @@ def mission_png(nav: Navigator, result: NavResult, goal: Goal, path_png, title: 
 
     from lidarnav.fileio import atomic_write_bytes
 
-    cm = nav.costmap
+    cm = nav.costmap if nav.costmap is not None else nav._current_costmap()
     fig, ax = plt.subplots(figsize=(8, 8 * cm.height / max(cm.width, 1) + 0.6))
     ax.imshow(np.asarray(cm.cost, float), origin="lower", extent=cm.extent, cmap="Greys", vmin=0, vmax=255)
     if result.global_path is not None and len(result.global_path):

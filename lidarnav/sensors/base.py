@@ -69,6 +69,9 @@ class Sensor:
     """Base: holds the seeded generator, the mount, faults and the frozen-output memory."""
 
     name = "sensor"
+    # exteroceptive sensors (LiDARs, cameras) are read with the realism layer's sensor delay; proprioceptive
+    # ones (odometry, IMU) at the current state
+    exteroceptive = False
 
     def __init__(self, mount: Mount, seed: int | None, faults: Faults | None) -> None:
         self.mount = mount

@@ -132,6 +132,7 @@ def _shade(
 
 class Camera(Sensor):
     name = "camera"
+    exteroceptive = True
 
     def __init__(self, config: CameraConfig | None = None, faults: Faults | None = None, **kw) -> None:
         self.config = config or CameraConfig(**kw)

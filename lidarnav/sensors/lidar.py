@@ -70,6 +70,7 @@ class Lidar2D(Sensor):
     """A planar scanner at the mount height: it sees only solids that span that height."""
 
     name = "lidar2d"
+    exteroceptive = True
 
     def __init__(self, config: Lidar2DConfig | None = None, faults: Faults | None = None, **kw) -> None:
         self.config = config or Lidar2DConfig(**kw)
@@ -158,6 +159,7 @@ class Lidar3DScan:
 
 class Lidar3D(Sensor):
     name = "lidar3d"
+    exteroceptive = True
 
     def __init__(self, config: Lidar3DConfig | None = None, faults: Faults | None = None, **kw) -> None:
         self.config = config or Lidar3DConfig(**kw)

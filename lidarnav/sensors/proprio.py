@@ -100,7 +100,8 @@ class WheelOdometry(Sensor):
 
     def read(self, packed, scene_id: int, state) -> OdometryReading:
         c, r = self.config, self.config.robot
-        wl, wr = r.wheel_speeds(state.v, state.omega)
+        wv, ww = state.wheel_twist() if hasattr(state, "wheel_twist") else (state.v, state.omega)
+        wl, wr = r.wheel_speeds(wv, ww)
         wl *= 1.0 + self.rng.normal(0, c.slip_std)
         wr *= 1.0 + self.rng.normal(0, c.slip_std)
         rad = r.wheel_radius * (1 + c.wheel_radius_error)

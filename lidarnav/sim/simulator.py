@@ -2,10 +2,15 @@
 the recorded trajectory.
 
 Each ``step`` applies a (v, ω) command through the robot's limits, integrates the exact unicycle
-arc over ``dt``, checks the footprint against the Scene (solids that occupy height between
-``collision_band``), and reads every sensor at the new time. A collision stops the robot at the
-contact pose: the step is bisected along its arc to the last collision-free fraction, so the
-robot rests touching the obstacle, not inside it.
+arc over ``dt``, checks the footprint swept along the arc against the Scene (solids that occupy height
+between ``collision_band``; :func:`lidarnav.sim.collision.first_contact`, no miss, false alarms only within
+0.1 mm), and reads every sensor at the new time. A collision stops the robot at the contact pose: the last
+collision-free pose of the arc, so the robot rests touching the obstacle, not inside it.
+
+With a ``realism`` config (:mod:`lidarnav.sim.realism`) a step is integrated in substeps: the command acts
+after its latency, the velocity follows it through the motor's first-order lag within the limits, the body
+slips against the wheels, every substep arc is swept for collision; exteroceptive sensors are read at the
+pose the robot had ``scan_delay`` ago. Without it (unit tests of geometry) motion is the ideal arc.
 """
 
 from __future__ import annotations
@@ -20,8 +25,10 @@ from lidarnav.geometry import Pose2
 from lidarnav.robot import Command, DiffDrive, RobotConfig, RobotState, integrate_arc
 from lidarnav.sensors.base import Sensor
 from lidarnav.sensors.raycast import footprint_hit, packed_for
+from lidarnav.sim.collision import SWEEP_TOL, first_contact
+from lidarnav.sim.realism import CommandChannel, RealismConfig, episode_slip
 
-CONTACT_TOL = 1e-4  # m: bisection stops when the free/colliding poses are this close
+CONTACT_TOL = SWEEP_TOL  # m: the rest pose after a contact is within this of the contact
 
 
 @dataclass
@@ -57,6 +64,7 @@ class Simulator:
         goal_tolerance: float = 0.3,
         collision_band: tuple[float, float] | None = None,
         record: bool = True,
+        realism: RealismConfig | None = None,
     ) -> None:
         if not (dt > 0 and math.isfinite(dt)):
             raise ConfigError(f"dt must be > 0, got {dt}")
@@ -68,6 +76,10 @@ class Simulator:
         self.goal_tolerance = float(goal_tolerance)
         self.collision_band = collision_band or (scene.ground_z + 0.02, scene.ground_z + self.robot.height)
         self.record = record
+        if realism is not None and not isinstance(realism, RealismConfig):
+            raise ConfigError(f"realism must be a RealismConfig or None, got {type(realism).__name__}")
+        self.realism = realism
+        self._hist: list[tuple] = []  # recent (t, x, y, theta, v, omega) for delayed sensor reads
         self.state = RobotState()
         self.goal: tuple[float, float] | None = None
         self.events: list[Event] = []
@@ -136,6 +148,13 @@ class Simulator:
                 raise ConfigError(f"goal must be finite, got {goal}")
         self.goal = goal
         self.state = RobotState(pose.x, pose.y, pose.theta)
+        if self.realism is not None:
+            rs = self.realism.seed if self.realism.seed is not None else (0 if seed is None else seed) + 7919
+            self._rng = np.random.default_rng(rs)
+            self._channel = CommandChannel(self.realism, self._rng)
+            self.slip = episode_slip(self.realism, self._rng)
+            self._wheel = (0.0, 0.0)
+        self._hist = [(0.0, pose.x, pose.y, pose.theta, 0.0, 0.0)]
         self.collided = False
         self.events = []
         self._traj = []
@@ -145,7 +164,47 @@ class Simulator:
         return self.observe()
 
     def observe(self) -> dict:
-        return {name: s.read(self.packed, 0, self.state) for name, s in self.sensors.items()}
+        delayed = None
+        out = {}
+        for name, s in self.sensors.items():
+            if s.exteroceptive and self.realism is not None and self.realism.scan_delay > 0:
+                if delayed is None:
+                    delayed = self.state_at(self.state.t - self.realism.scan_delay)
+                out[name] = s.read(self.packed, 0, delayed)
+            else:
+                out[name] = s.read(self.packed, 0, self.state)
+        return out
+
+    def state_at(self, t: float) -> RobotState:
+        """The robot's state at an earlier time ``t`` of this episode (linear between recorded substeps; the
+        start state before the episode began)."""
+        h = self._hist
+        if not h or t >= h[-1][0]:
+            return self.state
+        if t <= h[0][0]:
+            _, x, y, th, v, w = h[0]
+            return RobotState(x, y, th, v, w, 0.0, 0.0, t)
+        i = len(h) - 1
+        while h[i - 1][0] > t:
+            i -= 1
+        a, b = h[i - 1], h[i]
+        f = (t - a[0]) / max(b[0] - a[0], 1e-12)
+        dth = (b[3] - a[3] + math.pi) % (2 * math.pi) - math.pi
+        return RobotState(
+            a[1] + f * (b[1] - a[1]),
+            a[2] + f * (b[2] - a[2]),
+            (a[3] + f * dth + math.pi) % (2 * math.pi) - math.pi,
+            a[4] + f * (b[4] - a[4]),
+            a[5] + f * (b[5] - a[5]),
+            0.0,
+            0.0,
+            t,
+        )
+
+    def _keep(self, t, x, y, th, v, w) -> None:
+        self._hist.append((t, x, y, th, v, w))
+        if len(self._hist) > 400:
+            del self._hist[:200]
 
     def step(self, command: Command | tuple[float, float]) -> StepResult:
         if not isinstance(command, Command):
@@ -159,13 +218,19 @@ class Simulator:
         contact = -1
         if self.collided:  # stays in contact until reset
             new = RobotState(st.x, st.y, st.theta, 0.0, 0.0, 0.0, 0.0, st.t + self.dt)
+        elif self.realism is not None:
+            new, contact = self._step_real(st, command)
         else:
             new = self.drive.step(st, command, self.dt)
-            contact = self.collides(new.x, new.y, new.theta)
-            if contact >= 0:
-                new = self._contact(st, new)
-                self.collided = True
-                self.events.append(Event(new.t, "collision", {"solid": contact, "x": new.x, "y": new.y}))
+            frac, prim = self._sweep(st.x, st.y, st.theta, new.v, new.omega, self.dt)
+            if prim >= 0:
+                x, y, th = integrate_arc(st.x, st.y, st.theta, new.v, new.omega, frac * self.dt)
+                new = RobotState(x, y, th, 0.0, 0.0, -st.v / self.dt, -st.omega / self.dt, new.t)
+                contact = prim
+            self._keep(new.t, new.x, new.y, new.theta, new.v, new.omega)
+        if contact >= 0:
+            self.collided = True
+            self.events.append(Event(new.t, "collision", {"solid": contact, "x": new.x, "y": new.y}))
         self.state = new
         reached = self.goal is not None and self.goal_distance() <= self.goal_tolerance
         if reached and not any(e.kind == "goal" for e in self.events):
@@ -173,20 +238,56 @@ class Simulator:
         self._log()
         return StepResult(new.t, new, self.observe(), self.collided, reached, contact)
 
-    def _contact(self, st: RobotState, new: RobotState) -> RobotState:
-        """Bisect the step's arc for the last free pose (within CONTACT_TOL of the contact)."""
-        lo, hi = 0.0, 1.0
-        v, w = new.v, new.omega
-        step_len = abs(v) * self.dt + self.robot.bounding_radius * abs(w) * self.dt
-        while (hi - lo) * max(step_len, 1e-9) > CONTACT_TOL:
-            mid = 0.5 * (lo + hi)
-            x, y, th = integrate_arc(st.x, st.y, st.theta, v, w, mid * self.dt)
-            if self.collides(x, y, th) >= 0:
-                hi = mid
+    def _sweep(self, x: float, y: float, th: float, v: float, w: float, dt: float) -> tuple[float, int]:
+        """(fraction of the arc that is free, solid touched or -1) for the footprint swept along the arc."""
+        if self._packed_version != self.scene._version:
+            self.packed = packed_for(self.scene)
+            self._packed_version = self.scene._version
+        A = self.packed.arrays
+        frac, prim = first_contact(A, 0, x, y, th, v, w, dt, self._fp, self.collision_band, SWEEP_TOL)
+        return float(frac), (-1 if prim < 0 else int(A.p_solid[prim]))
+
+    def _step_real(self, st: RobotState, command: Command) -> tuple[RobotState, int]:
+        """One control step through the realism layer (latency, motor lag within limits, slip, substeps)."""
+        c = self.realism
+        n = max(1, int(round(self.dt / c.substep)))
+        h = self.dt / n
+        self._channel.send(st.t, command.v, command.omega)
+        alpha = 1.0 - math.exp(-h / c.motor_tau) if c.motor_tau > 0 else 1.0
+        k_v, k_w = self.slip
+        x, y, th = st.x, st.y, st.theta
+        vw, ww = self._wheel
+        vb, wb = st.v, st.omega
+        rng = self._rng
+        t = st.t
+        for _ in range(n):
+            vc, wc = self._channel.active(t)
+            r = self.robot
+            vc = min(max(vc, r.min_v), r.max_v)
+            wc = min(max(wc, -r.max_omega), r.max_omega)
+            vn, wn = self.drive.limit(vw + alpha * (vc - vw), ww + alpha * (wc - ww), vw, ww, h)
+            if c.slip_noise > 0:
+                e = rng.normal(0.0, c.slip_noise, 2)
+                vb, wb = vn * k_v * (1.0 + e[0]), wn * k_w * (1.0 + e[1])
             else:
-                lo = mid
-        x, y, th = integrate_arc(st.x, st.y, st.theta, v, w, lo * self.dt)
-        return RobotState(x, y, th, 0.0, 0.0, -st.v / self.dt, -st.omega / self.dt, new.t)
+                vb, wb = vn * k_v, wn * k_w
+            frac, prim = self._sweep(x, y, th, vb, wb, h)
+            if prim >= 0:
+                x, y, th = integrate_arc(x, y, th, vb, wb, frac * h)
+                self._wheel = (0.0, 0.0)
+                t_end = st.t + self.dt
+                self._keep(t + frac * h, x, y, th, 0.0, 0.0)
+                return RobotState(x, y, th, 0.0, 0.0, -st.v / self.dt, -st.omega / self.dt, t_end, 0.0, 0.0), prim
+            x, y, th = integrate_arc(x, y, th, vb, wb, h)
+            vw, ww = vn, wn
+            t += h
+            self._keep(t, x, y, th, vb, wb)
+        self._wheel = (vw, ww)
+        t_end = st.t + self.dt
+        return (
+            RobotState(x, y, th, vb, wb, (vb - st.v) / self.dt, (wb - st.omega) / self.dt, t_end, vw, ww),
+            -1,
+        )
 
     def _log(self) -> None:
         if self.record:

@@ -1,10 +1,11 @@
 """VecSim: many independent goal-reaching environments stepped at once.
 
 All worlds of the pool are packed into one set of arrays, so a single numba call moves every robot
-(limits, exact arc, footprint collision with contact bisection) and a single parallel ray-casting
-call scans for all of them. Environments that end (goal, collision, step limit) are reset in the
-same step (their final observation is returned in ``infos["final_obs"]``), each with a new world from
-the pool and a new start/goal. ``NavVecEnv`` exposes it as a ``gymnasium.vector.VectorEnv``.
+(limits, exact arc, footprint collision swept along the arc with the robot resting at contact) and a
+single parallel ray-casting call scans for all of them. Environments that end (goal, collision, step
+limit) are reset in the same step (their final observation is returned in ``infos["final_obs"]``),
+each with a new world from the pool and a new start/goal. ``NavVecEnv`` exposes it as a
+``gymnasium.vector.VectorEnv``.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ import numpy as np
 
 from lidarnav.errors import InvalidCommandError
 from lidarnav.sensors.lidar import beam_angles
-from lidarnav.sensors.raycast import PackedScenes, RayFan, cast_fan, footprint_hit
+from lidarnav.sensors.raycast import PackedScenes, RayFan, cast_fan
+from lidarnav.sim.collision import SWEEP_TOL, arc_pose, swept_contact
 from lidarnav.sim.envs import ACTION_SPACE, observation_space
 from lidarnav.sim.task import (
     NavTaskConfig,
@@ -31,17 +33,12 @@ from lidarnav.sim.task import (
 
 
 @nb.njit(cache=True)
-def _arc(x, y, th, v, w, dt):
-    if abs(w) < 1e-9:
-        return x + v * dt * math.cos(th), y + v * dt * math.sin(th), th
-    th2 = th + w * dt
-    R = v / w
-    return x + R * (math.sin(th2) - math.sin(th)), y - R * (math.cos(th2) - math.cos(th)), th2
-
-
-@nb.njit(cache=True)
 def _step_all(A, scene_ids, state, cmd, lim, dt, fp_kind, rad, hl, hw, zlo, zhi, active, collided):
-    """state (N, 5) [x, y, θ, v, ω] updated in place; lim = [min_v, max_v, max_ω, max_acc, max_α]."""
+    """state (N, 5) [x, y, θ, v, ω] updated in place; lim = [min_v, max_v, max_ω, max_acc, max_α].
+
+    The footprint is checked along the whole arc of the step (:func:`swept_contact`, to SWEEP_TOL):
+    a robot whose arc touches a solid rests at the last free pose before the contact, with zero
+    velocities and ``collided[i]`` set."""
     for i in range(state.shape[0]):
         collided[i] = False
         if not active[i]:
@@ -53,22 +50,14 @@ def _step_all(A, scene_ids, state, cmd, lim, dt, fp_kind, rad, hl, hw, zlo, zhi,
         dw = lim[4] * dt
         vn = v + min(max(vt - v, -dv), dv)
         wn = w + min(max(wt - w, -dw), dw)
-        nx, ny, nth = _arc(x, y, th, vn, wn, dt)
-        s = scene_ids[i]
-        if footprint_hit(A, s, nx, ny, nth, fp_kind, rad, hl, hw, zlo, zhi, 0.0) >= 0:
-            lo = 0.0
-            hi = 1.0
-            for _ in range(14):
-                mid = 0.5 * (lo + hi)
-                mx, my, mth = _arc(x, y, th, vn, wn, mid * dt)
-                if footprint_hit(A, s, mx, my, mth, fp_kind, rad, hl, hw, zlo, zhi, 0.0) >= 0:
-                    hi = mid
-                else:
-                    lo = mid
-            nx, ny, nth = _arc(x, y, th, vn, wn, lo * dt)
+        frac, prim = swept_contact(A, scene_ids[i], x, y, th, vn, wn, dt, fp_kind, rad, hl, hw, zlo, zhi, SWEEP_TOL)
+        if prim >= 0:
+            nx, ny, nth = arc_pose(x, y, th, vn, wn, frac * dt)
             vn = 0.0
             wn = 0.0
             collided[i] = True
+        else:
+            nx, ny, nth = arc_pose(x, y, th, vn, wn, dt)
         state[i, 0] = nx
         state[i, 1] = ny
         state[i, 2] = (nth + math.pi) % (2 * math.pi) - math.pi

@@ -1,0 +1,217 @@
+"""The robot's own map: costmap layers built from its sensors, as Nav2's layered costmap.
+
+- **obstacle layer** (:class:`SensedMap`): every scan, taken at the estimated pose, is ray traced into a
+  log-odds grid (:class:`~lidarnav.slam.occupancy.LogOddsGrid`): the cell of a return closer than
+  ``obstacle_range`` is marked, every cell a beam crosses is cleared (Nav2's marking and ray-traced clearing),
+  beams with no return (or longer than ``obstacle_range``) clear up to ``raytrace_range`` (Nav2's
+  ``inf_is_valid``). Cells no beam ever reached stay unknown (``track_unknown_space``). The grid grows as the
+  robot sees more; the start and goal are always inside it. The cells under the robot's inscribed circle
+  are cleared (``footprint_clearing_enabled``).
+- **static layer**: only where the task gives a map (a ROS map built beforehand, a floor plan): its obstacles
+  and unknown cells are kept, sensed obstacles are added on top and never clear static ones.
+- **inflation layer**: :class:`~lidarnav.planning.costmap.Costmap` (Nav2's inscribed band and exponential
+  decay) over the union; unknown space follows ``unknown_policy`` — ``"free"`` by default, as Nav2's planner
+  with ``allow_unknown`` (a robot with no map must plan through space it has not seen).
+
+The true Scene never enters here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from lidarnav.errors import ConfigError
+from lidarnav.planning.costmap import Costmap
+from lidarnav.slam.occupancy import LogOddsGrid, OccupancyConfig
+from lidarnav.world.grid import OccupancyGrid
+
+
+@dataclass(frozen=True)
+class SensedMapConfig:
+    resolution: float = 0.05  # m
+    obstacle_range: float = 10.0  # m: returns closer than this mark obstacles (Nav2 obstacle_max_range)
+    raytrace_range: float = 10.0  # m: beams clear free space up to their return or this far
+    l_occ: float = 0.85  # log-odds added at a return (one return marks: p = 0.70 > occupied_thresh)
+    l_free: float = -0.4  # log-odds added to every crossed cell
+    l_min: float = -2.0
+    l_max: float = 3.5
+    occupied_thresh: float = 0.65
+    unknown_policy: str = "free"  # free | cost | lethal (Costmap's unknown policy)
+    unknown_cost: int = 0
+    margin: float = 3.0  # m kept around the start, the goal and everything seen
+
+    def __post_init__(self) -> None:
+        if not (self.resolution > 0 and self.obstacle_range > 0 and self.raytrace_range > 0 and self.margin >= 0):
+            raise ConfigError("SensedMapConfig: resolution, obstacle_range and raytrace_range must be > 0")
+        if self.unknown_policy not in ("free", "cost", "lethal"):
+            raise ConfigError(
+                f"SensedMapConfig.unknown_policy must be free, cost or lethal, got {self.unknown_policy!r}"
+            )
+
+
+class SensedMap:
+    """Obstacle layer (+ optional static layer) → an inflated :class:`Costmap` for the global planner.
+
+    ``inscribed_radius``, ``inflation_radius``, ``cost_scaling_factor``: the inflation layer's parameters.
+    ``static``: an :class:`OccupancyGrid` the task provides (True = occupied), ``static_unknown`` its unknown
+    cells. ``bounds``: (xmin, ymin, xmax, ymax) the grid must cover from the start (e.g. start and goal).
+    """
+
+    def __init__(
+        self,
+        config: SensedMapConfig | None = None,
+        *,
+        inscribed_radius: float = 0.0,
+        inflation_radius: float = 0.55,
+        cost_scaling_factor: float = 3.0,
+        static: OccupancyGrid | None = None,
+        static_unknown: np.ndarray | None = None,
+        bounds=None,
+    ) -> None:
+        self.config = c = config or SensedMapConfig()
+        self.inscribed_radius = float(inscribed_radius)
+        self.inflation_radius = float(inflation_radius)
+        self.cost_scaling_factor = float(cost_scaling_factor)
+        occ = OccupancyConfig(
+            resolution=c.resolution,
+            l_occ=c.l_occ,
+            l_free=c.l_free,
+            l_min=c.l_min,
+            l_max=c.l_max,
+            max_range=c.obstacle_range,
+            free_range=c.raytrace_range,
+            grow_margin=max(c.margin, c.resolution),
+            occupied_thresh=c.occupied_thresh,
+        )
+        self.grid = LogOddsGrid(occ)
+        self._l_thresh = math.log(c.occupied_thresh / (1.0 - c.occupied_thresh))
+        self._static = None
+        self._static_unknown = None
+        if static is not None:
+            if not math.isclose(static.resolution, c.resolution, rel_tol=1e-9):
+                raise ConfigError(f"static map resolution {static.resolution} != costmap resolution {c.resolution}")
+            data = np.asarray(static.data, dtype=bool)
+            self.grid.origin = np.array([float(static.origin[0]), float(static.origin[1])])
+            self.grid.data = np.zeros(data.shape, dtype=np.float32)
+            self._static = data.copy()
+            su = np.zeros(data.shape, bool) if static_unknown is None else np.asarray(static_unknown, bool)
+            if su.shape != data.shape:
+                raise ConfigError(f"static unknown mask shape {su.shape} != static map shape {data.shape}")
+            self._static_unknown = su.copy()
+        if bounds is not None:
+            self.ensure(*bounds)
+        self._costmap: Costmap | None = None
+        self._dirty = True
+        self.scans = 0
+
+    # -- growing -----------------------------------------------------------------------------------
+    def ensure(self, xmin: float, ymin: float, xmax: float, ymax: float) -> None:
+        m = self.config.margin
+        before_origin = self.grid.origin.copy()
+        before_shape = self.grid.data.shape
+        self.grid.ensure(xmin - m, ymin - m, xmax + m, ymax + m)
+        if self._static is not None and self.grid.data.shape != before_shape:
+            # pad the static layer the way the log-odds grid grew (whole cells, same lattice)
+            r = self.config.resolution
+            add_l = int(round((before_origin[0] - self.grid.origin[0]) / r))
+            add_b = int(round((before_origin[1] - self.grid.origin[1]) / r))
+            h, w = before_shape
+            for name, fill in (("_static", False), ("_static_unknown", True)):
+                new = np.full(self.grid.data.shape, fill, dtype=bool)
+                new[add_b : add_b + h, add_l : add_l + w] = getattr(self, name)
+                setattr(self, name, new)
+            self._dirty = True
+
+    # -- sensing -----------------------------------------------------------------------------------
+    def update(self, sensor_pose, ranges, angles, range_min: float = 0.0, range_max: float = math.inf) -> None:
+        """Integrate one planar scan taken by a sensor at ``sensor_pose`` (x, y, yaw in the map frame, i.e. the
+        estimated pose composed with the mount)."""
+        x, y, th = (float(v) for v in sensor_pose)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+            raise ConfigError(f"SensedMap.update: sensor pose must be finite, got {sensor_pose!r}")
+        r = np.asarray(ranges, dtype=np.float64).reshape(-1)
+        a = np.asarray(angles, dtype=np.float64).reshape(-1)
+        if r.shape != a.shape:
+            raise ConfigError(f"SensedMap.update: {r.shape[0]} ranges but {a.shape[0]} angles")
+        r = np.where(np.isnan(r), np.inf, r)  # a NaN reading is no information about a return: treat as none
+        # a reading at or beyond the sensor's own maximum is "no return"
+        r = np.where(r >= range_max, np.inf, r)
+        # grow first (with the static layer) to everything this scan can touch
+        c = self.config
+        reach = np.where(np.isfinite(r), np.minimum(r, c.obstacle_range), c.raytrace_range)
+        if reach.size:
+            ex, ey = x + reach * np.cos(th + a), y + reach * np.sin(th + a)
+            self.ensure(min(float(ex.min()), x), min(float(ey.min()), y), max(float(ex.max()), x),
+                        max(float(ey.max()), y))
+        self.grid.integrate((x, y, th), r, a, range_max=math.inf, range_min=range_min)
+        self.scans += 1
+        self._dirty = True
+
+    def clear_footprint(self, x: float, y: float, radius: float | None = None) -> None:
+        """Clear the cells whose centres lie under the robot's inscribed circle at (x, y)."""
+        rad = self.inscribed_radius if radius is None else float(radius)
+        if rad <= 0:
+            return
+        self.ensure(x, y, x, y)
+        self._clear_disc(x, y, rad, value=self.config.l_min)
+
+    def clear_around(self, x: float, y: float, r: float) -> int:
+        """Forget what was sensed within ``r`` m of (x, y) (back to unknown); a recovery. Returns cells reset."""
+        return self._clear_disc(x, y, r, value=0.0)
+
+    def _clear_disc(self, x: float, y: float, r: float, value: float) -> int:
+        g = self.grid
+        res = self.config.resolution
+        h, w = g.data.shape
+        i0 = max(0, int(math.floor((x - r - g.origin[0]) / res)))
+        i1 = min(w, int(math.ceil((x + r - g.origin[0]) / res)) + 1)
+        j0 = max(0, int(math.floor((y - r - g.origin[1]) / res)))
+        j1 = min(h, int(math.ceil((y + r - g.origin[1]) / res)) + 1)
+        if i0 >= i1 or j0 >= j1:
+            return 0
+        cx = g.origin[0] + (np.arange(i0, i1) + 0.5) * res
+        cy = g.origin[1] + (np.arange(j0, j1) + 0.5) * res
+        inside = (cx[None, :] - x) ** 2 + (cy[:, None] - y) ** 2 <= r * r
+        win = g.data[j0:j1, i0:i1]
+        changed = inside & (win != value)
+        if value < 0:
+            changed &= win > value
+        win[changed] = value
+        n = int(changed.sum())
+        if n:
+            self._dirty = True
+        return n
+
+    # -- the costmap -------------------------------------------------------------------------------
+    @property
+    def obstacles(self) -> np.ndarray:
+        occ = self.grid.data > self._l_thresh
+        return occ if self._static is None else occ | self._static
+
+    @property
+    def unknown(self) -> np.ndarray:
+        unk = self.grid.data == 0.0  # no beam has reached it (a float sum of increments is never exactly 0 again)
+        if self._static is not None:
+            unk &= self._static_unknown  # the given map knows its free and occupied cells
+        return unk
+
+    def costmap(self) -> Costmap:
+        """The inflated costmap of what is known now (rebuilt only after new information)."""
+        if self._costmap is None or self._dirty:
+            c = self.config
+            g = self.grid
+            grid = OccupancyGrid(self.obstacles, c.resolution, (float(g.origin[0]), float(g.origin[1])))
+            self._costmap = Costmap(
+                grid,
+                inscribed_radius=self.inscribed_radius,
+                inflation_radius=self.inflation_radius,
+                cost_scaling_factor=self.cost_scaling_factor,
+                unknown=self.unknown,
+                unknown_policy=c.unknown_policy,
+                unknown_cost=c.unknown_cost,
+            )
+            self._dirty = False
+        return self._costmap

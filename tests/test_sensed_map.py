@@ -1,0 +1,157 @@
+"""The robot's own costmap (navigation/costmap_layers.py): marking, ray-traced clearing, unknown space, static
+layer; and the rule that no evaluation gives the robot the true world's map."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from lidarnav.navigation.costmap_layers import SensedMap, SensedMapConfig
+from lidarnav.planning.costmap import LETHAL_OBSTACLE, NO_INFORMATION
+from lidarnav.robot import RobotState
+from lidarnav.sensors.base import Mount
+from lidarnav.sensors.lidar import Lidar2D
+from lidarnav.sensors.raycast import packed_for
+from lidarnav.world.grid import OccupancyGrid, rasterize
+from lidarnav.world.scene import Scene, Solid
+
+
+def scene() -> Scene:
+    sc = Scene(bounds=(-5.0, -5.0, 5.0, 5.0))
+    sc.add(Solid.rect(2.0, -1.0, 2.4, 1.0, name="box"))
+    sc.add(Solid.circle(-2.0, 2.0, 0.3, name="post"))
+    return sc
+
+
+def scan_at(sc, x, y, th, n=720):
+    lidar = Lidar2D(n_beams=n, max_range=10.0, mount=Mount(0, 0, 0.3, 0), seed=0)
+    return lidar.read(packed_for(sc), 0, RobotState(x, y, th))
+
+
+def test_marks_what_the_beams_hit_and_nothing_they_did_not_see():
+    sc = scene()
+    m = SensedMap(SensedMapConfig(resolution=0.05), bounds=(-4, -4, 4, 4))
+    s = scan_at(sc, 0.0, 0.0, 0.0)
+    m.update((0.0, 0.0, 0.0), s.ranges, s.angles, s.range_min, s.range_max)
+    occ = m.obstacles
+    truth = rasterize(sc, 0.05, (0.0, 1.0), mode="touch")
+    # every marked cell is within one cell of a true obstacle cell
+    ys, xs = np.nonzero(occ)
+    wx = m.grid.origin[0] + (xs + 0.5) * 0.05
+    wy = m.grid.origin[1] + (ys + 0.5) * 0.05
+    tix = np.floor((wx - truth.origin[0]) / 0.05).astype(int)
+    tiy = np.floor((wy - truth.origin[1]) / 0.05).astype(int)
+    near = np.zeros(len(xs), bool)
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            jx, jy = np.clip(tix + dx, 0, truth.data.shape[1] - 1), np.clip(tiy + dy, 0, truth.data.shape[0] - 1)
+            near |= truth.data[jy, jx]
+    assert len(xs) > 50 and near.all()
+    # the back face of the box was never seen: unknown, and so is the space behind it
+    ix, iy = m.costmap().world_to_cell(2.6, 0.0)
+    assert m.costmap().cost[iy, ix] == NO_INFORMATION
+    # the space between robot and box is known free
+    ix, iy = m.costmap().world_to_cell(1.0, 0.0)
+    assert m.costmap().cost[iy, ix] == 0
+
+
+def test_ray_traced_clearing_removes_an_obstacle_that_moved_away():
+    sc = scene()
+    m = SensedMap(bounds=(-4, -4, 4, 4))
+    s = scan_at(sc, 0.0, 0.0, 0.0)
+    m.update((0.0, 0.0, 0.0), s.ranges, s.angles, s.range_min, s.range_max)
+    cm = m.costmap()
+    ix0, iy0 = cm.world_to_cell(1.9, -0.5)
+    ix1, iy1 = cm.world_to_cell(2.1, 0.5)
+    face = (slice(iy0, iy1 + 1), slice(ix0, ix1 + 1))
+    assert m.obstacles[face].sum() >= 15  # the box's front face
+    gone = Scene(bounds=sc.bounds)
+    gone.add(Solid.circle(-2.0, 2.0, 0.3))
+    s2 = scan_at(gone, 0.0, 0.0, 0.0)
+    for _ in range(5):
+        m.update((0.0, 0.0, 0.0), s2.ranges, s2.angles, s2.range_min, s2.range_max)
+    assert not m.obstacles[face].any()
+
+
+def test_unknown_space_is_plannable_by_default_and_lethal_on_request():
+    m = SensedMap(bounds=(0, 0, 2, 2))
+    cm = m.costmap()
+    assert cm.passable.all() and (cm.cost == NO_INFORMATION).all()
+    m2 = SensedMap(SensedMapConfig(unknown_policy="lethal"), bounds=(0, 0, 2, 2))
+    assert not m2.costmap().passable.any()
+
+
+def test_grid_grows_to_what_the_scan_reaches():
+    sc = scene()
+    m = SensedMap(SensedMapConfig(margin=0.5), bounds=(-0.5, -0.5, 0.5, 0.5))
+    x0, x1, _, _ = m.grid.extent
+    assert x1 < 2.0
+    s = scan_at(sc, 0.0, 0.0, 0.0)
+    m.update((0.0, 0.0, 0.0), s.ranges, s.angles, s.range_min, s.range_max)
+    assert m.grid.extent[1] > 2.0 and m.obstacles.any()
+
+
+def test_static_layer_keeps_its_obstacles_and_sensing_adds_to_it():
+    data = np.zeros((40, 40), bool)
+    data[:, 30] = True  # a wall at x = 1.5 m the task's map knows
+    static = OccupancyGrid(data, 0.05, (0.0, 0.0))
+    m = SensedMap(static=static)
+    sc = Scene(bounds=(-1.0, -1.0, 3.0, 3.0))
+    sc.add(Solid.circle(0.5, 1.0, 0.1))  # a new obstacle the map does not have
+    s = scan_at(sc, 0.5, 0.2, math.pi / 2)
+    m.update((0.5, 0.2, math.pi / 2), s.ranges, s.angles, s.range_min, s.range_max)
+    cm = m.costmap()
+    ix, iy = cm.world_to_cell(1.52, 1.0)
+    assert cm.cost[iy, ix] == LETHAL_OBSTACLE  # static wall kept though no beam hit it
+    ix, iy = cm.world_to_cell(0.5, 0.91)
+    assert cm.cost[iy, ix] == LETHAL_OBSTACLE  # the sensed post
+    i0, j0 = cm.world_to_cell(0.01, 0.01)
+    i1, j1 = cm.world_to_cell(1.99, 1.99)
+    assert not cm.unknown[j0 : j1 + 1, i0 : i1 + 1].any()  # the given map knows every cell it covers
+    assert cm.unknown.any()  # beyond it, what no beam reached is unknown
+
+
+def test_bad_inputs_are_config_errors():
+    from lidarnav.errors import ConfigError
+
+    m = SensedMap()
+    with pytest.raises(ConfigError):
+        m.update((math.nan, 0.0, 0.0), [1.0], [0.0])
+    with pytest.raises(ConfigError):
+        m.update((0.0, 0.0, 0.0), [1.0, 2.0], [0.0])
+    with pytest.raises(ConfigError):
+        SensedMap(static=OccupancyGrid(np.zeros((2, 2), bool), 0.1, (0, 0)))  # resolution mismatch
+
+
+def test_no_evaluation_path_gives_the_robot_the_true_map(monkeypatch):
+    """BARN trials, the classic navigator of the paper-000 evaluation and a default Navigator never rasterise
+    the true scene for the robot's knowledge (Costmap.from_scene is the privileged path)."""
+    from lidarnav.eval import barn
+    from lidarnav.eval.il_eval import ILEvalConfig, make_episodes, run_episode
+    from lidarnav.navigation.navigator import Navigator, NavigatorConfig
+    from lidarnav.planning.base import Goal
+    from lidarnav.planning.costmap import Costmap
+
+    calls = []
+
+    def spy(*a, **k):
+        calls.append(1)
+        raise AssertionError("Costmap.from_scene called on an evaluation path")
+
+    monkeypatch.setattr(Costmap, "from_scene", classmethod(lambda cls, *a, **k: spy()))
+    sc = Scene(bounds=(0.0, 0.0, 6.0, 4.0))
+    sc.add(Solid.rect(2.5, 0.0, 3.0, 2.5))
+    nav = Navigator(sc, "p3dx", NavigatorConfig(realism=True, time_limit=30.0))
+    res = nav.run((1.0, 1.0, 0.0), Goal(5.0, 1.0))
+    assert res.map == "sensed" and res.localization == "scan_matching" and res.realism
+    cfg = barn.barn_config("dwa", time_limit=2.0)
+    assert cfg.map == "sensed" and cfg.realism and cfg.localization == "scan_matching"
+    ep = make_episodes(["corridor"], 1, 0, ILEvalConfig(max_leg=4.0))[0]
+    rec = run_episode(ep, None, ILEvalConfig(max_leg=4.0, time_base=3.0, time_per_m=0.0))
+    assert rec["outcome"] in ("success", "timeout", "stopped", "collision")
+    assert not calls
+    # the privileged map is still there for experts and comparisons, and only when asked for
+    with pytest.raises(AssertionError):
+        Navigator(sc, "p3dx", NavigatorConfig(map="true"))
