@@ -311,7 +311,17 @@ def navigate(
     controller: str = typer.Option("dwa", "--controller", help="dwa | pure-pursuit | any registered controller"),
     planner: str = typer.Option("astar", "--planner", help="astar | improved-astar | dijkstra"),
     robot: str = typer.Option("p3dx", "--robot"),
-    localization: str = typer.Option("ground_truth", "--localization", help="ground_truth | odometry"),
+    localization: str = typer.Option(
+        "scan_matching", "--localization", help="scan_matching (odometry + PL-ICP) | odometry | ground_truth (oracle)"
+    ),
+    map_source: str = typer.Option(
+        "sensed", "--map", help="sensed (from the robot's scans) | given (the world file is the map the robot has, "
+        "as a ROS map built beforehand; sensed obstacles on top) | true (privileged, comparison)"
+    ),
+    time_limit: float | None = typer.Option(
+        None, "--time-limit", help="s of simulated time (default: 30 s + 3x the first route at the top speed, >= 60 s)"
+    ),
+    ideal: bool = typer.Option(False, "--ideal", help="no realism layer (latency, scan delay, motor lag, slip)"),
     out: Path = typer.Option(Path("out/navigate.png"), "-o", "--out", help="mission picture"),
     gif: Path | None = typer.Option(None, "--gif"),
     record: Path | None = typer.Option(None, "--record", help="write the JSON record here too"),
@@ -333,8 +343,22 @@ def navigate(
         else:
             raise typer.BadParameter("--start X,Y,YAW is required for a world without a start region")
         gl = Goal(g[0], g[1], g[2] if len(g) == 3 else None)
-        cfg = NavigatorConfig(planner=planner.replace("-", "_"), controller=controller, localization=localization)
-        nav = Navigator(scene, robot, cfg, seed)
+        cfg = NavigatorConfig(
+            planner=planner.replace("-", "_"),
+            controller=controller,
+            localization=localization,
+            map=map_source,
+            realism=not ideal,
+            time_limit=time_limit,
+        )
+        static = unknown = None
+        if map_source == "given":
+            from lidarnav.navigation.costmap_layers import given_map
+            from lidarnav.robot import preset as robot_preset
+
+            h = robot_preset(robot).height
+            static, unknown = given_map(scene, cfg.costmap_resolution, (scene.ground_z + 0.02, scene.ground_z + h))
+        nav = Navigator(scene, robot, cfg, seed, static_map=static, static_unknown=unknown)
         frames: list | None = [] if gif else None
         res = nav.run(st, gl, frames=frames)
         mission_png(nav, res, gl, out)
@@ -358,6 +382,7 @@ def navigate(
         "start": list(st),
         "controller": controller,
         "planner": planner,
+        "realism": not ideal,
         **res.to_dict(),
     }
     if record:
@@ -418,7 +443,8 @@ def demo(
     for kind in ("office", "warehouse", "hall", "corridor", "cluttered", "maze"):
         scene = generate(kind, seed)
         render_world(scene, out / f"{kind}_world.png")
-        nav = Navigator(scene, "p3dx", NavigatorConfig(controller=controller), seed)
+        # the robot as a real one: its own map, odometry + scan matching, the realism layer on
+        nav = Navigator(scene, "p3dx", NavigatorConfig(controller=controller, realism=True, time_limit=None), seed)
         goal = Goal(*scene.goal.center)
         res = nav.run((*scene.start.center, scene.start_yaw or 0.0), goal)
         mission_png(nav, res, goal, out / f"{kind}_navigate.png", title=f"{kind} (seed {seed}): {res.reason}")
@@ -434,7 +460,8 @@ def demo(
             f"{r.goal_error_m:>10.3f} {r.min_clearance_m:>11.3f} {r.recoveries:>10}"
         )
     ok = sum(r.success for _, _, r in rows)
-    typer.echo(f"{ok}/{len(rows)} reached (p3dx, {controller} + A*, seed {seed}); pictures in {out}/")
+    typer.echo(f"{ok}/{len(rows)} reached (p3dx, {controller} + A*, seed {seed}; sensed map, scan-matching pose, "
+               f"realism on); pictures in {out}/")
     _demo_learned(seed)
 
 

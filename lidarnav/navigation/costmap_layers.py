@@ -215,3 +215,17 @@ class SensedMap:
             )
             self._dirty = False
         return self._costmap
+
+
+def given_map(scene, resolution: float, z_band: tuple[float, float]) -> tuple[OccupancyGrid, np.ndarray]:
+    """(occupancy grid, unknown mask) of a map file the task gives the robot (a ROS map built beforehand, a floor
+    plan): the static layer. Solids of material "unknown" (the ROS map importer's unknown cells) become unknown
+    space. Only for tasks that really hand the robot this map; never the true world of an evaluation."""
+    from lidarnav.world.grid import rasterize
+    from lidarnav.world.scene import Scene
+
+    known = Scene(solids=[s for s in scene.solids if s.material != "unknown"], bounds=scene.bounds)
+    unknown = Scene(solids=[s for s in scene.solids if s.material == "unknown"], bounds=scene.bounds)
+    grid = rasterize(known, resolution, z_band, mode="touch")
+    unk = rasterize(unknown, resolution, z_band, mode="touch").data if len(unknown.solids) else None
+    return grid, (np.zeros(grid.data.shape, bool) if unk is None else np.asarray(unk, bool))
