@@ -126,6 +126,10 @@ BARN_REAL: dict = {
     "lidar_range": _UST["max_range"],
     "lidar_min_range": _UST["min_range"],
     "lidar_noise": _UST["noise_std"],
+    # a running median over 5 beams (1.9°) before mapping, localisation and DWA: with σ = 0.02 m the raw scan
+    # closed the narrowest gaps (chosen on every 10th shipped world, seed 0: success 0.88 -> 0.98 over 50
+    # trials; a 0.15 m cylinder spans fewer than 3 beams, and so vanishes, only beyond ~9 m)
+    "scan_median": 5,
 }
 BARN_IDEAL: dict = {"localization": "ground_truth", "realism": False}
 
