@@ -159,7 +159,8 @@ def test_plan_radius_sets_the_global_costmap_band():
 @needs_barn
 def test_cli_prints_a_table_then_json():
     n = find_barn_worlds(BARN)[0][0]
-    r = runner.invoke(eval_app, ["barn", str(BARN), "--worlds", str(n), "--param", "controller.max_vel_x=1.0"])
+    r = runner.invoke(eval_app, ["barn", str(BARN), "--worlds", str(n), "--trials", "1",
+                                 "--param", "controller.max_vel_x=1.0"])
     assert r.exit_code == 0, r.output
     lines = r.output.strip().splitlines()
     assert any(line.startswith("success") for line in lines)
@@ -167,6 +168,39 @@ def test_cli_prints_a_table_then_json():
     for k in ("worlds", "trials", "success", "collision", "timeout", "mean_score"):
         assert k in summary
     assert summary["worlds"] == 1 and summary["trials"] == 1
+    assert (summary["map"], summary["localization"], summary["realism"]) == ("sensed", "scan_matching", True)
+    assert summary["success_ci"][0] <= summary["success"] <= summary["success_ci"][1]
+    r = runner.invoke(eval_app, ["barn", str(BARN), "--worlds", str(n), "--trials", "1", "--privileged-map",
+                                 "--ideal", "--json"])
+    assert r.exit_code == 0, r.output
+    old = json.loads(r.output.strip().splitlines()[-1])
+    assert (old["map"], old["localization"], old["realism"]) == ("true", "ground_truth", False)
 
     r = runner.invoke(eval_app, ["barn", str(BARN), "--worlds", "100000"])
     assert r.exit_code == 2 and "no BARN worlds" in r.output
+
+
+@needs_barn
+def test_clock_starts_after_the_first_tenth_of_a_metre():
+    """As the official run.py: the trial time counts from 0.1 m of motion, the simulated time from t = 0, and the
+    score uses the former; the trial ends when the true pose enters the 1 m circle."""
+    n, wf, pf = find_barn_worlds(BARN)[0]
+    from lidarnav.eval.barn import run_barn_trial
+
+    rec = run_barn_trial(n, wf, pf, "dwa", 0, 0)
+    assert rec["success"]
+    assert 0.0 < rec["sim_time_s"] - rec["time_s"] < 2.0  # latency + acceleration: the first 0.1 m takes a while
+    assert rec["score"] == pytest.approx(barn_score(True, rec["time_s"], rec["reference_length_m"]), abs=1e-5)
+    assert rec["goal_error_m"] <= 1.0 + 1e-9 and rec["goal_error_m"] > 0.9  # ended on entering the circle
+
+
+def test_world_bootstrap_and_wilson_intervals():
+    from lidarnav.eval.barn import wilson_interval, world_bootstrap
+
+    lo, hi = wilson_interval(95, 100)
+    assert lo < 0.95 < hi and hi < 1.0 and lo == pytest.approx(0.8882, abs=1e-3)
+    recs = [{"world": w, "score": 0.5 if w % 2 else 0.0} for w in range(40) for _ in range(10)]
+    lo, hi = world_bootstrap(recs, "score", seed=1)
+    assert lo < 0.25 < hi and hi - lo > 0.1  # worlds, not the 400 trials, are the independent units
+    same = [{"world": w, "score": 0.3} for w in range(5) for _ in range(3)]
+    assert world_bootstrap(same, "score") == pytest.approx((0.3, 0.3))

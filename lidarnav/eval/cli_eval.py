@@ -2,8 +2,8 @@
 
 Examples::
 
-    lidarnav eval barn ../shared/data/barn                       # all worlds, DWA, one trial each
-    lidarnav eval barn ../shared/data/barn --worlds 0-49 --workers 2 --out barn.json
+    lidarnav eval barn ../shared/data/barn                       # all worlds, DWA, 10 trials each
+    lidarnav eval barn ../shared/data/barn --worlds 0-49 --trials 1 --workers 2 --out barn.json
     lidarnav eval barn --every 10 --param controller.max_vel_x=1.0 --json
 
 The last line printed is one JSON object with ``worlds``, ``trials``, ``success``, ``collision``,
@@ -97,7 +97,7 @@ def summary_table(res: dict) -> str:
 def barn_cmd(
     barn_dir: Path | None = typer.Argument(None, help="BARN folder with worlds/ and path_files/ (default <data>/barn)"),
     controller: str = typer.Option("dwa", "--controller", help="dwa | pure-pursuit | any registered controller"),
-    trials: int = typer.Option(1, "--trials", min=1, help="trials per world"),
+    trials: int = typer.Option(10, "--trials", min=1, help="trials per world (the official test runs 10)"),
     worlds: str | None = typer.Option(None, "--worlds", help="world numbers, e.g. 0-49 or 1,5,10-20 (default: all)"),
     every: int = typer.Option(1, "--every", min=1, help="only every N-th of the selected worlds (quick runs)"),
     workers: int = typer.Option(1, "--workers", min=1, help="parallel processes"),
