@@ -17,9 +17,14 @@ is the bearing of the straight line start → goal, as the expert's stops carry 
 
 **Learned controllers** (``il-cnn``, ``il-pfeiffer``, any registered controller that reads
 ``observation.extra["cloud"]``) drive mapless, as in the paper: a :class:`Simulator` with the P3-DX preset, a VLP-16
-:class:`Lidar3D` at 10 Hz (motion distortion, ``lidar_noise``), the pose estimate from ground truth or from a
-drifting :class:`WheelOdometry` (``localization``); each 0.1 s step the controller gets an ``Observation`` with the
-raw LiDAR-frame sweep in ``extra["cloud"]`` and its command is applied. The episode ends
+:class:`Lidar3D` at 10 Hz (motion distortion, ``lidar_noise``), and the pose estimate the relative target comes
+from (``localization``, :class:`~lidarnav.navigation.localization.Localizer`): ``scan_matching`` (default: wheel
+odometry corrected by PL-ICP on the VLP-16's most horizontal ring, as the paper's laser_scan_matcher), ``odometry``
+(wheels only, drifting) or ``ground_truth`` (an oracle, for comparison). The realism layer is on by default
+(``realism``; ``--ideal`` turns it off): commands act after their latency through the motor lag, the body slips
+against the wheels, and the sweep the controller gets is ``scan_delay`` old. Each 0.1 s step the controller gets an
+``Observation`` with the raw LiDAR-frame sweep in ``extra["cloud"]`` and its command is applied; "at rest" is what
+the wheels measure. The episode ends
 
 - at a collision (failure, ``collision``);
 - when the controller has stopped at the goal (estimated distance ≤ ``goal_radius`` and the robot at rest) or the
@@ -27,8 +32,9 @@ raw LiDAR-frame sweep in ``extra["cloud"]`` and its command is applied. The epis
   error is ≤ ``success_radius`` = 0.4 m** (the paper's criterion), else ``stopped``;
 - at the time limit ``time_base + time_per_m · straight-line distance`` (``timeout``).
 
-**Classic**: the :class:`Navigator` (A* on the static costmap of the map + DWA, the demonstrator's settings from
-:class:`ExpertConfig`) on the same episode, same localisation source and time limit; success again means a final
+**Classic**: the :class:`Navigator` (A* + DWA, the demonstrator's settings from :class:`ExpertConfig`) on the same
+episode, same localisation, realism and time limit, on the map it builds from its scans (``classic_map="sensed"``;
+``"true"``, ``--privileged-map``, plans on the true world as the earlier figures did); success again means a final
 error ≤ 0.4 m without a collision.
 
 Results: per-episode records and :func:`summarise` — rates with Wilson 95 % intervals, mean goal error (all
