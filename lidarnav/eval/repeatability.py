@@ -7,8 +7,9 @@ in an empty 12 m x 12 m walled room; the paper's frame (its start at the origin)
 other with the localisation carried over (paper 004: "four paths, six target points on each path").
 
 Localisation is the Navigator's ``"odometry"`` (noisy wheel odometry: each wheel speed multiplied by
-1 + N(0, ``odometry_slip``) every control step) unless ``localization="ground_truth"``. At arrival the
-robot is first brought to rest (zero commands until |v| and |ω| are below 1e-3, at most 2 s), then two
+1 + N(0, ``odometry_slip``) every control step) unless ``localization="ground_truth"`` or ``"scan_matching"``.
+The realism layer is on (``realism=True``, ``--ideal`` turns it off): latency, motor lag, slip, scan delay.
+At arrival the robot is first brought to rest (zero commands until |v| and |ω| are below 1e-3, at most 2 s), then two
 errors are recorded:
 
 * **true** — ground truth minus goal (x, y, wrapped yaw): what a tape measure shows, so it includes the
@@ -108,12 +109,14 @@ def precision_config(
     odometry_slip: float = 0.01,
     time_limit: float = 60.0,
     controller_params: dict | None = None,
+    realism: bool = True,
 ) -> NavigatorConfig:
     """The NavigatorConfig of the repeatability tests (see the module docstring)."""
     params = dict(PRECISION_CONTROLLER)
     params.update(controller_params or {})
     return NavigatorConfig(
         localization=localization,
+        realism=realism,
         odometry_slip=odometry_slip,
         xy_goal_tolerance=xy_tolerance,
         yaw_goal_tolerance=yaw_tolerance,
@@ -186,7 +189,8 @@ class _Session:
         for _ in range(steps):
             if abs(sim.state.v) < 1e-3 and abs(sim.state.omega) < 1e-3:
                 break
-            sim.step(Command(0.0, 0.0))
+            step = sim.step(Command(0.0, 0.0))
+            self.nav.sense(step.observation["scan"])  # the estimate follows the robot while it comes to rest
 
     def leg(self, start, target, seed: int, carry: np.ndarray | None) -> tuple:
         c = self.config
@@ -214,9 +218,10 @@ def two_point_runs(
     robot: str = "p3dx",
     start: Sequence[float] = START,
     offset: tuple[float, float] = ROOM_OFFSET,
+    realism: bool = True,
 ) -> list[Arrival]:
     """``n`` runs from ``start`` to each target (paper frame); one :class:`Arrival` per run."""
-    cfg = config or precision_config(localization)
+    cfg = config or precision_config(localization, realism=realism)
     ses = _Session(cfg, robot, offset, open_room())
     out: list[Arrival] = []
     for ti, tgt in enumerate(targets):
@@ -237,10 +242,11 @@ def multi_point_runs(
     robot: str = "p3dx",
     start: Sequence[float] = START,
     offset: tuple[float, float] = ROOM_OFFSET,
+    realism: bool = True,
 ) -> list[Arrival]:
     """``n`` runs along each path: from ``start`` through its goal poses in turn, each leg starting where
     the last one stopped, with the odometry estimate carried over (its drift accumulates along the path)."""
-    cfg = config or precision_config(localization)
+    cfg = config or precision_config(localization, realism=realism)
     ses = _Session(cfg, robot, offset, open_room())
     out: list[Arrival] = []
     for pi, path in enumerate(paths):
@@ -328,13 +334,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--multi-n", type=int, default=5, help="runs per path (multi-point test); 0 skips it")
     ap.add_argument("--localization", default="odometry", choices=("odometry", "ground_truth", "scan_matching"))
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--ideal", action="store_true", help="no realism layer (latency, scan delay, motor lag, slip)")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    two = summarize(two_point_runs(args.n, localization=args.localization, seed=args.seed))
-    print(format_table(two, f"two-point repeatability, {args.n} runs per target, localization={args.localization}"))
-    rec: dict = {"two_point": [asdict(s) for s in two]}
+    real = not args.ideal
+    two = summarize(two_point_runs(args.n, localization=args.localization, seed=args.seed, realism=real))
+    print(format_table(two, f"two-point repeatability, {args.n} runs per target, localization={args.localization}, "
+                            f"realism {'on' if real else 'off'}"))
+    rec: dict = {"two_point": [asdict(s) for s in two], "localization": args.localization, "realism": real}
     if args.multi_n > 0:
-        multi = summarize(multi_point_runs(args.multi_n, localization=args.localization, seed=args.seed))
+        multi = summarize(multi_point_runs(args.multi_n, localization=args.localization, seed=args.seed, realism=real))
         print()
         print(format_table(multi, f"multi-point repeatability, {args.multi_n} runs per path"))
         rec["multi_point"] = [asdict(s) for s in multi]

@@ -230,7 +230,7 @@ class Navigator:
         m = self.lidar.mount
         return scan_points_base(scan, (m.x, m.y, m.yaw))
 
-    def _sense(self, scan, reset: bool = False, bounds=None) -> None:
+    def sense(self, scan, reset: bool = False, bounds=None) -> None:
         """Localise with this step's odometry and scan, then put the scan into the robot's map at the pose
         estimated for the scan's time stamp."""
         st = self.sim.state
@@ -303,7 +303,7 @@ class Navigator:
         obs = self.sim.reset(start, (goal.x, goal.y))
         start_xy = (self.sim.state.x, self.sim.state.y)
         self._new_map(start_xy, goal)
-        self._sense(obs["scan"], reset=True)
+        self.sense(obs["scan"], reset=True)
         self.controller.reset()
         res = self.plan(self.pose_estimate()[:2], goal)
         plan_ms = [res.time_ms]
@@ -400,7 +400,7 @@ class Navigator:
                 ctrl_ms.append((time.perf_counter() - t0) * 1e3)
             step = self.sim.step(cmd)
             obs = step.observation
-            self._sense(obs["scan"])
+            self.sense(obs["scan"])
             min_clear = min(min_clear, self.clearance_now())
             if frames is not None and k % frame_every == 0:
                 from lidarnav.sim.render import render_episode_frame

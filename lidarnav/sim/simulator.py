@@ -149,7 +149,8 @@ class Simulator:
         self.goal = goal
         self.state = RobotState(pose.x, pose.y, pose.theta)
         if self.realism is not None:
-            rs = self.realism.seed if self.realism.seed is not None else (0 if seed is None else seed) + 7919
+            # an explicit reset seed re-seeds the realism layer too (each run its own slip and latency draws)
+            rs = seed + 7919 if seed is not None else (self.realism.seed if self.realism.seed is not None else 7919)
             self._rng = np.random.default_rng(rs)
             self._channel = CommandChannel(self.realism, self._rng)
             self.slip = episode_slip(self.realism, self._rng)
