@@ -322,6 +322,10 @@ def navigate(
         None, "--time-limit", help="s of simulated time (default: 30 s + 3x the first route at the top speed, >= 60 s)"
     ),
     ideal: bool = typer.Option(False, "--ideal", help="no realism layer (latency, scan delay, motor lag, slip)"),
+    lidar3d: bool | None = typer.Option(
+        None, "--lidar3d/--no-lidar3d", help="the robot's VLP-16 feeds the voxel layer and the controller's scan "
+        "(default: on when the preset's LiDAR mount is above the planar scanner, as the P3-DX's)"
+    ),
     out: Path = typer.Option(Path("out/navigate.png"), "-o", "--out", help="mission picture"),
     gif: Path | None = typer.Option(None, "--gif"),
     record: Path | None = typer.Option(None, "--record", help="write the JSON record here too"),
@@ -343,6 +347,10 @@ def navigate(
         else:
             raise typer.BadParameter("--start X,Y,YAW is required for a world without a start region")
         gl = Goal(g[0], g[1], g[2] if len(g) == 3 else None)
+        from lidarnav.robot import preset as robot_preset
+
+        if lidar3d is None:
+            lidar3d = robot_preset(robot).lidar_mount[2] > NavigatorConfig.lidar_height + 0.1
         cfg = NavigatorConfig(
             planner=planner.replace("-", "_"),
             controller=controller,
@@ -350,11 +358,11 @@ def navigate(
             map=map_source,
             realism=not ideal,
             time_limit=time_limit,
+            lidar3d=lidar3d,
         )
         static = unknown = None
         if map_source == "given":
             from lidarnav.navigation.costmap_layers import given_map
-            from lidarnav.robot import preset as robot_preset
 
             h = robot_preset(robot).height
             static, unknown = given_map(scene, cfg.costmap_resolution, (scene.ground_z + 0.02, scene.ground_z + h))
@@ -444,7 +452,8 @@ def demo(
         scene = generate(kind, seed)
         render_world(scene, out / f"{kind}_world.png")
         # the robot as a real one: its own map, odometry + scan matching, the realism layer on
-        nav = Navigator(scene, "p3dx", NavigatorConfig(controller=controller, realism=True, time_limit=None), seed)
+        cfg = NavigatorConfig(controller=controller, realism=True, time_limit=None, lidar3d=True)  # P3-DX + VLP-16
+        nav = Navigator(scene, "p3dx", cfg, seed)
         goal = Goal(*scene.goal.center)
         res = nav.run((*scene.start.center, scene.start_yaw or 0.0), goal)
         mission_png(nav, res, goal, out / f"{kind}_navigate.png", title=f"{kind} (seed {seed}): {res.reason}")
@@ -460,8 +469,8 @@ def demo(
             f"{r.goal_error_m:>10.3f} {r.min_clearance_m:>11.3f} {r.recoveries:>10}"
         )
     ok = sum(r.success for _, _, r in rows)
-    typer.echo(f"{ok}/{len(rows)} reached (p3dx, {controller} + A*, seed {seed}; sensed map, scan-matching pose, "
-               f"realism on); pictures in {out}/")
+    typer.echo(f"{ok}/{len(rows)} reached (p3dx, {controller} + A*, seed {seed}; map sensed by the planar scan + "
+               f"VLP-16, scan-matching pose, realism on); pictures in {out}/")
     _demo_learned(seed)
 
 
@@ -485,7 +494,7 @@ def _demo_learned(seed: int, per_kind: int = 3) -> None:
     typer.echo(f"{'controller':<34} {'success':>8} {'collision':>9} {'timeout':>8} {'goal err m':>10}")
     for ctl, model in [("classic", None)] + names:
         s = summarise(evaluate(eps, ctl, model))
-        label = "classic (map, A*+DWA)" if ctl == "classic" else f"{ctl} ({model})"
+        label = "classic (sensed map, A*+DWA)" if ctl == "classic" else f"{ctl} ({model})"
         typer.echo(
             f"{label:<34} {s['success']:>8.2f} {s['collision']:>9.2f} {s['timeout']:>8.2f} "
             f"{s['mean_goal_error_m']:>10.2f}"

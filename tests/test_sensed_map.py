@@ -155,3 +155,50 @@ def test_no_evaluation_path_gives_the_robot_the_true_map(monkeypatch):
     # the privileged map is still there for experts and comparisons, and only when asked for
     with pytest.raises(AssertionError):
         Navigator(sc, "p3dx", NavigatorConfig(map="true"))
+
+
+def pallet_scene() -> Scene:
+    """A corridor with a 0.14 m pallet in the way: lower than a 0.2 m planar scan, the P3-DX's body hits it."""
+    sc = Scene(bounds=(-1.0, -2.0, 9.0, 2.0))
+    sc.add(Solid.rect(-1.0, -2.0, 9.0, -1.8))
+    sc.add(Solid.rect(-1.0, 1.8, 9.0, 2.0))
+    sc.add(Solid.rect(3.5, -0.6, 4.3, 0.4, z_max=0.14, name="pallet"))
+    for x in (1.0, 2.7, 5.2, 6.9, 8.3):  # wall pillars: features for the scan matcher along the corridor
+        sc.add(Solid.rect(x, 1.5, x + 0.3, 1.8))
+        sc.add(Solid.rect(x + 0.4, -1.8, x + 0.7, -1.5))
+    return sc
+
+
+def test_voxel_layer_keeps_a_pallet_the_planar_scan_flies_over():
+    from lidarnav.sensors.lidar import Lidar3D, Lidar3DConfig
+
+    sc = pallet_scene()
+    m = SensedMap(bounds=(-1, -2, 9, 2))
+    planar = scan_at(sc, 0.0, 0.0, 0.0)
+    pose = RobotState(1.0, 0.0, 0.0)
+    sweep = Lidar3D(Lidar3DConfig(mount=Mount(0, 0, 0.6, 0), seed=0)).read(packed_for(sc), 0, pose)
+    m.update_cloud((1.0, 0.0, 0.0), 0.6, sweep.range_image, sweep.elevations, sweep.azimuths, (0.05, 0.5))
+    cm = m.costmap()
+    i0, j0 = cm.world_to_cell(3.5, -0.6)
+    i1, j1 = cm.world_to_cell(4.3, 0.4)
+    assert m.obstacles[j0 : j1 + 1, i0 : i0 + 2].sum() >= 10  # the near face of the pallet, seen from 2.5 m
+    # the planar scan at 0.2 m passes over the pallet many times: the voxels at pallet height stay occupied
+    for _ in range(10):
+        m.update((0.0, 0.0, 0.0), planar.ranges, planar.angles, planar.range_min, planar.range_max)
+    assert m.obstacles[j0 : j1 + 1, i0 : i0 + 2].sum() >= 10
+    # and the floor in front of it, seen by the downward rays, is known free
+    ix, iy = cm.world_to_cell(2.5, 0.0)
+    assert not m.obstacles[iy, ix] and not m.unknown[iy, ix]
+
+
+@pytest.mark.parametrize("lidar3d", [False, True])
+def test_navigator_with_the_vlp16_avoids_a_low_pallet(lidar3d):
+    from lidarnav.navigation.navigator import Navigator, NavigatorConfig
+    from lidarnav.planning.base import Goal
+
+    nav = Navigator(pallet_scene(), "p3dx", NavigatorConfig(realism=True, time_limit=40.0, lidar3d=lidar3d), 3)
+    res = nav.run((0.0, 0.0, 0.0), Goal(7.5, 0.0))
+    if lidar3d:
+        assert res.success and not res.collided, res.reason
+    else:
+        assert res.collided  # the planar scan alone never saw it

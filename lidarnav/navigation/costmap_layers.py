@@ -7,6 +7,12 @@
   ``inf_is_valid``). Cells no beam ever reached stay unknown (``track_unknown_space``). The grid grows as the
   robot sees more; the start and goal are always inside it. The cells under the robot's inscribed circle
   are cleared (``footprint_clearing_enabled``).
+- **voxel layer** (:meth:`SensedMap.update_cloud`): a planar scanner passes over what is lower than its plane
+  (a 0.15 m pallet under a 0.2 m scan); a 3D LiDAR sees it. The robot's height band (``band``: above the floor,
+  below the robot's top) is cut into ``voxel_slices`` slices, each a log-odds grid on the same lattice; each 3D ray
+  marks the voxel of its return (and the one below) when the return lies in the band and clears the voxels it
+  crosses — only at the height it crosses them, so a ray passing 0.2 m above a pallet never clears the pallet's
+  voxel (Nav2's voxel layer). A cell is an obstacle when any of its voxels is.
 - **static layer**: only where the task gives a map (a ROS map built beforehand, a floor plan): its obstacles
   and unknown cells are kept, sensed obstacles are added on top and never clear static ones.
 - **inflation layer**: :class:`~lidarnav.planning.costmap.Costmap` (Nav2's inscribed band and exponential
@@ -21,6 +27,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from lidarnav.errors import ConfigError
@@ -42,8 +49,12 @@ class SensedMapConfig:
     unknown_policy: str = "free"  # free | cost | lethal (Costmap's unknown policy)
     unknown_cost: int = 0
     margin: float = 3.0  # m kept around the start, the goal and everything seen
+    voxel_slices: int = 9  # height slices of the voxel layer (3D points): 0.05 m for the P3-DX's 0.05-0.5 m band
+    voxel_l_free: float = -0.2  # log-odds a 3D ray takes off each voxel it crosses (half the planar layer's)
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.voxel_slices, int) and self.voxel_slices >= 1):
+            raise ConfigError(f"SensedMapConfig.voxel_slices must be an integer >= 1, got {self.voxel_slices!r}")
         if not (self.resolution > 0 and self.obstacle_range > 0 and self.raytrace_range > 0 and self.margin >= 0):
             raise ConfigError("SensedMapConfig: resolution, obstacle_range and raytrace_range must be > 0")
         if self.unknown_policy not in ("free", "cost", "lethal"):
@@ -101,6 +112,8 @@ class SensedMap:
             if su.shape != data.shape:
                 raise ConfigError(f"static unknown mask shape {su.shape} != static map shape {data.shape}")
             self._static_unknown = su.copy()
+        # the voxel layer's log-odds, (slices, H, W)
+        self._low = np.zeros((c.voxel_slices, *self.grid.data.shape), dtype=np.float32)
         if bounds is not None:
             self.ensure(*bounds)
         self._costmap: Costmap | None = None
@@ -113,15 +126,20 @@ class SensedMap:
         before_origin = self.grid.origin.copy()
         before_shape = self.grid.data.shape
         self.grid.ensure(xmin - m, ymin - m, xmax + m, ymax + m)
-        if self._static is not None and self.grid.data.shape != before_shape:
-            # pad the static layer the way the log-odds grid grew (whole cells, same lattice)
+        if self.grid.data.shape != before_shape:
+            # pad the other layers the way the log-odds grid grew (whole cells, same lattice)
             r = self.config.resolution
             add_l = int(round((before_origin[0] - self.grid.origin[0]) / r))
             add_b = int(round((before_origin[1] - self.grid.origin[1]) / r))
             h, w = before_shape
-            for name, fill in (("_static", False), ("_static_unknown", True)):
-                new = np.full(self.grid.data.shape, fill, dtype=bool)
-                new[add_b : add_b + h, add_l : add_l + w] = getattr(self, name)
+            layers = [("_low", 0.0, np.float32)]
+            if self._static is not None:
+                layers += [("_static", False, bool), ("_static_unknown", True, bool)]
+            for name, fill, dtype in layers:
+                old = getattr(self, name)
+                new = np.full((*old.shape[:-2], *self.grid.data.shape), fill, dtype=dtype)
+                if old.size:
+                    new[..., add_b : add_b + h, add_l : add_l + w] = old
                 setattr(self, name, new)
             self._dirty = True
 
@@ -150,6 +168,31 @@ class SensedMap:
         self.scans += 1
         self._dirty = True
 
+    def update_cloud(self, sensor_pose, sensor_z: float, range_image, elevations, azimuths, band,
+                     max_range: float = 10.0, column_step: int = 2) -> None:
+        """Integrate one organised 3D sweep (``range_image`` (rings, azimuths), slant ranges, inf = no return) of
+        a LiDAR at ``sensor_pose`` (x, y, yaw in the map frame), ``sensor_z`` above the floor, into the
+        low-obstacle layer; ``band`` = (low, high) heights above the floor that block the robot."""
+        x, y, th = (float(v) for v in sensor_pose)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th) and math.isfinite(sensor_z)):
+            raise ConfigError(f"SensedMap.update_cloud: sensor pose must be finite, got {sensor_pose!r}")
+        rim = np.asarray(range_image, dtype=np.float32)
+        el = np.asarray(elevations, dtype=np.float64).reshape(-1)
+        az = np.asarray(azimuths, dtype=np.float64).reshape(-1)
+        if rim.shape != (el.size, az.size):
+            raise ConfigError(f"SensedMap.update_cloud: range image {rim.shape} != ({el.size}, {az.size})")
+        lo, hi = (float(v) for v in band)
+        if not hi > lo:
+            raise ConfigError(f"SensedMap.update_cloud: band must be (low, high) with high > low, got {band!r}")
+        self.ensure(x - max_range, y - max_range, x + max_range, y + max_range)
+        c = self.config
+        g = self.grid
+        _low_trace(self._low, float(g.origin[0]), float(g.origin[1]), c.resolution, x, y, th, float(sensor_z),
+                   np.ascontiguousarray(rim[:, ::column_step]), el, np.ascontiguousarray(az[::column_step]), lo, hi,
+                   float(max_range), np.float32(c.voxel_l_free), np.float32(c.l_occ), np.float32(c.l_min),
+                   np.float32(c.l_max))
+        self._dirty = True
+
     def clear_footprint(self, x: float, y: float, radius: float | None = None) -> None:
         """Clear the cells whose centres lie under the robot's inscribed circle at (x, y)."""
         rad = self.inscribed_radius if radius is None else float(radius)
@@ -157,12 +200,15 @@ class SensedMap:
             return
         self.ensure(x, y, x, y)
         self._clear_disc(x, y, rad, value=self.config.l_min)
+        self._clear_disc(x, y, rad, value=self.config.l_min, data=self._low)
 
     def clear_around(self, x: float, y: float, r: float) -> int:
         """Forget what was sensed within ``r`` m of (x, y) (back to unknown); a recovery. Returns cells reset."""
-        return self._clear_disc(x, y, r, value=0.0)
+        n = self._clear_disc(x, y, r, value=0.0)
+        self._clear_disc(x, y, r, value=0.0, data=self._low)
+        return n
 
-    def _clear_disc(self, x: float, y: float, r: float, value: float) -> int:
+    def _clear_disc(self, x: float, y: float, r: float, value: float, data: np.ndarray | None = None) -> int:
         g = self.grid
         res = self.config.resolution
         h, w = g.data.shape
@@ -175,7 +221,7 @@ class SensedMap:
         cx = g.origin[0] + (np.arange(i0, i1) + 0.5) * res
         cy = g.origin[1] + (np.arange(j0, j1) + 0.5) * res
         inside = (cx[None, :] - x) ** 2 + (cy[:, None] - y) ** 2 <= r * r
-        win = g.data[j0:j1, i0:i1]
+        win = (g.data if data is None else data)[..., j0:j1, i0:i1]
         changed = inside & (win != value)
         if value < 0:
             changed &= win > value
@@ -188,12 +234,13 @@ class SensedMap:
     # -- the costmap -------------------------------------------------------------------------------
     @property
     def obstacles(self) -> np.ndarray:
-        occ = self.grid.data > self._l_thresh
+        occ = (self.grid.data > self._l_thresh) | (self._low > self._l_thresh).any(axis=0)
         return occ if self._static is None else occ | self._static
 
     @property
     def unknown(self) -> np.ndarray:
-        unk = self.grid.data == 0.0  # no beam has reached it (a float sum of increments is never exactly 0 again)
+        # no beam has reached it (a float sum of increments is never exactly 0 again)
+        unk = (self.grid.data == 0.0) & (self._low == 0.0).all(axis=0)
         if self._static is not None:
             unk &= self._static_unknown  # the given map knows its free and occupied cells
         return unk
@@ -215,6 +262,66 @@ class SensedMap:
             )
             self._dirty = False
         return self._costmap
+
+
+@nb.njit(cache=True)
+def _low_trace(low, ox, oy, res, x, y, th, z0, rim, el, az, zlo, zhi, max_range, l_free, l_occ, l_min, l_max):
+    """The voxel layer's ray pass: for each ray (ring i, column j), clear the voxels (slice, cell) it crosses while
+    its height is in [zlo, zhi] (sampled every res/2 of horizontal distance), mark the voxel of its return when
+    the return's height is in the band."""
+    K, H, W = low.shape
+    dz = (zhi - zlo) / K
+    step = 0.5 * res
+    for i in range(rim.shape[0]):
+        t = math.tan(el[i])
+        ce = math.cos(el[i])
+        for j in range(rim.shape[1]):
+            r = rim[i, j]
+            hit = math.isfinite(r)
+            h = r * ce if hit else max_range
+            if h > max_range:
+                h = max_range
+                hit = False
+            # the part of the ray inside the band: z0 + s t in [zlo, zhi]
+            if abs(t) < 1e-12:
+                if z0 < zlo or z0 > zhi:
+                    continue
+                sa, sb = 0.0, h
+            else:
+                s1 = (zlo - z0) / t
+                s2 = (zhi - z0) / t
+                sa, sb = (s1, s2) if s1 < s2 else (s2, s1)
+                sa = max(sa, 0.0)
+                sb = min(sb, h)
+            ca = math.cos(th + az[j])
+            sn = math.sin(th + az[j])
+            end_ix = int(math.floor((x + h * ca - ox) / res))
+            end_iy = int(math.floor((y + h * sn - oy) / res))
+            zh = z0 + h * t
+            mark = hit and zh >= zlo and zh <= zhi
+            s = sa
+            last_ix = -1
+            last_iy = -1
+            last_k = -1
+            while s < sb:
+                ix = int(math.floor((x + s * ca - ox) / res))
+                iy = int(math.floor((y + s * sn - oy) / res))
+                k = min(max(int((z0 + s * t - zlo) / dz), 0), K - 1)
+                if (ix != last_ix or iy != last_iy or k != last_k) and 0 <= ix < W and 0 <= iy < H:
+                    if not (mark and ix == end_ix and iy == end_iy):
+                        v = low[k, iy, ix] + l_free
+                        low[k, iy, ix] = l_min if v < l_min else v
+                last_ix = ix
+                last_iy = iy
+                last_k = k
+                s += step
+            if mark and 0 <= end_ix < W and 0 <= end_iy < H:
+                # the voxel of the return and the one below it: a return from the top face of an obstacle lies on
+                # the boundary of its voxel, and rays grazing just above the top would clear that voxel alone
+                k = min(max(int((zh - zlo) / dz), 0), K - 1)
+                for kk in range(max(k - 1, 0), k + 1):
+                    v = low[kk, end_iy, end_ix] + l_occ
+                    low[kk, end_iy, end_ix] = l_max if v > l_max else v
 
 
 def given_map(scene, resolution: float, z_band: tuple[float, float]) -> tuple[OccupancyGrid, np.ndarray]:

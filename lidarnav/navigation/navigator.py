@@ -98,6 +98,11 @@ class NavigatorConfig:
     lidar_min_range: float = 0.05
     # laser filter before mapping, localisation and the controller: running median over this many beams (1 = off)
     scan_median: int = 1
+    # the robot's 3D LiDAR (a VLP-16 at the preset's lidar_mount): its returns between obstacle_band_low above the
+    # floor and the robot's top feed the low-obstacle layer of the map and are merged into the controller's scan,
+    # so obstacles lower than the planar scan (pallets) are seen
+    lidar3d: bool = False
+    obstacle_band_low: float = 0.05  # m above the floor
     sensed_map: dict = field(default_factory=dict)  # SensedMapConfig fields (obstacle_range, raytrace_range, ...)
     lidar_height: float = 0.2  # m: a planar scanner low enough to see furniture (the p3dx preset's 0.6 m is its VLP-16)
 
@@ -185,9 +190,17 @@ class Navigator:
         )
         slip = self.realism.odometry_noise if self.realism is not None else c.odometry_slip
         self.odom = WheelOdometry(WheelOdometryConfig(slip_std=slip, robot=r, seed=seed + 1))
-        self.sim = Simulator(
-            scene, r, {"scan": self.lidar, "odom": self.odom}, dt=c.dt, goal_tolerance=0.0, realism=self.realism
-        )
+        sensors = {"scan": self.lidar, "odom": self.odom}
+        self.lidar3d = None
+        if c.lidar3d:
+            from lidarnav.sensors.lidar import Lidar3D, Lidar3DConfig
+
+            self.lidar3d = Lidar3D(
+                Lidar3DConfig(mount=Mount(r.lidar_mount[0], r.lidar_mount[1], r.lidar_mount[2], 0.0), noise_std=0.01,
+                              seed=seed + 3)
+            )
+            sensors["cloud"] = self.lidar3d
+        self.sim = Simulator(scene, r, sensors, dt=c.dt, goal_tolerance=0.0, realism=self.realism)
         band = (scene.ground_z + 0.02, scene.ground_z + r.height)
         # the inscribed band of the global costmap: the robot's inscribed radius, or plan_radius when set (a
         # rectangular robot driven by a circular-footprint controller plans with its bounding radius)
@@ -230,9 +243,9 @@ class Navigator:
         m = self.lidar.mount
         return scan_points_base(scan, (m.x, m.y, m.yaw))
 
-    def sense(self, scan, reset: bool = False, bounds=None) -> None:
-        """Localise with this step's odometry and scan, then put the scan into the robot's map at the pose
-        estimated for the scan's time stamp."""
+    def sense(self, scan, reset: bool = False, cloud=None) -> None:
+        """Localise with this step's odometry and scan, then put the scan (and the 3D sweep ``cloud``) into the
+        robot's map at the pose estimated for the scan's time stamp."""
         st = self.sim.state
         if self.config.scan_median > 1:
             scan = filter_scan(scan, self.config.scan_median)
@@ -246,7 +259,7 @@ class Navigator:
         else:
             self.localizer.update(st.t, odom_pose, true, pts, ts)
         self.match_stats = dict(self.localizer.stats)
-        self._last_scan = scan
+        self._last_scan = scan if cloud is None else self._merge_cloud(scan, cloud)
         if self.sensed is None:
             return
         if self.config.localization == "ground_truth":
@@ -257,8 +270,41 @@ class Navigator:
         c, s = math.cos(sp[2]), math.sin(sp[2])
         sensor = (sp[0] + c * m.x - s * m.y, sp[1] + s * m.x + c * m.y, sp[2] + m.yaw)
         self.sensed.update(sensor, scan.ranges, scan.angles, scan.range_min, scan.range_max)
+        if cloud is not None:
+            m3 = self.lidar3d.mount
+            s3 = (sp[0] + c * m3.x - s * m3.y, sp[1] + s * m3.x + c * m3.y, sp[2] + m3.yaw)
+            self.sensed.update_cloud(s3, m3.z, cloud.range_image, cloud.elevations, cloud.azimuths,
+                                     (self.config.obstacle_band_low, self.robot.height),
+                                     max_range=self.sensed.config.obstacle_range)
         pe = self.localizer.pose
         self.sensed.clear_footprint(pe[0], pe[1])
+
+    def _merge_cloud(self, scan, cloud):
+        """The controller's scan: each planar beam's range, or the nearest 3D return in the robot's height band
+        within half a beam spacing of its bearing when that is closer (pointcloud_to_laserscan, merged)."""
+        import dataclasses
+
+        m3 = self.lidar3d.mount
+        xyz = cloud.cloud.xyz
+        z = xyz[:, 2] + m3.z
+        band = (z >= self.config.obstacle_band_low) & (z <= self.robot.height)
+        if not band.any():
+            return scan
+        m2 = self.lidar.mount
+        px = xyz[band, 0] * math.cos(m3.yaw) - xyz[band, 1] * math.sin(m3.yaw) + m3.x - m2.x
+        py = xyz[band, 0] * math.sin(m3.yaw) + xyz[band, 1] * math.cos(m3.yaw) + m3.y - m2.y
+        ang = np.asarray(scan.angles, dtype=np.float64)
+        da = float(np.median(np.diff(ang))) if len(ang) > 1 else 2 * math.pi
+        bear = (np.arctan2(py, px) - m2.yaw - ang[0] + 0.5 * da) % (2 * math.pi)
+        idx = np.floor(bear / da).astype(np.int64)
+        ok = (idx >= 0) & (idx < len(ang))
+        if not ok.any():
+            return scan
+        rng = np.hypot(px, py)[ok]
+        out = np.asarray(scan.ranges, dtype=np.float32).copy()
+        out = np.where(np.isnan(out), np.float32(np.inf), out)
+        np.minimum.at(out, idx[ok], rng.astype(np.float32))
+        return dataclasses.replace(scan, ranges=out)
 
     def _new_map(self, start, goal: Goal) -> None:
         c = self.config
@@ -303,7 +349,7 @@ class Navigator:
         obs = self.sim.reset(start, (goal.x, goal.y))
         start_xy = (self.sim.state.x, self.sim.state.y)
         self._new_map(start_xy, goal)
-        self.sense(obs["scan"], reset=True)
+        self.sense(obs["scan"], reset=True, cloud=obs.get("cloud"))
         self.controller.reset()
         res = self.plan(self.pose_estimate()[:2], goal)
         plan_ms = [res.time_ms]
@@ -400,7 +446,7 @@ class Navigator:
                 ctrl_ms.append((time.perf_counter() - t0) * 1e3)
             step = self.sim.step(cmd)
             obs = step.observation
-            self.sense(obs["scan"])
+            self.sense(obs["scan"], cloud=obs.get("cloud"))
             min_clear = min(min_clear, self.clearance_now())
             if frames is not None and k % frame_every == 0:
                 from lidarnav.sim.render import render_episode_frame
@@ -546,7 +592,11 @@ def mission_png(nav: Navigator, result: NavResult, goal: Goal, path_png, title: 
 
     cm = nav.costmap if nav.costmap is not None else nav._current_costmap()
     fig, ax = plt.subplots(figsize=(8, 8 * cm.height / max(cm.width, 1) + 0.6))
-    ax.imshow(np.asarray(cm.cost, float), origin="lower", extent=cm.extent, cmap="Greys", vmin=0, vmax=255)
+    img = np.asarray(cm.cost, float)
+    img[np.asarray(cm.unknown, bool)] = np.nan  # unknown space (never sensed) in its own colour
+    cmap = matplotlib.colormaps["Greys"].copy()
+    cmap.set_bad("#c9d6e8")
+    ax.imshow(img, origin="lower", extent=cm.extent, cmap=cmap, vmin=0, vmax=255)
     if result.global_path is not None and len(result.global_path):
         gp = result.global_path
         ax.plot(gp[:, 0], gp[:, 1], "--", color="tab:orange", lw=1.5, label="global path (last)")
@@ -569,7 +619,8 @@ def mission_png(nav: Navigator, result: NavResult, goal: Goal, path_png, title: 
     ax.set_title(
         title
         or f"{'success' if result.success else result.reason}: {result.time_s:.1f} s, "
-        f"{result.path_length_m:.1f} m, goal error {result.goal_error_m:.2f} m"
+        f"{result.path_length_m:.1f} m, goal error {result.goal_error_m:.2f} m\nmap {result.map}, localization "
+        f"{result.localization}, realism {'on' if result.realism else 'off'} (blue: never sensed)"
     )
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
