@@ -64,6 +64,7 @@ from pathlib import Path
 import numpy as np
 
 from lidarnav.errors import ConfigError
+from lidarnav.eval.stats import wilson_interval, world_bootstrap
 from lidarnav.fileio import atomic_write_text
 from lidarnav.robot import PRESETS
 from lidarnav.sim.realism import LIDAR_DATASHEETS
@@ -313,34 +314,6 @@ def run_barn_trial(
 def _run_job(job: tuple) -> dict:
     world, wf, pf, controller, trial, seed, privileged_map, ideal, overrides = job
     return run_barn_trial(world, wf, pf, controller, trial, seed, privileged_map, ideal, **overrides)
-
-
-def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """95 % Wilson score interval of a proportion k / n."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (max(0.0, c - h), min(1.0, c + h))
-
-
-def world_bootstrap(records: list[dict], key: str, n_boot: int = 2000, seed: int = 0) -> tuple[float, float]:
-    """95 % percentile interval of the mean of ``key`` by resampling worlds (the trials of a world are not
-    independent of each other: a hard world is hard in every trial)."""
-    by: dict[int, list[float]] = {}
-    for r in records:
-        by.setdefault(int(r["world"]), []).append(float(r[key]))
-    if not by:
-        return (0.0, 0.0)
-    sums = np.array([sum(v) for v in by.values()])
-    cnts = np.array([len(v) for v in by.values()])
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, len(sums), size=(n_boot, len(sums)))
-    means = sums[idx].sum(axis=1) / cnts[idx].sum(axis=1)
-    lo, hi = np.percentile(means, [2.5, 97.5])
-    return (float(lo), float(hi))
 
 
 def summarize(records: list[dict]) -> dict:

@@ -53,6 +53,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from lidarnav.errors import ConfigError, SpawnError
+from lidarnav.eval.stats import wilson_interval
 
 __all__ = [
     "OUTCOMES",
@@ -488,19 +489,6 @@ def evaluate(
             if progress:
                 progress(rec, len(records), len(episodes))
     return sorted(records, key=lambda r: r["episode"])
-
-
-def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """Wilson score interval of a binomial rate k/n (95 % by default); (0, 1) when n = 0."""
-    if n <= 0:
-        return (0.0, 1.0)
-    p = k / n
-    den = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / den
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    lo = 0.0 if k <= 0 else max(0.0, c - h)  # exact ends: the float error of c - h is ~1e-18
-    hi = 1.0 if k >= n else min(1.0, c + h)
-    return (lo, hi)
 
 
 def _aggregate(recs: list[dict]) -> dict:
