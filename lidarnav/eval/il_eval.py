@@ -297,7 +297,8 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
     def sweep_now():
         st = sim.state
         sw = lidar.read(sim.packed, 0, sim.state_at(st.t - delay) if delay > 0 else st)
-        pts = _planar_points(sw, lidar, ring) if cfg.localization == "scan_matching" else None
+        twist = (st.v, st.omega) if cfg.localization == "ground_truth" else tuple(float(v) for v in reading.twist)
+        pts = _planar_points(sw, lidar, ring, twist=twist) if cfg.localization == "scan_matching" else None
         return sw, pts, st.t - delay
 
     sweep, pts, ts = sweep_now()
@@ -370,18 +371,30 @@ def _realism(cfg: ILEvalConfig, base: int):
         raise ConfigError(f"unknown realism setting in {sorted(cfg.realism_params)}: {e}") from None
 
 
-def _planar_points(sweep, lidar, ring: int, step: int = 4) -> np.ndarray:
-    """(M, 2) base-frame points of one ring of a VLP-16 sweep (every ``step``-th azimuth, in azimuth order):
-    the planar scan a scan matcher registers."""
+def _planar_points(sweep, lidar, ring: int, step: int = 4, twist: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """(M, 2) base-frame points of one ring of a VLP-16 sweep (every ``step``-th azimuth, in azimuth order): the
+    planar scan a scan matcher registers. Each column was captured during the sweep that ends at the sweep's
+    stamp; it is deskewed into the base frame at the stamp with the measured twist (constant over the 0.1 s
+    sweep: a robot turning at 1 rad/s otherwise smears the ring by 0.1 rad, which the matcher reads as rotation)."""
     r = np.asarray(sweep.range_image[ring, ::step], dtype=np.float64)
     gnd = np.asarray(sweep.ground[ring, ::step], dtype=bool)
     az = np.asarray(lidar.azimuths[::step], dtype=np.float64)
     ok = np.isfinite(r) & ~gnd
     h = r[ok] * math.cos(float(lidar.elevations[ring]))
     m = lidar.mount
-    x = h * np.cos(az[ok] + m.yaw)
-    y = h * np.sin(az[ok] + m.yaw)
-    return np.column_stack([x + m.x, y + m.y])
+    bx = h * np.cos(az[ok] + m.yaw) + m.x
+    by = h * np.sin(az[ok] + m.yaw) + m.y
+    v, w = (float(t) for t in twist)
+    if (v != 0.0 or w != 0.0) and getattr(lidar.config, "motion_distortion", False):
+        dts = (np.asarray(lidar.col_time, dtype=np.float64)[::step][ok] - 1.0 / lidar.config.rate_hz)  # <= 0
+        th = w * dts  # the base at capture time, in the base frame at the stamp
+        if abs(w) < 1e-9:
+            px, py = v * dts, np.zeros_like(dts)
+        else:
+            px, py = (v / w) * np.sin(th), (v / w) * (1.0 - np.cos(th))
+        c, s_ = np.cos(th), np.sin(th)
+        bx, by = px + c * bx - s_ * by, py + s_ * bx + c * by
+    return np.column_stack([bx, by])
 
 
 def _run_classic(ep: Episode, scene, cfg: ILEvalConfig) -> dict:
