@@ -79,3 +79,29 @@ def test_scan_matching_corrects_odometry_with_delayed_scans(delay):
     assert err_odom > 0.2  # the radius error (6 %) and the slip over ~8 m
     assert err_sm < 0.05 and err_sm < 0.25 * err_odom
     assert loc.stats["matches"] > 100 and loc.stats["failed"] < 0.1 * loc.stats["matches"]
+
+
+def test_the_vlp16_ring_is_deskewed_with_the_measured_twist():
+    """A robot turning at 1.5 rad/s smears a 0.1 s VLP-16 sweep by 0.15 rad; the scan matcher's ring, deskewed
+    with the twist, matches the sweep a still robot would take at the stamp's pose."""
+    from lidarnav.eval.il_eval import _planar_points
+    from lidarnav.robot import RobotState
+    from lidarnav.sensors.lidar import Lidar3D, Lidar3DConfig
+    from lidarnav.sensors.raycast import packed_for
+    from lidarnav.slam.icp2d import ReferenceScan, match_scans
+
+    sc = room()
+    packed = packed_for(sc)
+    lidar = Lidar3D(Lidar3DConfig(mount=Mount(0.0, 0.0, 0.6, 0.0), seed=0))
+    ring = int(np.argmin(np.abs(lidar.elevations)))
+    moving = RobotState(4.0, 3.0, 0.3, 0.4, 1.5)
+    still = RobotState(4.0, 3.0, 0.3, 0.0, 0.0)
+    ref = _planar_points(lidar.read(packed, 0, still), lidar, ring)
+    sweep = lidar.read(packed, 0, moving)
+    raw = _planar_points(sweep, lidar, ring)
+    fixed = _planar_points(sweep, lidar, ring, twist=(0.4, 1.5))
+    r = ReferenceScan(ref)
+    e_raw = match_scans(r, raw, (0.0, 0.0, 0.0))
+    e_fix = match_scans(r, fixed, (0.0, 0.0, 0.0))
+    assert e_fix.mean_error < 0.3 * e_raw.mean_error
+    assert abs(e_fix.pose[2]) < 0.01 and np.hypot(*e_fix.pose[:2]) < 0.02
