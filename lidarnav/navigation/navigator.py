@@ -594,8 +594,7 @@ def mission_png(nav: Navigator, result: NavResult, goal: Goal, path_png, title: 
     fig, ax = plt.subplots(figsize=(8, 8 * cm.height / max(cm.width, 1) + 0.6))
     img = np.asarray(cm.cost, float)
     img[np.asarray(cm.unknown, bool)] = np.nan  # unknown space (never sensed) in its own colour
-    cmap = matplotlib.colormaps["Greys"].copy()
-    cmap.set_bad("#c9d6e8")
+    cmap = matplotlib.colormaps["Greys"].with_extremes(bad="#c9d6e8")
     ax.imshow(img, origin="lower", extent=cm.extent, cmap=cmap, vmin=0, vmax=255)
     if result.global_path is not None and len(result.global_path):
         gp = result.global_path
