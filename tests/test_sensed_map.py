@@ -202,3 +202,33 @@ def test_navigator_with_the_vlp16_avoids_a_low_pallet(lidar3d):
         assert res.success and not res.collided, res.reason
     else:
         assert res.collided  # the planar scan alone never saw it
+
+
+def test_a_given_map_is_the_static_layer_and_the_first_plan_uses_it():
+    """With the map a task provides (map="given") the first route already goes around a wall the robot cannot see
+    yet; with its own scans only, the first route runs through the unseen wall (unknown space is plannable)."""
+    from lidarnav.navigation.costmap_layers import given_map
+    from lidarnav.navigation.navigator import Navigator, NavigatorConfig
+    from lidarnav.planning.base import Goal
+
+    sc = Scene(bounds=(0.0, 0.0, 10.0, 6.0))
+    sc.add(Solid.rect(2.0, 2.6, 2.2, 3.4))  # a screen in front of the robot hides ...
+    sc.add(Solid.rect(6.0, 0.0, 6.2, 4.5))  # ... a wall across most of the room
+    start, goal = (1.0, 3.0, 0.0), Goal(9.0, 3.0)
+
+    def first_route(cfg, **kw):
+        nav = Navigator(sc, "p3dx", cfg, 0, **kw)
+        nav.sim.reset(start, (goal.x, goal.y))
+        nav._new_map(start[:2], goal)
+        nav.sense(nav.sim.observe()["scan"], reset=True)
+        res = nav.plan(start[:2], goal)
+        assert res.success
+        return res.path
+
+    sensed = first_route(NavigatorConfig(realism=False))
+    static, unknown = given_map(sc, 0.05, (0.02, 0.5))
+    given = first_route(NavigatorConfig(map="given", realism=False), static_map=static, static_unknown=unknown)
+    assert sensed[:, 1].max() < 4.3  # straight through where the wall is
+    assert given[:, 1].max() > 4.7  # around its end (4.5 m + the inscribed radius)
+    with pytest.raises(Exception, match="static_map"):
+        Navigator(sc, "p3dx", NavigatorConfig(map="given"))
