@@ -8,34 +8,17 @@ import math
 
 import numpy as np
 import pytest
+from test_vecsim import FAR_GOAL, WALL_X, lidar_for, wall_scene  # the same wall world and scanner
 
 from lidarnav.errors import ConfigError
 from lidarnav.robot import Command, preset
-from lidarnav.sensors.base import Mount
-from lidarnav.sensors.lidar import Lidar2D, Lidar2DConfig
 from lidarnav.sim.realism import RealismConfig, realism_for
 from lidarnav.sim.simulator import Simulator
 from lidarnav.sim.task import NavTaskConfig, action_to_twist, polar_goal
 from lidarnav.sim.vecsim import NavVecEnv, VecSim, _step_all
-from lidarnav.world.scene import Scene, Solid
 
-WALL_X = 5.0  # west face of the wall
-FAR_GOAL = (1.0, 9.0)
 ZERO_NOISE = dict(command_jitter=0.0, slip_noise=0.0, slip_v_std=0.0, yaw_slip_std=0.0)
 AHEAD = 90  # with 181 beams over 180°, beam 90 points straight ahead
-
-
-def wall_scene() -> Scene:
-    sc = Scene(bounds=(0.0, 0.0, 10.0, 10.0), name="wall")
-    sc.add(Solid.circle(1.0, 1.0, 0.2, name="pillar"))
-    sc.add(Solid.rect(WALL_X, -5.0, WALL_X + 0.3, 15.0, name="wall"))
-    return sc
-
-
-def lidar_for(c: NavTaskConfig) -> Lidar2D:
-    return Lidar2D(
-        Lidar2DConfig(fov=c.fov, n_beams=c.n_beams, max_range=c.max_range, mount=Mount(0, 0, c.lidar_height, 0))
-    )
 
 
 # -- realism None: the ideal path, unchanged ------------------------------------------------------
