@@ -216,7 +216,12 @@ def test_scan_from_cloud_band_range_and_full_circle():
 
 @settings(max_examples=50, deadline=None)
 @given(
-    xyz=arrays(np.float32, st.tuples(st.integers(0, 80), st.just(3)), elements=st.floats(-30, 30, width=32)),
+    # subnormal float32 coordinates (1e-45 m) are no LiDAR return; their ranges cannot be exact in float32
+    xyz=arrays(
+        np.float32,
+        st.tuples(st.integers(0, 80), st.just(3)),
+        elements=st.floats(-30, 30, width=32, allow_subnormal=False),
+    ),
     n_az=st.integers(8, 400),
 )
 def test_range_image_cells_hold_the_nearest_point(xyz, n_az):
