@@ -32,6 +32,8 @@ def test_odom_at_interpolates_and_modes_are_checked():
     loc = Localizer("odometry")
     loc.reset(0.0, (0.0, 0.0, 0.0))
     loc.update(1.0, (1.0, 2.0, 0.5))
+    with pytest.raises(ConfigError):  # an estimating mode takes no true pose
+        loc.update(1.1, (1.0, 2.0, 0.5), oracle_pose=(1.0, 2.0, 0.5))
     assert np.allclose(loc.odom_at(0.5), (0.5, 1.0, 0.25))
     assert np.allclose(loc.odom_at(-1.0), (0.0, 0.0, 0.0)) and np.allclose(loc.odom_at(5.0), (1.0, 2.0, 0.5))
     assert loc.pose == pytest.approx((1.0, 2.0, 0.5))
@@ -40,13 +42,13 @@ def test_odom_at_interpolates_and_modes_are_checked():
     gt = Localizer("ground_truth")
     with pytest.raises(ConfigError):
         gt.reset(0.0, (0, 0, 0))
-    gt.reset(0.0, (0, 0, 0), true_pose=(3.0, 4.0, 1.0))
+    gt.reset(0.0, (0, 0, 0), start_pose=(3.0, 4.0, 1.0))
     assert gt.pose == (3.0, 4.0, 1.0)
 
 
 def test_the_start_pose_is_given_and_odometry_moves_from_it():
     loc = Localizer("odometry")
-    loc.reset(0.0, (10.0, 10.0, 0.0), true_pose=(1.0, 1.0, math.pi / 2))  # odometry frame != map frame
+    loc.reset(0.0, (10.0, 10.0, 0.0), start_pose=(1.0, 1.0, math.pi / 2))  # odometry frame != map frame
     loc.update(1.0, (11.0, 10.0, 0.0))  # 1 m forward in the odometry frame
     assert loc.pose == pytest.approx((1.0, 2.0, math.pi / 2), abs=1e-12)
 
@@ -67,7 +69,7 @@ def _drive(mode: str, scan_delay: float):
     for c in cmds:
         step = sim.step(c)
         scan = step.observation["scan"]
-        loc.update(step.state.t, odom.pose, None, scan_points_base(scan, (m.x, m.y, m.yaw)), scan.t)
+        loc.update(step.state.t, odom.pose, scan_points_base(scan, (m.x, m.y, m.yaw)), scan.t)
     st = sim.state
     return math.hypot(loc.pose[0] - st.x, loc.pose[1] - st.y), loc
 

@@ -285,9 +285,8 @@ def run_barn_trial(
     res = nav.run((BARN_START[0], BARN_START[1], BARN_START_YAW), goal)
     # the rules: the true pose within 1 m of the goal, no contact, within the time limit; the clock starts
     # once the robot has moved 0.1 m
-    goal_err = math.hypot(BARN_GOAL[0] - res.trajectory[-1, 1], BARN_GOAL[1] - res.trajectory[-1, 2])
     success = bool(res.success and not res.collided and res.time_s <= TIME_LIMIT + 1e-9)
-    success = success and goal_err <= BARN_GOAL_TOLERANCE + 1e-9
+    success = success and res.goal_error_m <= BARN_GOAL_TOLERANCE + 1e-9  # the true final position
     collision = bool(res.collided)
     t_trial = max(0.0, float(res.time_s) - float(res.motion_start_s))
     return {

@@ -302,8 +302,12 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
         return sw, pts, st.t - delay
 
     sweep, pts, ts = sweep_now()
-    loc.reset(sim.state.t, odom.pose, (sim.state.x, sim.state.y, sim.state.theta)
-              if cfg.localization == "ground_truth" else None, pts, ts)
+    oracle = cfg.localization == "ground_truth"  # only the oracle mode is handed the true pose
+
+    def true_pose():
+        return (sim.state.x, sim.state.y, sim.state.theta) if oracle else None
+
+    loc.reset(sim.state.t, odom.pose, true_pose(), pts, ts)
     controller.reset()
     goal = Goal(ep.goal[0], ep.goal[1], ep.goal[2], xy_tolerance=cfg.goal_radius)
     limit = cfg.time_limit(ep.distance)
@@ -337,7 +341,7 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
         step = sim.step(cmd)
         reading = odom.read(sim.packed, 0, step.state)
         sweep, pts, ts = sweep_now()
-        loc.update(step.state.t, odom.pose, (step.state.x, step.state.y, step.state.theta), pts, ts)
+        loc.update(step.state.t, odom.pose, pts, ts, oracle_pose=true_pose())
         if step.collided:
             outcome, reason = "collision", "collision"
             break
@@ -361,14 +365,9 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
 
 def _realism(cfg: ILEvalConfig, base: int):
     """The RealismConfig of an episode (the robot's preset, ``realism_params`` on top), or None when off."""
-    if not cfg.realism:
-        return None
-    from lidarnav.sim.realism import realism_for
+    from lidarnav.sim.realism import realism_config
 
-    try:
-        return realism_for(cfg.robot).with_(**{**cfg.realism_params, "seed": base + 5})
-    except TypeError as e:
-        raise ConfigError(f"unknown realism setting in {sorted(cfg.realism_params)}: {e}") from None
+    return realism_config(cfg.robot, cfg.realism_params, base + 5) if cfg.realism else None
 
 
 def _planar_points(sweep, lidar, ring: int, step: int = 4, twist: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:

@@ -35,8 +35,10 @@ def _wrap(a: float) -> float:
 
 
 class Localizer:
-    """``reset(t, odom_pose, true_pose, scan_points, scan_t)`` at the start, then ``update(...)`` every step;
-    :attr:`pose` is the estimate. ``scan_points`` are (M, 2) obstacle points in the base frame."""
+    """``reset(t, odom_pose, start_pose, scan_points, scan_t)`` at the start, then ``update(...)`` every step;
+    :attr:`pose` is the estimate. ``scan_points`` are (M, 2) obstacle points in the base frame. Only the
+    ``ground_truth`` oracle takes the true pose (``oracle_pose``); any other mode refuses it, so a caller cannot
+    let the truth into an estimate by accident."""
 
     def __init__(
         self,
@@ -65,15 +67,18 @@ class Localizer:
     def pose(self) -> tuple[float, float, float]:
         return self._pose
 
-    def reset(self, t: float, odom_pose, true_pose=None, scan_points=None, scan_t: float | None = None) -> None:
+    def reset(self, t: float, odom_pose, start_pose=None, scan_points=None, scan_t: float | None = None) -> None:
+        """``start_pose``: the start the task gives the robot (BARN's start; an episode's start), None = the
+        odometry's own first pose; for the ``ground_truth`` oracle it is the true pose."""
         self._hist.clear()
         self._keyframe = None
         self.stats = {"matches": 0, "failed": 0}
         odom = np.asarray(odom_pose, dtype=float)
         # the start is known: the correction maps the odometry's first pose onto it
-        start = odom if true_pose is None else np.asarray(true_pose, dtype=float)
+        start = odom if start_pose is None else np.asarray(start_pose, dtype=float)
         self._corr = se2_compose(start, se2_inverse(odom))
-        self.update(t, odom_pose, true_pose, scan_points, scan_t)
+        oracle = start_pose if self.mode == "ground_truth" else None
+        self.update(t, odom_pose, scan_points, scan_t, oracle_pose=oracle)
 
     def odom_at(self, t: float) -> np.ndarray:
         """The raw odometry pose at time ``t`` (linear between recorded readings)."""
@@ -91,13 +96,23 @@ class Localizer:
                 return np.array([a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * _wrap(b[2] - a[2])])
         return h[0][1]
 
-    def update(self, t: float, odom_pose, true_pose=None, scan_points=None, scan_t: float | None = None):
-        """Add the odometry reading at ``t`` (and a scan taken at ``scan_t``, default ``t``); returns the estimate."""
+    def pose_at(self, t: float) -> np.ndarray:
+        """The estimate at an earlier time ``t`` (the correction on the odometry interpolated to ``t``): where a
+        delayed scan was taken from. Not for the oracle, which keeps no history."""
         if self.mode == "ground_truth":
-            if true_pose is None:
+            raise ConfigError("Localizer(ground_truth) keeps no history; ask the simulator for the past true pose")
+        return se2_compose(self._corr, self.odom_at(t))
+
+    def update(self, t: float, odom_pose, scan_points=None, scan_t: float | None = None, oracle_pose=None):
+        """Add the odometry reading at ``t`` (and a scan taken at ``scan_t``, default ``t``); returns the estimate.
+        ``oracle_pose``: the true pose, required by and only accepted in the ``ground_truth`` mode."""
+        if self.mode == "ground_truth":
+            if oracle_pose is None:
                 raise ConfigError("Localizer(ground_truth) needs the true pose")
-            self._pose = tuple(float(v) for v in true_pose)
+            self._pose = tuple(float(v) for v in oracle_pose)
             return self._pose
+        if oracle_pose is not None:
+            raise ConfigError(f"Localizer({self.mode}) estimates the pose from sensors; it takes no true pose")
         odom = np.asarray(odom_pose, dtype=float).copy()
         self._hist.append((float(t), odom))
         while len(self._hist) > 2 and self._hist[0][0] < t - self.history_s:

@@ -37,7 +37,6 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from lidarnav.errors import ConfigError
-from lidarnav.geometry import se2_compose
 from lidarnav.navigation.costmap_layers import SensedMap, SensedMapConfig
 from lidarnav.navigation.localization import MODES as LOCALIZATION_MODES
 from lidarnav.navigation.localization import Localizer
@@ -45,11 +44,11 @@ from lidarnav.perception.scan_filter import filter_scan
 from lidarnav.planning.astar import GridPlanner
 from lidarnav.planning.base import Goal, Observation, make_controller
 from lidarnav.planning.costmap import Costmap
-from lidarnav.robot import Command, RobotConfig, preset
+from lidarnav.robot import Command, RobotConfig, RobotState, preset
 from lidarnav.sensors import Lidar2D, Mount, WheelOdometry
 from lidarnav.sensors.proprio import WheelOdometryConfig
 from lidarnav.sensors.raycast import clearance
-from lidarnav.sim.realism import RealismConfig, realism_for
+from lidarnav.sim.realism import RealismConfig, realism_config
 from lidarnav.sim.simulator import Simulator
 from lidarnav.world.grid import OccupancyGrid
 
@@ -174,11 +173,7 @@ class Navigator:
             raise ConfigError('map="given" needs the static_map the task provides')
         self.realism: RealismConfig | None = None
         if c.realism:
-            base = realism_for(r.name)
-            try:
-                self.realism = base.with_(**{**c.realism_params, "seed": seed + 2})
-            except TypeError as e:
-                raise ConfigError(f"unknown realism setting in {sorted(c.realism_params)}: {e}") from None
+            self.realism = realism_config(r.name, c.realism_params, seed + 2)
         self.lidar = Lidar2D(
             fov=c.lidar_fov,
             n_beams=c.lidar_beams,
@@ -227,6 +222,8 @@ class Navigator:
         self.localizer = Localizer(c.localization, c.keyframe_distance, c.keyframe_angle)
         self.match_stats: dict = {}
         self._last_scan = None
+        self._limit = float(c.time_limit or 0.0)  # the run's time limit (route-based when time_limit is None)
+        self._motion_start: float | None = None
 
     # -- pieces ---------------------------------------------------------------------------------
     @property
@@ -252,28 +249,25 @@ class Navigator:
         odom_pose = self.odom.pose if self.odom.pose is not None else st.pose()
         pts = self._scan_base_points(scan) if self.config.localization == "scan_matching" else None
         ts = float(getattr(scan, "t", st.t))
-        true = (st.x, st.y, st.theta)
+        # only the ground-truth oracle is handed the true pose; every other mode estimates it
+        oracle = (st.x, st.y, st.theta) if self.config.localization == "ground_truth" else None
         if reset:
-            self.localizer.reset(st.t, odom_pose, true if self.config.localization == "ground_truth" else None,
-                                 pts, ts)
+            self.localizer.reset(st.t, odom_pose, oracle, pts, ts)
         else:
-            self.localizer.update(st.t, odom_pose, true, pts, ts)
+            self.localizer.update(st.t, odom_pose, pts, ts, oracle_pose=oracle)
         self.match_stats = dict(self.localizer.stats)
         self._last_scan = scan if cloud is None else self._merge_cloud(scan, cloud)
         if self.sensed is None:
             return
-        if self.config.localization == "ground_truth":
-            sp = self.sim.state_at(ts).pose()
-        else:
-            sp = se2_compose(self.localizer._corr, self.localizer.odom_at(ts))
-        m = self.lidar.mount
-        c, s = math.cos(sp[2]), math.sin(sp[2])
-        sensor = (sp[0] + c * m.x - s * m.y, sp[1] + s * m.x + c * m.y, sp[2] + m.yaw)
-        self.sensed.update(sensor, scan.ranges, scan.angles, scan.range_min, scan.range_max)
+        # the pose the scan was taken from (estimated; the oracle's is the simulator's past true pose)
+        sp = self.sim.state_at(ts) if self.config.localization == "ground_truth" else RobotState(
+            *self.localizer.pose_at(ts))
+        x, y, _, yaw = self.lidar.mount.world_origin(sp)
+        self.sensed.update((x, y, yaw), scan.ranges, scan.angles, scan.range_min, scan.range_max)
         if cloud is not None:
             m3 = self.lidar3d.mount
-            s3 = (sp[0] + c * m3.x - s * m3.y, sp[1] + s * m3.x + c * m3.y, sp[2] + m3.yaw)
-            self.sensed.update_cloud(s3, m3.z, cloud.range_image, cloud.elevations, cloud.azimuths,
+            x, y, _, yaw = m3.world_origin(sp)
+            self.sensed.update_cloud((x, y, yaw), m3.z, cloud.range_image, cloud.elevations, cloud.azimuths,
                                      (self.config.obstacle_band_low, self.robot.height),
                                      max_range=self.sensed.config.obstacle_range)
         pe = self.localizer.pose
@@ -558,8 +552,8 @@ class Navigator:
             float(np.mean(plan_ms)) if plan_ms else 0.0,
             float(np.mean(ctrl_ms)) if ctrl_ms else 0.0,
             time.perf_counter() - wall0,
-            motion_start_s=float(self._motion_start if getattr(self, "_motion_start", None) is not None else st.t),
-            time_limit_s=float(getattr(self, "_limit", c.time_limit or 0.0)),
+            motion_start_s=float(self._motion_start if self._motion_start is not None else st.t),
+            time_limit_s=self._limit,
             estimate_error_m=math.hypot(est[0] - st.x, est[1] - st.y),
             map=c.map,
             localization=c.localization,

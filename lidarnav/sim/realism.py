@@ -59,6 +59,7 @@ __all__ = [
     "REALISM_PRESETS",
     "CommandChannel",
     "RealismConfig",
+    "realism_config",
     "realism_for",
 ]
 
@@ -114,6 +115,15 @@ LIDAR_DATASHEETS: dict[str, dict] = {
 def realism_for(robot: str | None) -> RealismConfig:
     """The realism preset of a robot preset name (skid-steer robots slip in yaw), else the default."""
     return REALISM_PRESETS.get(str(robot or "default"), _BASE)
+
+
+def realism_config(robot: str | None, params: dict | None = None, seed: int | None = None) -> RealismConfig:
+    """The robot's preset with ``params`` (RealismConfig fields) on top and ``seed``; unknown fields are a
+    ConfigError naming them."""
+    try:
+        return realism_for(robot).with_(**{**(params or {}), "seed": seed})
+    except TypeError as e:
+        raise ConfigError(f"unknown realism setting in {sorted(params or {})}: {e}") from None
 
 
 class CommandChannel:
