@@ -406,6 +406,43 @@ def navigate(
     typer.echo(json.dumps(rec))
 
 
+@app.command("record")
+def record_cmd(
+    world: str = typer.Option("office", "--world", help="generator kind or world file"),
+    seed: int = typer.Option(0, "--seed"),
+    controller: str = typer.Option("dwa", "--controller", help="dwa | pure-pursuit | il-cnn | any registered one"),
+    model: str | None = typer.Option(None, "--model", help="weights of a learned controller (il-cnn-compact, ...)"),
+    planner: str = typer.Option("astar", "--planner"),
+    robot: str = typer.Option("p3dx", "--robot"),
+    time_limit: float | None = typer.Option(None, "--time-limit", help="s of simulated time (default: navigate's)"),
+    ideal: bool = typer.Option(False, "--ideal", help="no realism layer"),
+    out: Path = typer.Option(Path("out/run.mcap"), "-o", "--out", help=".mcap | .db3 file, or a rosbag2 directory"),
+    storage: str | None = typer.Option(None, "--storage", help="mcap | sqlite3 (default: from --out, else mcap)"),
+    cloud_every: int = typer.Option(5, "--cloud-every", min=1, help="steps between recorded 3D sweeps"),
+    camera: bool = typer.Option(True, "--camera/--no-camera", help="record the camera (every --cloud-every steps)"),
+    replay: Path | None = typer.Option(None, "--replay", help="record this laser log (.bag, .clf, ...) instead"),
+    json_only: bool = typer.Option(False, "--json", help="print only the JSON record"),
+) -> None:
+    """Record a mission (as `navigate` runs it) or a log replay as a ROS 2 bag (docs/ROS2.md); last line JSON."""
+    from lidarnav.io.ros2record import RecordConfig, record_mission
+
+    try:
+        if replay is not None:
+            from lidarnav.io.laserlog import read_laser_log
+            from lidarnav.io.ros2bag import write_laser_log
+
+            rec = {**write_laser_log(read_laser_log(replay), out, storage), "out": str(out), "replay": str(replay)}
+        else:
+            rc = RecordConfig(cloud_every=cloud_every, camera=camera, camera_every=cloud_every, seed=seed)
+            rec = record_mission(out, world, seed, controller, model, planner, robot, time_limit=time_limit,
+                                 ideal=ideal, storage=storage, config=rc)
+    except (LidarnavError, ValueError, FileExistsError) as e:
+        _fail(e)
+    if not json_only:
+        typer.echo(f"{rec['messages']} messages on {len(rec['topics'])} topics -> {out}")
+    typer.echo(json.dumps(rec))
+
+
 @bench_app.command("sim")
 def bench_sim(
     json_only: bool = typer.Option(False, "--json", help="print only the JSON object"),

@@ -64,14 +64,19 @@ class LaserLog:
 
 
 def read_laser_log(path, **kw) -> LaserLog:
-    """Read a laser log by its suffix: ``.bag`` (ROS1, :func:`lidarnav.io.rosbag.read_rosbag`) or a CARMEN log
-    (``.clf``, ``.clf.bz2``, ``.log``, ``.gz``: :func:`lidarnav.io.carmen.read_carmen`). ``kw`` go to the reader."""
+    """Read a laser log by its suffix: ``.bag`` (ROS1, :func:`lidarnav.io.rosbag.read_rosbag`), a ROS 2 bag (``.mcap``,
+    ``.db3`` or a rosbag2 directory: :func:`lidarnav.io.ros2bag.read_ros2bag`) or a CARMEN log (``.clf``, ``.clf.bz2``,
+    ``.log``, ``.gz``: :func:`lidarnav.io.carmen.read_carmen`). ``kw`` go to the reader."""
     from pathlib import Path
 
     from lidarnav.errors import LogFileError
 
     p = Path(path)
     name = p.name.lower()
+    if name.endswith((".mcap", ".db3")) or (p.is_dir() and (p / "metadata.yaml").is_file()):
+        from lidarnav.io.ros2bag import read_ros2bag
+
+        return read_ros2bag(p, **kw)
     if name.endswith(".bag"):
         from lidarnav.io.rosbag import read_rosbag
 
@@ -80,4 +85,5 @@ def read_laser_log(path, **kw) -> LaserLog:
         from lidarnav.io.carmen import read_carmen
 
         return read_carmen(p, **kw)
-    raise LogFileError(p, 0, "unknown laser log type (expected .bag, .clf, .clf.bz2, .clf.gz or .log)")
+    raise LogFileError(p, 0, "unknown laser log type (expected .bag, .mcap, .db3, a rosbag2 directory, .clf, .clf.bz2, "
+                            ".clf.gz or .log)")

@@ -1,4 +1,4 @@
-"""``lidarnav slam``: 2D SLAM front end on recorded logs (CARMEN ``.clf``/``.clf.bz2``, ROS1 bags).
+"""``lidarnav slam``: 2D SLAM front end on recorded logs (CARMEN ``.clf``/``.clf.bz2``, ROS1 and ROS 2 bags).
 
 Examples::
 
@@ -53,7 +53,7 @@ def _read(log_path: Path, scan_topic: str | None, odom_topic: str | None, max_sc
     from lidarnav.io.laserlog import read_laser_log
 
     kw: dict = {"max_scans": max_scans}
-    if log_path.name.lower().endswith(".bag"):
+    if log_path.name.lower().endswith((".bag", ".mcap", ".db3")) or log_path.is_dir():
         kw.update(scan_topic=scan_topic, odom_topic=odom_topic)
     return read_laser_log(log_path, **kw)
 
