@@ -31,6 +31,7 @@ back reference into the output (at most 8192 back, at most 264 bytes long).
 from __future__ import annotations
 
 import io
+import math
 import struct
 import warnings
 from pathlib import Path
@@ -133,6 +134,8 @@ def _cloud_from_columns(path, columns: dict[str, np.ndarray], n: int, where: str
         col = columns[c]
         if col.ndim != 1:
             raise CloudFileError(path, where, f"coordinate {c!r} must be a scalar column, got shape {col.shape}")
+        if col.dtype.kind not in "biuf":
+            raise CloudFileError(path, where, f"coordinate {c!r} must be numeric, got dtype {col.dtype}")
         with np.errstate(over="ignore", invalid="ignore"):  # float64 beyond float32 range becomes inf
             xyz[:, i] = col
     fields = {k: _native(v) for k, v in columns.items() if k not in _XYZ}
@@ -472,6 +475,10 @@ _PCD_TYPES = {
 }
 
 
+_PCD_MAX_POINT_SIZE = 2**31 - 1  # numpy's limit on a structured dtype's size
+_LZF_MAX_RATIO = 88  # a 3-byte back reference expands to at most 264 bytes
+
+
 def _pcd_int(path, key, token, *, minimum=0) -> int:
     try:
         v = int(token)
@@ -535,6 +542,11 @@ def _pcd_header(path, buf: bytes) -> dict:
         if code is None:
             raise CloudFileError(path, "TYPE", f"field {name!r}: TYPE {t} with SIZE {s} is not a supported type")
         codes.append(code)
+    point_size = sum(s * c for s, c in zip(sizes, counts, strict=True))
+    if point_size > _PCD_MAX_POINT_SIZE:
+        raise CloudFileError(
+            path, "COUNT", f"a point of SIZE x COUNT = {point_size} bytes is beyond {_PCD_MAX_POINT_SIZE} bytes"
+        )
     for c in _XYZ:
         if c not in names:
             raise CloudFileError(path, "FIELDS", f"no {c!r} field ({' '.join(names)})")
@@ -568,7 +580,7 @@ def _pcd_header(path, buf: bytes) -> dict:
 def _pcd_dtype(hdr) -> np.dtype:
     items = []
     for i, (name, code, count) in enumerate(zip(hdr["names"], hdr["codes"], hdr["counts"], strict=True)):
-        key = f"_pad{i}" if name == "_" else name
+        key = f"_ pad{i}" if name == "_" else name  # a space: no header name can be the same
         items.append((key, "<" + code, (count,)) if count > 1 else (key, "<" + code))
     return np.dtype(items)
 
@@ -625,6 +637,12 @@ def _pcd_compressed(path, buf, off, n, dtype, keep) -> dict[str, np.ndarray]:
             f"truncated binary_compressed data: expected {csize} compressed bytes from byte offset {off + 8}, "
             f"found {have - 8}",
         )
+    if usize > _LZF_MAX_RATIO * csize:
+        raise CloudFileError(
+            path,
+            f"byte offset {off}",
+            f"{csize} LZF bytes cannot expand to the declared {usize} bytes (at most {_LZF_MAX_RATIO} x)",
+        )
     src = np.frombuffer(buf, dtype=np.uint8, count=csize, offset=off + 8) if csize else np.empty(0, np.uint8)
     try:
         raw = _lzf_decompress_array(src, usize)
@@ -635,7 +653,7 @@ def _pcd_compressed(path, buf, off, n, dtype, keep) -> dict[str, np.ndarray]:
     for name in dtype.names:
         sub = dtype.fields[name][0]
         nbytes = n * sub.itemsize
-        if not name.startswith("_pad"):
+        if not name.startswith("_ pad"):
             base = sub.base if sub.shape else sub
             col = raw[pos : pos + nbytes].view(base)
             cols[name] = col.reshape((n, *sub.shape)) if sub.shape else col
@@ -1006,8 +1024,10 @@ def _npy_array(path, buf: bytes) -> np.ndarray:
         raise CloudFileError(path, "header", f"not a readable .npy header: {type(e).__name__}: {e}") from None
     if dtype.hasobject:
         raise CloudFileError(path, "header", f"dtype {dtype} holds Python objects, which are not read")
+    if dtype.subdtype is not None or dtype.itemsize == 0:
+        raise CloudFileError(path, "header", f"dtype {dtype} is not a scalar or structured element type")
     off = f.tell()
-    count = int(np.prod(shape, dtype=np.int64))
+    count = math.prod(int(s) for s in shape)  # Python ints: a claimed shape cannot overflow
     need = count * dtype.itemsize
     if len(buf) - off < need:
         raise CloudFileError(
