@@ -1,0 +1,3 @@
+from lidarnav.ros2 import main
+
+main()
