@@ -8,6 +8,7 @@ Examples::
     lidarnav sim --world office --seed 3 --gif run.gif -o run.png
     lidarnav bench sim --json
     lidarnav demo --out out
+    lidarnav export --model il-cnn-compact --format onnx -o il-cnn-compact.onnx --json
 """
 
 from __future__ import annotations
@@ -477,6 +478,7 @@ def demo(
     out: Path = typer.Option(Path("out"), "--out"),
     seed: int = typer.Option(2026, "--seed", help="world seed: 2026 is outside the training seed range"),
     controller: str = typer.Option("dwa", "--controller"),
+    quick: bool = typer.Option(False, "--quick", help="two worlds and one learned episode per kind (a smoke run)"),
 ) -> None:
     """Generate never-seen worlds of several kinds, navigate to the goal in each, print a table, write pictures."""
     from lidarnav.navigation.navigator import Navigator, NavigatorConfig, mission_png
@@ -485,7 +487,8 @@ def demo(
     from lidarnav.world.generators import generate
 
     rows = []
-    for kind in ("office", "warehouse", "hall", "corridor", "cluttered", "maze"):
+    kinds = ("office", "corridor") if quick else ("office", "warehouse", "hall", "corridor", "cluttered", "maze")
+    for kind in kinds:
         scene = generate(kind, seed)
         render_world(scene, out / f"{kind}_world.png")
         # the robot as a real one: its own map, odometry + scan matching, the realism layer on
@@ -508,13 +511,18 @@ def demo(
     ok = sum(r.success for _, _, r in rows)
     typer.echo(f"{ok}/{len(rows)} reached (p3dx, {controller} + A*, seed {seed}; map sensed by the planar scan + "
                f"VLP-16, scan-matching pose, realism on); pictures in {out}/")
-    _demo_learned(seed)
+    _demo_learned(seed, 1 if quick else 3)
 
 
 def _demo_learned(seed: int, per_kind: int = 3) -> None:
     """The shipped learned controllers (paper 000, mapless: VLP-16 cloud + relative target only; its baseline, ref.
     [17], on a 2D scan) next to the classic navigator (map + A* + DWA) on the same held-out episodes (world seeds
     >= 10^9, never trained on)."""
+    import importlib.util
+
+    if importlib.util.find_spec("torch") is None:
+        typer.echo("(learned controllers: torch is not installed, skipped; pip install 'lidarnav[learning]')")
+        return
     from lidarnav.eval.il_eval import evaluate, make_episodes, resolve_controller, summarise
     from lidarnav.learning.il_controller import SHIPPED_MODELS, WEIGHTS_DIR
 
@@ -536,6 +544,32 @@ def _demo_learned(seed: int, per_kind: int = 3) -> None:
             f"{label:<34} {s['success']:>8.2f} {s['collision']:>9.2f} {s['timeout']:>8.2f} "
             f"{s['mean_goal_error_m']:>10.2f}"
         )
+
+
+@app.command("export")
+def export_cmd(
+    model: str = typer.Option(..., "--model", help="shipped model name (il-cnn-compact, ...) or weights path"),
+    fmt: str = typer.Option("onnx", "--format", help="onnx | torchscript"),
+    out: Path = typer.Option(..., "-o", "--out", help="output file (.onnx / .ts)"),
+    steps: int = typer.Option(30, "--steps", min=1, help="control steps of the recorded episode"),
+    seed: int = typer.Option(0, "--seed", min=0, help="evaluation seed of that episode (world eval_world_seed(S, 0))"),
+    world: str = typer.Option("office", "--world", help="world kind of that episode"),
+    tolerance: float = typer.Option(1e-5, "--tolerance", help="largest accepted |exported - eager| (exit 1 above)"),
+    save_inputs: Path | None = typer.Option(None, "--save-inputs", help="write the recorded inputs here (.npz)"),
+    json_only: bool = typer.Option(False, "--json", help="print only the JSON record"),
+) -> None:
+    """Export a learned controller's network (ONNX or TorchScript), compared with eager PyTorch; last line JSON."""
+    from lidarnav.learning.export import run_cli
+
+    try:
+        text, rec = run_cli(model, fmt, out, steps, seed, world, tolerance, save_inputs)
+    except LidarnavError as e:
+        _fail(e)
+    if not json_only:
+        typer.echo(text)
+    typer.echo(json.dumps(rec))
+    if not rec["ok"]:
+        raise typer.Exit(1)
 
 
 def main() -> None:

@@ -5,6 +5,12 @@
 ``ILController(model=PATH)``. ``model`` is a weights file (``best.pt`` with its ``best.json`` beside it, or a
 ``last.pt`` checkpoint) or the name of a shipped model, a file under ``lidarnav/learning/weights/``.
 
+Backends. ``backend="torch"`` (the default for weights) runs the network in PyTorch; ``backend="onnx"`` (the
+default for a ``.onnx`` model file, made by ``lidarnav export --format onnx``) runs the exported graph in
+onnxruntime and never imports torch (:mod:`lidarnav.learning.onnx_net`): the same preprocessing, memory and
+safety rules, the architecture read from the file's metadata. This module imports torch only when a torch
+controller is built.
+
 Inputs. ``Observation`` has no 3D point cloud field, so the cloud travels in ``observation.extra``:
 
 - ``extra["cloud"]``: the raw VLP-16 sweep in the LiDAR frame — a ``PointCloud``, a ``Lidar3DScan`` or an
@@ -31,7 +37,8 @@ with the reason in ``last_info["stopped"]``; NaN / inf inside the cloud or scan 
 Within ``goal.xy_tolerance`` of the goal the controller stops (``stop_at_goal``).
 
 ``threads`` (default 1) calls ``torch.set_num_threads`` once, when the controller is built: torch's thread count
-is process-wide. Measured: one step (preprocessing + inference) on a raw VLP-16 sweep is a few ms (see
+is process-wide (onnx backend: the session's ``intra_op_num_threads``). Measured: one step (preprocessing +
+inference) on a raw VLP-16 sweep is a few ms (see
 ``tests/test_il_controller.py`` and the report of issue 6).
 """
 
@@ -44,7 +51,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from lidarnav.errors import CheckpointError, ConfigError
 from lidarnav.geometry import Pose2, relative_target
@@ -99,8 +105,11 @@ class ILControllerConfig:
     stop_at_goal: bool = True
     pipeline: str = "paper000"  # perception preset (or YAML) that makes the 1080 x 3 input from a raw sweep
     jit: bool = True  # run a frozen TorchScript copy of the network (~25 % faster at batch 1)
+    backend: str | None = None  # "torch" | "onnx"; None: "onnx" for a .onnx model file, else "torch"
 
     def __post_init__(self) -> None:
+        if self.backend not in (None, "torch", "onnx"):
+            raise ConfigError(f"ILControllerConfig.backend must be 'torch', 'onnx' or None, got {self.backend!r}")
         if self.kind not in (None, "navcnn", "pfeiffer"):
             raise ConfigError(f"ILControllerConfig.kind must be 'navcnn', 'pfeiffer' or None, got {self.kind!r}")
         if self.threads is not None and self.threads < 1:
@@ -112,29 +121,44 @@ class ILControllerConfig:
 class ILController:
     """A trained ``NavCNN`` or ``PfeifferNet`` as a ``Controller`` (see the module docstring)."""
 
-    def __init__(self, config: ILControllerConfig | None = None, model_object: torch.nn.Module | None = None, **kw):
+    def __init__(self, config: ILControllerConfig | None = None, model_object=None, **kw):
         if config is not None and kw:
             raise ConfigError("ILController: pass either a config or keyword fields, not both")
         self.config = c = config or ILControllerConfig(**kw)
         self.robot = robot_preset(c.robot) if isinstance(c.robot, str) else c.robot
-        if c.threads:
-            torch.set_num_threads(c.threads)
         self.weights_path: Path | None = None
-        if model_object is not None:
-            self.model, self.meta = model_object.eval(), {"model_kind": model_object.config.kind}
+        onnx_file = model_object is None and str(c.model).lower().endswith(".onnx")
+        self.backend = c.backend or ("onnx" if onnx_file else "torch")
+        self._torch = None
+        if self.backend == "onnx":
+            if model_object is not None:
+                raise ConfigError("ILController: backend 'onnx' runs an exported .onnx file, not a model object")
+            from lidarnav.learning.onnx_net import OnnxNet
+
+            self.weights_path = Path(str(c.model))
+            self._net = OnnxNet(self.weights_path, threads=c.threads)
+            self.model, self.meta = self._net, self._net.meta
         else:
-            from lidarnav.learning.train_il import load_weights
+            import torch
 
-            self.weights_path = resolve_weights(c.model)
-            self.model, self.meta = load_weights(self.weights_path, expect_kind=c.kind)
+            self._torch = torch
+            if c.threads:
+                torch.set_num_threads(c.threads)
+            if model_object is not None:
+                self.model, self.meta = model_object.eval(), {"model_kind": model_object.config.kind}
+            else:
+                from lidarnav.learning.train_il import load_weights
+
+                self.weights_path = resolve_weights(c.model)
+                self.model, self.meta = load_weights(self.weights_path, expect_kind=c.kind)
+            self._net = self.model
+            if c.jit:
+                from lidarnav.learning.train_il import script_model
+
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", DeprecationWarning)
+                    self._net = torch.jit.freeze(script_model(self.model))
         self.kind = self.model.config.kind
-        self._net = self.model
-        if c.jit:
-            from lidarnav.learning.train_il import script_model
-
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", DeprecationWarning)
-                self._net = torch.jit.freeze(script_model(self.model))
         if c.kind is not None and self.kind != c.kind:
             raise CheckpointError(f"ILController: model holds a {self.kind!r} network, expected {c.kind!r}")
         self._pipeline = None
@@ -166,15 +190,24 @@ class ILController:
         target = relative_target(Pose2(*pose), Pose2(goal.x, goal.y, yaw))
         if self.config.stop_at_goal and math.hypot(target[0], target[1]) <= goal.xy_tolerance:
             return self._stop("goal reached", t0)
-        with torch.inference_mode():
-            out = self._net(torch.from_numpy(x)[None], torch.tensor([target], dtype=torch.float32))[0]
-        v, w = float(out[0]), float(out[1])
+        v, w = self._forward(x, target)
         if not (math.isfinite(v) and math.isfinite(w)):
             return self._stop(f"non-finite network output ({v}, {w})", t0)
         r = self.robot
         cmd = Command(min(max(v, r.min_v), r.max_v), min(max(w, -r.max_omega), r.max_omega))
         self.last_info = {"raw": (v, w), "target": target, "ms": (time.perf_counter() - t0) * 1e3}
         return cmd
+
+    def _forward(self, x: np.ndarray, target) -> tuple[float, float]:
+        """One batch-1 pass of the network on the model input ``x`` and the relative target: raw (v, ω)."""
+        t = np.asarray([target], dtype=np.float32)
+        torch = self._torch
+        if torch is None:  # onnx backend
+            out = self._net(x[None], t)[0]
+        else:
+            with torch.inference_mode():
+                out = self._net(torch.from_numpy(x)[None], torch.from_numpy(t))[0]
+        return float(out[0]), float(out[1])
 
     # -- inputs ---------------------------------------------------------------------------------------------
     def _input(self, obs: Observation) -> tuple[np.ndarray | None, str | None]:
