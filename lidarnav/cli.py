@@ -422,6 +422,8 @@ def record_cmd(
     cloud_every: int = typer.Option(5, "--cloud-every", min=1, help="steps between recorded 3D sweeps"),
     camera: bool = typer.Option(True, "--camera/--no-camera", help="record the camera (every --cloud-every steps)"),
     replay: Path | None = typer.Option(None, "--replay", help="record this laser log (.bag, .clf, ...) instead"),
+    foxglove: int | None = typer.Option(None, "--foxglove", min=0, max=65535,
+                                        help="also stream live to Foxglove on 127.0.0.1:PORT (paced to real time)"),
     json_only: bool = typer.Option(False, "--json", help="print only the JSON record"),
 ) -> None:
     """Record a mission (as `navigate` runs it) or a log replay as a ROS 2 bag (docs/ROS2.md); last line JSON."""
@@ -436,7 +438,8 @@ def record_cmd(
         else:
             rc = RecordConfig(cloud_every=cloud_every, camera=camera, camera_every=cloud_every, seed=seed)
             rec = record_mission(out, world, seed, controller, model, planner, robot, time_limit=time_limit,
-                                 ideal=ideal, storage=storage, config=rc)
+                                 ideal=ideal, storage=storage, config=rc, foxglove_port=foxglove,
+                                 on_live=lambda p: typer.echo(f"Foxglove live view: ws://127.0.0.1:{p}", err=True))
     except (LidarnavError, ValueError, FileExistsError) as e:
         _fail(e)
     if not json_only:

@@ -319,3 +319,91 @@ def test_ros2_node_bridge_without_ros():
     assert math.hypot(goal[0] - sim.state.x, goal[1] - sim.state.y) < d0 - 0.5
     # stale input stops the robot
     assert M.twist_from_msg(br.step(sim.state.t + 5.0)) == Command(0.0, 0.0) and "old" in br.last_reason
+
+
+def test_recorded_mcap_opens_in_the_foxglove_mcap_reader(recorded):
+    """The Foxglove team's own MCAP reader and ROS 2 decoder (what the Foxglove app uses) read every message."""
+    mcap_reader = pytest.importorskip("mcap.reader")
+    decoder = pytest.importorskip("mcap_ros2.decoder")
+    out, rec = recorded
+    counts: dict = {}
+    with open(out, "rb") as f:
+        r = mcap_reader.make_reader(f, decoder_factories=[decoder.DecoderFactory()])
+        assert r.get_header().profile == "ros2"
+        for schema, channel, _, msg in r.iter_decoded_messages():
+            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/scan" and counts["/scan"] == 1:
+                assert len(msg.ranges) == 360 and msg.header.frame_id == "laser"
+    assert counts == {k: v["count"] for k, v in rec["topics"].items()}
+
+
+def test_foxglove_live_view_on_localhost(tmp_path):
+    pytest.importorskip("foxglove")
+    pytest.importorskip("websockets")
+    import asyncio
+    import socket
+    import struct
+
+    import websockets
+
+    from lidarnav.io.foxglove_live import LiveView, Tee
+
+    scan = LaserScan(np.linspace(1, 2, 90, dtype=np.float32), (-1.5 + 0.03 * np.arange(90)).astype(np.float32),
+                     0.1, 8.0, 0.25)
+    lv = LiveView(0, realtime=False)
+    try:
+        lv.advertise(dict(B.TOPICS.values()))
+        port = lv.port
+        assert port > 0
+
+        async def client():
+            async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"]) as ws:
+                info = json.loads(await asyncio.wait_for(ws.recv(), 5))
+                assert info["op"] == "serverInfo"
+                adv = json.loads(await asyncio.wait_for(ws.recv(), 5))
+                assert adv["op"] == "advertise"
+                chans = {c["topic"]: c for c in adv["channels"]}
+                assert set(chans) == {t for t, _ in B.TOPICS.values()}
+                assert chans["/scan"]["schemaName"] == M.LASERSCAN and chans["/scan"]["encoding"] == "cdr"
+                assert chans["/scan"]["schemaEncoding"] == "ros2msg"
+                await ws.send(json.dumps({"op": "subscribe",
+                                          "subscriptions": [{"id": 7, "channelId": chans["/scan"]["id"]}]}))
+                for _ in range(50):  # the server takes the subscription asynchronously
+                    await asyncio.sleep(0.05)
+                    if lv._ch["/scan"].has_sinks():
+                        break
+                with B.BagWriter(tmp_path / "tee.mcap") as bag:
+                    B.RunRecorder(Tee(bag, lv)).step(0.25, scan=scan)
+                while True:
+                    data = await asyncio.wait_for(ws.recv(), 5)
+                    if isinstance(data, bytes) and data[0] == 1:
+                        break
+                sub, log_time = struct.unpack_from("<IQ", data, 1)
+                assert sub == 7 and log_time == 250_000_000
+                got = M.laserscan_from_msg(M.deserialize(data[13:], M.LASERSCAN))
+                assert got.ranges.tobytes() == scan.ranges.tobytes()
+
+        asyncio.run(client())
+        assert B.topics(tmp_path / "tee.mcap")["/scan"] == M.LASERSCAN
+        # bound to the loopback interface only: the listening socket's address (Linux: /proc/net/tcp{,6}) ...
+        import pathlib
+
+        listen = []
+        for f in ("/proc/net/tcp", "/proc/net/tcp6"):
+            if pathlib.Path(f).exists():
+                for line in pathlib.Path(f).read_text().splitlines()[1:]:
+                    local, state = line.split()[1], line.split()[3]
+                    addr, p = local.rsplit(":", 1)
+                    if state == "0A" and int(p, 16) == port:
+                        listen.append(addr)
+        if pathlib.Path("/proc/net/tcp").exists():
+            assert listen == ["0100007F"], listen
+        # ... and another address of this host does not answer
+        others = {a[4][0] for a in socket.getaddrinfo(socket.gethostname(), None, socket.AF_INET)}
+        for ip in sorted(o for o in others if not o.startswith("127.")):
+            with socket.socket() as s, pytest.raises(OSError):
+                s.settimeout(1.0)
+                s.connect((ip, port))
+    finally:
+        lv.close()

@@ -19,7 +19,7 @@ import math
 from pathlib import Path
 
 from lidarnav.io import ros2_msgs as M
-from lidarnav.io.ros2bag import BagWriter, RunRecorder
+from lidarnav.io.ros2bag import TOPICS, BagWriter, RunRecorder
 
 
 @dataclasses.dataclass
@@ -147,9 +147,14 @@ def record_mission(out, world: str = "office", seed: int = 0, controller: str = 
                    planner: str = "astar", robot: str = "p3dx", localization: str = "scan_matching",
                    map_source: str = "sensed", time_limit: float | None = None, ideal: bool = False,
                    lidar3d: bool | None = None, storage: str | None = None,
-                   config: RecordConfig | None = None, goal=None, start=None) -> dict:
+                   config: RecordConfig | None = None, goal=None, start=None, foxglove_port: int | None = None,
+                   realtime: bool = True, on_live=None) -> dict:
     """Run ``lidarnav navigate``'s mission (world kind or file, its start and goal) and record it to ``out``.
-    Returns ``{"messages", "topics": {topic: {"type", "count"}}, "out", "storage", **the mission record}``."""
+    Returns ``{"messages", "topics": {topic: {"type", "count"}}, "out", "storage", **the mission record}``.
+
+    ``foxglove_port``: also stream every message live to Foxglove on 127.0.0.1 at that port (0: a free one;
+    :mod:`lidarnav.io.foxglove_live`), paced to the simulated clock when ``realtime``; ``on_live(port)`` is called
+    once the server listens, before the mission starts."""
     from lidarnav.cli import _load_world
     from lidarnav.navigation.navigator import Navigator, NavigatorConfig
     from lidarnav.planning.base import Goal
@@ -185,11 +190,31 @@ def record_mission(out, world: str = "office", seed: int = 0, controller: str = 
         static, unknown = given_map(scene, cfg.costmap_resolution, (scene.ground_z + 0.02, scene.ground_z + h))
     nav = Navigator(scene, robot, cfg, seed, static_map=static, static_unknown=unknown)
     rc = config or RecordConfig(seed=seed)
-    with BagWriter(out, storage) as w:
-        attach(nav, w, rc)
-        res = nav.run(st, gl)
-        counts, types = dict(w.counts), dict(w.types)
+    live = None
+    if foxglove_port is not None:
+        from lidarnav.io.foxglove_live import LiveView
+
+        live = LiveView(foxglove_port, realtime=realtime)
+        live.advertise(dict(TOPICS.values()))
+        port = live.port
+        if on_live is not None:
+            on_live(port)
+    try:
+        with BagWriter(out, storage) as w:
+            if live is not None:
+                from lidarnav.io.foxglove_live import Tee
+
+                attach(nav, Tee(w, live), rc)
+            else:
+                attach(nav, w, rc)
+            res = nav.run(st, gl)
+            counts, types = dict(w.counts), dict(w.types)
+    finally:
+        if live is not None:
+            live.close()
+    extra = {"foxglove": {"host": "127.0.0.1", "port": port}} if live is not None else {}
     return {
+        **extra,
         "messages": sum(counts.values()),
         "topics": {k: {"type": types[k], "count": counts[k]} for k in sorted(counts)},
         "out": str(Path(out)),

@@ -111,7 +111,7 @@ def _table(summary: dict, title: str) -> None:
 
 @slam_app.command("eval")
 def eval_cmd(
-    log_path: Path = typer.Argument(..., help="CARMEN .clf/.clf.bz2 log or ROS1 .bag"),
+    log_path: Path = typer.Argument(..., help="CARMEN .clf/.clf.bz2 log, ROS1 .bag or ROS 2 bag"),
     relations: Path = typer.Argument(..., help="Kuemmerle .relations file of the log"),
     mode: Mode = typer.Option(Mode.scan_matching, "--mode", help="odometry | scan-matching | slam"),
     json_out: bool = typer.Option(False, "--json", help="print only the JSON line"),
@@ -163,7 +163,7 @@ def _poses_text(times: np.ndarray, poses: np.ndarray) -> str:
 
 @slam_app.command("run")
 def run_cmd(
-    log_path: Path = typer.Argument(..., help="CARMEN .clf/.clf.bz2 log or ROS1 .bag (LaserScan + optional Odometry)"),
+    log_path: Path = typer.Argument(..., help="CARMEN .clf/.clf.bz2, ROS1 .bag or ROS 2 bag (.mcap, .db3, dir)"),
     out: Path = typer.Option(..., "-o", "--out", help="map PNG"),
     poses_path: Path = typer.Option(..., "--poses", help="poses file: 't x y theta' per scan"),
     mode: Mode = typer.Option(Mode.scan_matching, "--mode", help="odometry | scan-matching | slam"),
