@@ -216,8 +216,15 @@ def test_wheel_installs_and_runs(tmp_path):
         assert p.returncode == 0, f"{cmd}: {p.stdout[-2000:]}\n{p.stderr[-3000:]}"
         return p.stdout
 
+    import shutil
+
+    # build from a copy of the sources: no build/ or egg-info left in the working tree
+    src = tmp_path / "src"
+    shutil.copytree(ROOT / "lidarnav", src / "lidarnav", ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    for f in ("pyproject.toml", "README.md", "LICENSE"):
+        shutil.copy(ROOT / f, src / f)
     dist = tmp_path / "dist"
-    run(sys.executable, "-m", "build", "--wheel", "--outdir", dist, ROOT, cwd=tmp_path)
+    run(sys.executable, "-m", "build", "--wheel", "--outdir", dist, src, cwd=tmp_path)
     (wheel,) = dist.glob("lidarnav-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     for name, f in SHIPPED_MODELS.items():
