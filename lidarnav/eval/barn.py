@@ -359,7 +359,10 @@ def run_barn(
 
     Returns the :func:`summarize` aggregates plus ``controller``, ``seed``, ``wall_s``, ``settings`` and the
     per-trial ``records`` (sorted by world, then trial). ``out`` (.json or .csv) gets the results written
-    atomically. ``progress(record, done, total)`` is called after each trial."""
+    atomically; while the trials run, each finished record goes to ``out.partial.jsonl``
+    (:mod:`lidarnav.eval.records`), so a killed run rerun with the same arguments does only the trials not
+    recorded there (a sidecar of other arguments is refused); it is removed once ``out`` is written.
+    ``progress(record, done, total)`` is called after each trial."""
     if not (isinstance(trials, int) and trials >= 1):
         raise ConfigError(f"trials must be an integer >= 1, got {trials!r}")
     if not (isinstance(workers, int) and workers >= 1):
@@ -375,24 +378,47 @@ def run_barn(
         for k in range(trials)
     ]
     t0 = time.perf_counter()
-    records: list[dict] = []
+    store = None
+    if out is not None:
+        from lidarnav.eval.records import RecordStore, partial_path
+
+        header = {
+            "evaluation": "barn",
+            "controller": controller,
+            "trials": trials,
+            "worlds": [n for n, _, _ in found],
+            "seed": seed,
+            "privileged_map": privileged_map,
+            "ideal": ideal,
+            "navigator": dict(cfg.__dict__),
+        }
+        store = RecordStore(partial_path(out), header, ("world", "trial"))
+    records: list[dict] = [] if store is None else store.records()
+    todo = [j for j in jobs if store is None or (j[0], j[4]) not in store]
 
     def done(rec: dict) -> None:
-        records.append(rec)
+        records.append(rec if store is None else store.append(rec))
         if progress is not None:
             progress(rec, len(records), len(jobs))
 
-    if workers == 1 or len(jobs) == 1:
-        for job in jobs:
-            done(_run_job(job))
-    else:
-        import multiprocessing as mp
+    try:
+        if workers == 1 or len(todo) <= 1:
+            for job in todo:
+                done(_run_job(job))
+        else:
+            import multiprocessing as mp
 
-        # fork where there is one: no re-import, and scripts need no ``__main__`` guard
-        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs), os.cpu_count() or 1), mp_context=ctx) as ex:
-            for rec in ex.map(_run_job, jobs, chunksize=1):
-                done(rec)
+            # fork where there is one: no re-import, and scripts need no ``__main__`` guard
+            ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+            from lidarnav._procs import exit_with_parent  # a killed run leaves no worker behind
+
+            n = min(workers, len(todo), os.cpu_count() or 1)
+            with ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=exit_with_parent) as ex:
+                for rec in ex.map(_run_job, todo, chunksize=1):
+                    done(rec)
+    finally:
+        if store is not None:
+            store.close()
     records.sort(key=lambda r: (r["world"], r["trial"]))
     result = {
         **summarize(records),
@@ -410,7 +436,10 @@ def run_barn(
         "records": records,
     }
     if out is not None:
+        from lidarnav.eval.records import discard, partial_path
+
         write_results(out, result)
+        discard(partial_path(out))  # the results are in place: a later run evaluates afresh
     return result
 
 

@@ -453,6 +453,9 @@ _WORKER: dict = {}
 def _worker_init(controller: str, model: str | None, robot: str, params: dict) -> None:
     import torch
 
+    from lidarnav._procs import exit_with_parent
+
+    exit_with_parent()  # a killed evaluation leaves no worker behind
     torch.set_num_threads(1)
     _WORKER["ctl"] = build_controller(controller, model, robot, **params)
 
@@ -469,21 +472,72 @@ def evaluate(
     workers: int = 1,
     controller_params: dict | None = None,
     progress=None,
+    record_file=None,
 ) -> list[dict]:
     """Run ``episodes`` with one controller (``"classic"`` for the navigator); records in episode order.
     ``progress(record, done, total)`` is called after each episode. The controller is built once per process
-    (in the parent first, so a bad model fails before any episode runs)."""
+    (in the parent first, so a bad model fails before any episode runs). ``record_file`` (a JSON-lines sidecar,
+    :mod:`lidarnav.eval.records`): each finished record is appended to it, and a rerun with the same arguments
+    takes the records found there and runs only the other episodes (a sidecar of other arguments is refused with
+    ``CheckpointError``); the caller removes it once the results are saved."""
     cfg = config or ILEvalConfig()
     params = dict(controller_params or {})
     ctl = build_controller(controller, model, cfg.robot, **params)
-    records: list[dict] = []
-    if workers <= 1 or len(episodes) <= 1:
-        for ep in episodes:
-            rec = run_episode(ep, ctl, cfg)
-            records.append(rec)
-            if progress:
-                progress(rec, len(records), len(episodes))
-        return records
+    store = None
+    if record_file is not None:
+        from lidarnav.eval.records import RecordStore
+
+        store = RecordStore(record_file, _record_header(episodes, controller, model, cfg, params), "episode")
+    try:
+        return _evaluate(episodes, ctl, controller, model, cfg, workers, params, progress, store)
+    finally:
+        if store is not None:
+            store.close()
+
+
+def _record_header(episodes, controller: str, model, cfg: ILEvalConfig, params: dict) -> dict:
+    """What the records of an evaluation depend on (a resumed run must match it)."""
+    import hashlib
+    import json
+
+    from lidarnav.eval.records import normalise
+
+    if len({ep.index for ep in episodes}) != len(episodes):
+        raise ConfigError("episodes must have distinct indices to be recorded")
+    weights = None
+    if controller.startswith("il-"):
+        from lidarnav.learning.dataset import file_sha256
+        from lidarnav.learning.il_controller import resolve_weights
+
+        weights = file_sha256(resolve_weights(params.get("model", model or "il-cnn-compact")))
+    eps = json.dumps(normalise([asdict(ep) for ep in episodes]), sort_keys=True).encode()
+    return {
+        "evaluation": "il",
+        "controller": controller,
+        "model": None if model is None else str(model),
+        "weights_sha256": weights,
+        "controller_params": params,
+        "config": asdict(cfg),
+        "episodes": len(episodes),
+        "episodes_sha256": hashlib.sha256(eps).hexdigest(),
+    }
+
+
+def _evaluate(episodes, ctl, controller, model, cfg, workers, params, progress, store) -> list[dict]:
+    by_index: dict[int, dict] = {}
+    if store is not None:
+        by_index = {ep.index: store.get(ep.index) for ep in episodes if ep.index in store}
+    todo = [ep for ep in episodes if ep.index not in by_index]
+
+    def finish(rec: dict) -> None:
+        by_index[rec["episode"]] = store.append(rec) if store is not None else rec
+        if progress:
+            progress(rec, len(by_index), len(episodes))
+
+    if workers <= 1 or len(todo) <= 1:
+        for ep in todo:
+            finish(run_episode(ep, ctl, cfg))
+        return [by_index[ep.index] for ep in episodes]
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -494,13 +548,10 @@ def evaluate(
         initializer=_worker_init,
         initargs=(controller, model, cfg.robot, params),
     ) as pool:
-        futs = {pool.submit(_worker_run, ep, cfg): ep.index for ep in episodes}
+        futs = {pool.submit(_worker_run, ep, cfg): ep.index for ep in todo}
         for f in as_completed(futs):
-            rec = f.result()
-            records.append(rec)
-            if progress:
-                progress(rec, len(records), len(episodes))
-    return sorted(records, key=lambda r: r["episode"])
+            finish(f.result())
+    return sorted(by_index.values(), key=lambda r: r["episode"])
 
 
 def _aggregate(recs: list[dict]) -> dict:
@@ -572,13 +623,15 @@ def paper_protocol(
     config: ILEvalConfig | None = None,
     workers: int = 1,
     progress=None,
+    record_file=None,
 ) -> dict:
-    """Run the paper's 4 x 5 experiments; returns {"records", "summary", "tables"} (tables as text)."""
+    """Run the paper's 4 x 5 experiments; returns {"records", "summary", "tables"} (tables as text).
+    ``record_file``: as :func:`evaluate`'s (resumable)."""
     from lidarnav.eval.il_tables import paper_tables
 
     cfg = config or ILEvalConfig()
     eps = paper_episodes(seed, cfg)
-    recs = evaluate(eps, controller, model, cfg, workers, progress=progress)
+    recs = evaluate(eps, controller, model, cfg, workers, progress=progress, record_file=record_file)
     summary = summarise(recs, controller=controller, model=model, seed=seed, protocol="paper")
     summary["per_environment"] = {
         name: _aggregate([r for r in recs if r["name"] == name]) for name in PAPER_ENVIRONMENTS
@@ -645,7 +698,9 @@ def run_cli(
     privileged_map: bool = False,
 ) -> tuple[str, dict]:
     """Everything ``lidarnav eval il`` does; returns (human-readable text, JSON summary). ``overrides``: fields
-    of :class:`ILEvalConfig` (``--set time_base=10``)."""
+    of :class:`ILEvalConfig` (``--set time_base=10``). With ``out``, finished records go to ``out.partial.jsonl``
+    as they come (:mod:`lidarnav.eval.records`): a killed run rerun with the same arguments resumes from them and
+    writes the same records; the sidecar is removed once ``out`` is written."""
     import dataclasses
     import json
 
@@ -663,12 +718,15 @@ def run_cli(
     cfg = ILEvalConfig(**{**cond, **(overrides or {})})
     name = resolve_controller(controller, model)
     wall0 = time.perf_counter()
+    from lidarnav.eval.records import discard, partial_path
+
+    sidecar = None if out is None else partial_path(out)
     if paper:
-        res = paper_protocol(name, model, seed, cfg, workers, progress=progress)
+        res = paper_protocol(name, model, seed, cfg, workers, progress=progress, record_file=sidecar)
         recs, summary, text = res["records"], res["summary"], res["tables"]
     else:
         eps = make_episodes(kinds.split(","), episodes, seed, cfg)
-        recs = evaluate(eps, name, model, cfg, workers, progress=progress)
+        recs = evaluate(eps, name, model, cfg, workers, progress=progress, record_file=sidecar)
         summary = summarise(recs, controller=name, model=model, seed=seed)
         text = ""
     summary.update(localization=cfg.localization, realism=cfg.realism, classic_map=cfg.classic_map, workers=workers,
@@ -677,4 +735,5 @@ def run_cli(
     if out is not None:
         atomic_write_text(out, json.dumps({"summary": summary, "config": config_dict(cfg), "records": recs},
                                           indent=1) + "\n")
+        discard(sidecar)  # the results are in place: a later run evaluates afresh
     return text, summary

@@ -468,6 +468,8 @@ def train(config: TrainILConfig | dict, dataset=None, resume: bool = False, log=
         raise ConfigError(
             f"{last_path} exists: pass resume=True (--resume) to continue it, or use another checkpoint_dir"
         )
+    for tmp in out.glob(".*.tmp"):  # a write killed before its rename (atomic_write_bytes): never read, removed
+        tmp.unlink(missing_ok=True)
 
     ds = dataset if dataset is not None else _open_dataset(cfg)
     for name, why in getattr(ds, "skipped", []) or []:
