@@ -407,3 +407,32 @@ def test_foxglove_live_view_on_localhost(tmp_path):
                 s.connect((ip, port))
     finally:
         lv.close()
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(2.0**23, 4e9) | st.floats(0, 1e4))
+def test_stamps_to_the_nanosecond(t):
+    back = M.from_time(M.to_time(t))
+    assert abs(back - t) <= 0.5e-9 + 1e-16 * t
+    if t >= 2.0**23:  # float spacing above 1 ns there: bit-identical (Unix times of real bags)
+        assert back == t
+
+
+def test_ros1_bag_to_ros2_reads_the_same(tmp_path):
+    """A ROS1 bag (log replay) written as a ROS 2 bag reads back into the same LaserLog (yaw within 1e-12 rad: it
+    goes through a quaternion)."""
+    from lidarnav.data import data_path
+    from lidarnav.io.laserlog import read_laser_log
+
+    src = data_path("rosbags", "mit-csail.sort.bag")
+    if not src.is_file():
+        pytest.skip(f"dataset file {src} not found")
+    a = read_laser_log(src)
+    B.write_laser_log(a, tmp_path / "mit.mcap")
+    b = read_laser_log(tmp_path / "mit.mcap")
+    assert len(a) == len(b) > 100
+    for x, y in zip(a.scans, b.scans, strict=True):
+        assert x.t == y.t and np.array_equal(x.ranges, y.ranges, equal_nan=True)
+        assert np.array_equal(x.angles, y.angles) and np.array_equal(x.laser_offset, y.laser_offset)
+        assert (x.range_min, x.range_max) == (y.range_min, y.range_max)
+        assert np.array_equal(x.odom[:2], y.odom[:2]) and abs(x.odom[2] - y.odom[2]) < 1e-12

@@ -23,7 +23,7 @@ poses of frames         ``tf2_msgs/msg/TFMessage``          map -> odom -> base_
 ======================  ==================================  =============================================
 
 Times are float seconds in lidarnav and ``builtin_interfaces/Time`` (sec, nanosec) in ROS: :func:`to_time` rounds
-to the nanosecond, so a time survives the round trip to within 0.5 ns.
+to the nearest nanosecond, so a time survives the round trip to within 0.5 ns (bit-identical for Unix times).
 """
 
 from __future__ import annotations
@@ -75,17 +75,21 @@ def deserialize(raw: bytes | memoryview, msgtype: str):
 
 
 # -- basics --------------------------------------------------------------------------------------------
+def time_ns(t: float) -> int:
+    """``t`` (s) to the nearest nanosecond, exactly (integer arithmetic on the float's ratio)."""
+    n, d = float(t).as_integer_ratio()
+    return (2 * n * 1_000_000_000 + d) // (2 * d)
+
+
 def to_time(t: float):
-    ns = int(round(float(t) * 1e9))
+    ns = time_ns(t)
     return _t("builtin_interfaces/msg/Time")(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 def from_time(stamp) -> float:
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
-
-
-def time_ns(t: float) -> int:
-    return int(round(float(t) * 1e9))
+    """The float nearest to the stamp (one correctly rounded division), so a float time whose spacing is coarser than
+    1 ns (any time > 2**23 s, e.g. Unix times) comes back bit-identical."""
+    return (int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)) / 1_000_000_000
 
 
 def header(t: float, frame: str):

@@ -212,8 +212,9 @@ def write_laser_log(log, out, storage: str | None = None) -> dict:
         off = log.scans[0].laser_offset if len(log) else np.zeros(3)
         rec = RunRecorder(w, {M.LASER: Mount(float(off[0]), float(off[1]), 0.0, float(off[2]))})
         for s in log.scans:
-            ang = np.asarray(s.angles)
-            scan = LaserScan(np.asarray(s.ranges, np.float32), ang.astype(np.float32), s.range_min, s.range_max, s.t)
+            # float64 bearings: angle_min / angle_increment are then the log's own float32 values again
+            scan = LaserScan(np.asarray(s.ranges, np.float32), np.asarray(s.angles, np.float64), s.range_min,
+                             s.range_max, s.t)
             pose = s.recorded_pose if s.recorded_pose is not None else None
             rec.step(s.t, scan=scan, odom=(s.odom, (0.0, 0.0)), pose=pose)
         counts = dict(w.counts)
@@ -264,7 +265,7 @@ def messages(path, topics: list[str] | None = None) -> Iterator[tuple[str, str, 
                 msg = ts.deserialize_cdr(raw, c.msgtype)
             except Exception as e:  # noqa: BLE001 - report the message that failed
                 raise LogFileError(path, 0, f"cannot decode a {c.msgtype} message on {c.topic} at {tns} ns: {e}") from e
-            yield c.topic, c.msgtype, tns * 1e-9, msg
+            yield c.topic, c.msgtype, tns / 1_000_000_000, msg
     finally:
         r.close()
 
@@ -361,7 +362,7 @@ def read_ros2bag(path, scan_topic: str | None = None, odom_topic: str | None = N
         key = (r.shape[0], float(m.angle_min), float(m.angle_increment))
         ang = cache.get(key)
         if ang is None:
-            ang = M.scan_angles(m).astype(np.float64)
+            ang = float(m.angle_min) + float(m.angle_increment) * np.arange(r.shape[0])  # as the ROS1 reader
             ang.setflags(write=False)
             cache[key] = ang
         off = _offset(static_tf, m.header.frame_id.lstrip("/"))
