@@ -246,9 +246,26 @@ def test_training_killed_mid_run_resumes_to_the_same_weights(tmp_path):
     best_a = torch.load(run / "best.pt", weights_only=True)
     best_b = torch.load(ref / "best.pt", weights_only=True)
     _same_state(best_a, best_b)
+    ha, hb = (json.loads((d / "history.json").read_text()) for d in (run, ref))
+    assert _strip(ha) == _strip(hb) and len(ha) == 5
     sa = json.loads((run / "summary.json").read_text())
     sb = json.loads((ref / "summary.json").read_text())
     assert {k: v for k, v in sa.items() if k != "weights"} == {k: v for k, v in sb.items() if k != "weights"}
+
+
+def test_kill_after_the_last_checkpoint_still_ends_complete(tmp_path):
+    from lidarnav.learning.train_il import train
+
+    run = tmp_path / "run"
+    cfg = {**_train_cfg(run), "epochs": 2, "synthetic": {"episodes": 4, "steps": 8, "seed": 0}}
+    train(cfg, log=lambda *a, **k: None)
+    full = json.loads((run / "history.json").read_text())
+    # killed after the last epoch's last.pt: history.json of the epoch before, no summary.json
+    (run / "history.json").write_text(json.dumps(full[:1]))
+    (run / "summary.json").unlink()
+    s = train(cfg, resume=True, log=lambda *a, **k: None)
+    assert s["epochs_done"] == 2 and json.loads((run / "history.json").read_text()) == full
+    assert (run / "summary.json").is_file()
 
 
 def test_half_written_checkpoint_is_refused(tmp_path):

@@ -603,6 +603,8 @@ def train(config: TrainILConfig | dict, dataset=None, resume: bool = False, log=
 
     if best_epoch < 0:
         raise CheckpointError(f"{out}: no epoch was trained, nothing to export")
+    # again: a run killed between the last epoch's last.pt and its history.json resumes straight to here
+    atomic_write_text(out / "history.json", json.dumps(history, indent=2) + "\n")
     best_model, _ = load_weights(out / "best.pt")
     if cfg.torchscript:
         export_torchscript(best_model, out / "model.ts")
