@@ -229,3 +229,48 @@ def compare_cmd(
     if not json_only:
         typer.echo(compare_text(res))
     typer.echo(json.dumps(res))
+
+
+@eval_app.command("faults")
+def faults_cmd(
+    controller: str = typer.Option("all", "--controller", help="all | names, comma-separated (see --list)"),
+    faults: str = typer.Option("all", "--faults", help="all | fault names, comma-separated (see --list)"),
+    episodes: int = typer.Option(20, "--episodes", min=1, help="episodes per cell (the same in every cell)"),
+    seed: int = typer.Option(0, "--seed", min=0, help="evaluation seed: worlds and start/goal pairs"),
+    kinds: str = typer.Option("corridor,office,hall", "--kinds", help="world kinds, comma-separated"),
+    safety: bool = typer.Option(False, "--safety", help="the collision monitor between controller and motors"),
+    workers: int = typer.Option(1, "--workers", min=1, help="parallel processes"),
+    out: Path | None = typer.Option(None, "--out", "-o", help="folder: faults.json/.csv/.png + cells/ (resumable)"),
+    list_: bool = typer.Option(False, "--list", help="list the registered controllers and faults, then exit"),
+    json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
+    progress: bool = typer.Option(False, "--progress", help="one line per finished cell on stderr"),
+) -> None:
+    """Every registered controller under every registered fault, on the same episodes (realism on).
+
+    Example: lidarnav eval faults --controller all --faults all --episodes 20 --seed 0 --safety --workers 2 --json
+    """
+    from lidarnav.eval.faults import fault_controllers, matrix_table, run_matrix
+    from lidarnav.sim.faults import FAULTS
+
+    if list_:
+        typer.echo("controllers: " + ", ".join(fault_controllers()))
+        for f in FAULTS.values():
+            typer.echo(f"{f.name:22s} {f.description}")
+        typer.echo(json.dumps({"controllers": list(fault_controllers()), "faults": list(FAULTS)}))
+        return
+
+    def report(cell: dict, wall: float) -> None:
+        typer.echo(f"[{wall:.0f} s] {cell['controller']} / {cell['fault']}: success {cell['success']:.2f}, "
+                   f"collision {cell['collision']:.2f} ({cell['episodes']} episodes)", err=True)
+
+    try:
+        res = run_matrix(controller, faults, episodes, seed, kinds, safety, workers, out,
+                         progress=report if progress else None)
+    except LidarnavError as e:
+        _fail(e)
+    if not json_only:
+        typer.echo(matrix_table(res))
+    keys = ("controller", "fault", "applies", "episodes", "success", "collision", "timeout", "stopped",
+            "mean_collision_speed_mps", "safety")
+    typer.echo(json.dumps({"cells": [{k: c.get(k) for k in keys} for c in res["cells"]],
+                           "settings": {k: v for k, v in res["settings"].items() if k != "config"}}))

@@ -48,6 +48,7 @@ from lidarnav.robot import Command, RobotConfig, RobotState, preset
 from lidarnav.sensors import Lidar2D, Mount, WheelOdometry
 from lidarnav.sensors.proprio import WheelOdometryConfig
 from lidarnav.sensors.raycast import clearance
+from lidarnav.sim.faults import fault as get_fault
 from lidarnav.sim.realism import RealismConfig, realism_config
 from lidarnav.sim.simulator import Simulator
 from lidarnav.world.grid import OccupancyGrid
@@ -104,6 +105,12 @@ class NavigatorConfig:
     obstacle_band_low: float = 0.05  # m above the floor
     sensed_map: dict = field(default_factory=dict)  # SensedMapConfig fields (obstacle_range, raytrace_range, ...)
     lidar_height: float = 0.2  # m: a planar scanner low enough to see furniture (the p3dx preset's 0.6 m is its VLP-16)
+    # a registered fault (lidarnav.sim.faults) on the live sensors, actuators or world; faults of latency or slip
+    # need realism on
+    fault: str = "none"
+    # the collision monitor (lidarnav.navigation.safety) between every command (recoveries too) and the motors
+    safety: bool = False
+    safety_params: dict = field(default_factory=dict)  # CollisionMonitorConfig fields
 
     def __post_init__(self) -> None:
         if self.localization not in LOCALIZATION_MODES:
@@ -118,6 +125,9 @@ class NavigatorConfig:
             raise ConfigError("trans_stopped_velocity and rot_stopped_velocity must be >= 0")
         if self.plan_radius is not None and not (math.isfinite(self.plan_radius) and self.plan_radius >= 0):
             raise ConfigError(f"plan_radius must be a finite number >= 0 or None, got {self.plan_radius!r}")
+        f = get_fault(self.fault)
+        if f.needs_realism and not self.realism:
+            raise ConfigError(f"fault {f.name!r} acts through the realism layer: set realism=True")
 
 
 @dataclass
@@ -141,6 +151,10 @@ class NavResult:
     map: str = "sensed"
     localization: str = "scan_matching"
     realism: bool = False
+    fault: str = "none"
+    safety: bool = False
+    collision_speed_mps: float = 0.0  # |v| the robot had when it touched (0 without a collision)
+    safety_stats: dict = field(default_factory=dict)
     trajectory: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 6)))
     global_path: np.ndarray | None = field(repr=False, default=None)
 
@@ -165,15 +179,16 @@ class Navigator:
         static_map: OccupancyGrid | None = None,
         static_unknown: np.ndarray | None = None,
     ) -> None:
-        self.scene = scene
-        self.robot = preset(robot) if isinstance(robot, str) else robot
         self.config = c = config or NavigatorConfig()
+        self.fault = f = get_fault(c.fault)
+        self.scene = scene = f.world(scene, seed)
+        self.robot = preset(robot) if isinstance(robot, str) else robot
         r = self.robot
         if c.map == "given" and static_map is None:
             raise ConfigError('map="given" needs the static_map the task provides')
         self.realism: RealismConfig | None = None
         if c.realism:
-            self.realism = realism_config(r.name, c.realism_params, seed + 2)
+            self.realism = realism_config(r.name, f.realism_params(c.realism_params), seed + 2)
         self.lidar = Lidar2D(
             fov=c.lidar_fov,
             n_beams=c.lidar_beams,
@@ -183,8 +198,12 @@ class Navigator:
             mount=Mount(r.lidar_mount[0], r.lidar_mount[1], c.lidar_height, 0.0),
             seed=seed,
         )
+        self.lidar.set_faults(f.lidar)
         slip = self.realism.odometry_noise if self.realism is not None else c.odometry_slip
-        self.odom = WheelOdometry(WheelOdometryConfig(slip_std=slip, robot=r, seed=seed + 1))
+        self.odom = WheelOdometry(
+            WheelOdometryConfig(slip_std=slip, robot=r, seed=seed + 1, wheel_radius_error=f.odometry_scale),
+            faults=f.odometry,
+        )
         sensors = {"scan": self.lidar, "odom": self.odom}
         self.lidar3d = None
         if c.lidar3d:
@@ -192,10 +211,16 @@ class Navigator:
 
             self.lidar3d = Lidar3D(
                 Lidar3DConfig(mount=Mount(r.lidar_mount[0], r.lidar_mount[1], r.lidar_mount[2], 0.0), noise_std=0.01,
-                              seed=seed + 3)
+                              seed=seed + 3),
+                faults=f.lidar,
             )
             sensors["cloud"] = self.lidar3d
-        self.sim = Simulator(scene, r, sensors, dt=c.dt, goal_tolerance=0.0, realism=self.realism)
+        self.sim = Simulator(scene, r, sensors, dt=c.dt, goal_tolerance=0.0, realism=self.realism, actuator=f.actuator)
+        self.monitor = None
+        if c.safety:
+            from lidarnav.navigation.safety import CollisionMonitor
+
+            self.monitor = CollisionMonitor(r, c.safety_params)
         band = (scene.ground_z + 0.02, scene.ground_z + r.height)
         # the inscribed band of the global costmap: the robot's inscribed radius, or plan_radius when set (a
         # rectangular robot driven by a circular-footprint controller plans with its bounding radius)
@@ -224,6 +249,8 @@ class Navigator:
         self._last_scan = None
         self._limit = float(c.time_limit or 0.0)  # the run's time limit (route-based when time_limit is None)
         self._motion_start: float | None = None
+        self._collision_speed = 0.0
+        self._scan_t = -math.inf
 
     # -- pieces ---------------------------------------------------------------------------------
     @property
@@ -247,8 +274,11 @@ class Navigator:
         if self.config.scan_median > 1:
             scan = filter_scan(scan, self.config.scan_median)
         odom_pose = self.odom.pose if self.odom.pose is not None else st.pose()
-        pts = self._scan_base_points(scan) if self.config.localization == "scan_matching" else None
         ts = float(getattr(scan, "t", st.t))
+        # a scan whose stamp has not advanced (a frozen driver repeats its last message) is not new information
+        fresh = reset or ts > self._scan_t
+        self._scan_t = ts if fresh else self._scan_t
+        pts = self._scan_base_points(scan) if self.config.localization == "scan_matching" and fresh else None
         # only the ground-truth oracle is handed the true pose; every other mode estimates it
         oracle = (st.x, st.y, st.theta) if self.config.localization == "ground_truth" else None
         if reset:
@@ -257,7 +287,7 @@ class Navigator:
             self.localizer.update(st.t, odom_pose, pts, ts, oracle_pose=oracle)
         self.match_stats = dict(self.localizer.stats)
         self._last_scan = scan if cloud is None else self._merge_cloud(scan, cloud)
-        if self.sensed is None:
+        if self.sensed is None or not fresh:
             return
         # the pose the scan was taken from (estimated; the oracle's is the simulator's past true pose)
         sp = self.sim.state_at(ts) if self.config.localization == "ground_truth" else RobotState(
@@ -345,6 +375,9 @@ class Navigator:
         self._new_map(start_xy, goal)
         self.sense(obs["scan"], reset=True, cloud=obs.get("cloud"))
         self.controller.reset()
+        self._collision_speed = 0.0
+        if self.monitor is not None:
+            self.monitor.reset()
         res = self.plan(self.pose_estimate()[:2], goal)
         plan_ms = [res.time_ms]
         replans = 1
@@ -438,6 +471,9 @@ class Navigator:
                 t0 = time.perf_counter()
                 cmd = self.controller.act(o, ctrl_goal)
                 ctrl_ms.append((time.perf_counter() - t0) * 1e3)
+            if self.monitor is not None:
+                cmd = self._guard(t, cmd, obs)
+            v_before = self.sim.state.v
             step = self.sim.step(cmd)
             obs = step.observation
             self.sense(obs["scan"], cloud=obs.get("cloud"))
@@ -449,8 +485,17 @@ class Navigator:
             k += 1
             if step.collided:
                 reason = "collision"
+                self._collision_speed = abs(v_before)
                 break
         return self._result(success, reason, goal, recoveries, replans, plan_ms, ctrl_ms, wall0, path, min_clear)
+
+    def _guard(self, t: float, cmd: Command, obs) -> Command:
+        """The collision monitor's verdict on ``cmd`` from the raw scan (and 3D sweep) of this step."""
+        m = self.lidar.mount
+        m3 = self.lidar3d.mount if self.lidar3d is not None else None
+        src = self.monitor.sources(obs.get("scan"), (m.x, m.y, m.yaw), obs.get("cloud"), m3)
+        odom = self.odom.pose if self.odom.pose is not None else None
+        return self.monitor.filter(t, cmd, src, self._measured_twist(obs), odom)
 
     def _measured_twist(self, obs) -> tuple[float, float]:
         """The twist the robot measures (wheel odometry's; the true one under ground-truth localisation)."""
@@ -558,6 +603,10 @@ class Navigator:
             map=c.map,
             localization=c.localization,
             realism=self.realism is not None,
+            fault=self.fault.name,
+            safety=self.monitor is not None,
+            collision_speed_mps=float(self._collision_speed),
+            safety_stats=dict(self.monitor.stats) if self.monitor is not None else {},
             trajectory=tr,
             global_path=path,
         )

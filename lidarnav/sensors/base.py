@@ -37,8 +37,11 @@ class Faults:
     """Faults applied to a sensor's output while ``t_start <= t < t_end``.
 
     drop_prob: fraction of beams / points that return nothing (inf); nan_prob / inf_prob: readings
-    replaced by NaN / +inf; frozen: the output stops updating (the last good reading repeats);
-    blackout: a camera returns black frames (a LiDAR returns all-inf).
+    replaced by NaN / +inf; frozen: the output stops updating (the last good reading repeats, its time stamp
+    included, so a consumer can see that it is stale); blackout: a camera returns black frames (a LiDAR returns
+    all-inf); scale, bias: every finite reading becomes ``scale * value + bias`` (a LiDAR's range calibration
+    error, an IMU's gyro bias, an odometry's scale error; LiDAR ranges stay >= 0). ``period`` > 0 repeats the
+    window [t_start, t_end) every ``period`` seconds (black-out windows).
     """
 
     drop_prob: float = 0.0
@@ -46,8 +49,11 @@ class Faults:
     inf_prob: float = 0.0
     frozen: bool = False
     blackout: bool = False
+    scale: float = 1.0
+    bias: float = 0.0
     t_start: float = 0.0
     t_end: float = math.inf
+    period: float = 0.0
 
     def __post_init__(self) -> None:
         for f in ("drop_prob", "nan_prob", "inf_prob"):
@@ -56,13 +62,26 @@ class Faults:
                 raise SensorError(f"Faults.{f} must be in [0, 1], got {v}")
         if not self.t_start <= self.t_end:
             raise SensorError(f"Faults window needs t_start <= t_end, got {self.t_start} > {self.t_end}")
+        if not (math.isfinite(self.scale) and self.scale > 0 and math.isfinite(self.bias)):
+            raise SensorError(f"Faults needs a finite scale > 0 and a finite bias, got {self.scale}, {self.bias}")
+        if not (math.isfinite(self.period) and self.period >= 0):
+            raise SensorError(f"Faults.period must be a finite number >= 0, got {self.period}")
+        if self.period > 0 and not self.t_end - self.t_start < self.period:
+            raise SensorError(f"Faults: a repeating window must be shorter than its period {self.period}")
 
     def active(self, t: float) -> bool:
+        if self.period > 0:
+            if t < self.t_start:
+                return False
+            return (t - self.t_start) % self.period < self.t_end - self.t_start
         return self.t_start <= t < self.t_end
 
     @property
     def any(self) -> bool:
-        return bool(self.drop_prob or self.nan_prob or self.inf_prob or self.frozen or self.blackout)
+        return bool(
+            self.drop_prob or self.nan_prob or self.inf_prob or self.frozen or self.blackout or self.scale != 1.0
+            or self.bias != 0.0
+        )
 
 
 class Sensor:
@@ -87,6 +106,9 @@ class Sensor:
     def set_faults(self, faults: Faults | None) -> None:
         self.faults = faults or Faults()
 
+    # readings that are ranges (LiDARs) stay >= 0 under a bias
+    _nonnegative = False
+
     def _corrupt(self, values: np.ndarray, t: float) -> np.ndarray:
         """Apply beam-level faults in place to a float array of readings."""
         f = self.faults
@@ -96,6 +118,10 @@ class Sensor:
             values[...] = np.inf
             return values
         flat = values.reshape(-1)
+        if f.scale != 1.0 or f.bias != 0.0:
+            fin = np.isfinite(flat)
+            out = flat[fin] * f.scale + f.bias
+            flat[fin] = np.maximum(out, 0.0) if self._nonnegative else out
         for prob, fill in ((f.drop_prob, np.inf), (f.nan_prob, np.nan), (f.inf_prob, np.inf)):
             if prob > 0:
                 flat[self.rng.random(flat.shape[0]) < prob] = fill

@@ -71,6 +71,7 @@ class Lidar2D(Sensor):
 
     name = "lidar2d"
     exteroceptive = True
+    _nonnegative = True
 
     def __init__(self, config: Lidar2DConfig | None = None, faults: Faults | None = None, **kw) -> None:
         self.config = config or Lidar2DConfig(**kw)
@@ -160,6 +161,7 @@ class Lidar3DScan:
 class Lidar3D(Sensor):
     name = "lidar3d"
     exteroceptive = True
+    _nonnegative = True
 
     def __init__(self, config: Lidar3DConfig | None = None, faults: Faults | None = None, **kw) -> None:
         self.config = config or Lidar3DConfig(**kw)

@@ -65,6 +65,7 @@ class Simulator:
         collision_band: tuple[float, float] | None = None,
         record: bool = True,
         realism: RealismConfig | None = None,
+        actuator=None,
     ) -> None:
         if not (dt > 0 and math.isfinite(dt)):
             raise ConfigError(f"dt must be > 0, got {dt}")
@@ -79,6 +80,8 @@ class Simulator:
         if realism is not None and not isinstance(realism, RealismConfig):
             raise ConfigError(f"realism must be a RealismConfig or None, got {type(realism).__name__}")
         self.realism = realism
+        # an ActuatorFault (lidarnav.sim.faults) between the command and the motors, or None
+        self.actuator = actuator
         self._hist: list[tuple] = []  # recent (t, x, y, theta, v, omega) for delayed sensor reads
         self.state = RobotState()
         self.goal: tuple[float, float] | None = None
@@ -216,6 +219,8 @@ class Simulator:
                 raise InvalidCommandError(f"command must be a Command or a (v, omega) pair, got {command!r}") from e
             command = Command(v, w)
         st = self.state
+        if self.actuator is not None:
+            command = self.actuator.apply(st.t, command, self.robot.wheel_base)
         contact = -1
         if self.collided:  # stays in contact until reset
             new = RobotState(st.x, st.y, st.theta, 0.0, 0.0, 0.0, 0.0, st.t + self.dt)

@@ -1,0 +1,339 @@
+"""A collision monitor between any controller and the motors (Nav2's collision_monitor, issue 23).
+
+It sees only raw sensor data — the 2D scan and the 3D sweep's points above the floor (a height pass-through:
+``min_height`` .. ``max_height`` above the ground, in the base frame) — never the map, the plan or the pose
+estimate, and it is the last thing each command passes on its way to the motors: the classic navigator
+(``NavigatorConfig.safety``, recoveries included) and the learned controllers' episodes (``ILEvalConfig.safety``)
+call :meth:`CollisionMonitor.filter` right before the simulator step.
+
+Parameter names follow Nav2's collision monitor. Each :class:`PolygonConfig` has an ``action_type``:
+
+- ``stop``: ``min_points`` or more points inside the polygon → zero velocity;
+- ``slowdown``: → the command scaled by ``slowdown_ratio``;
+- ``limit``: → |v| <= ``linear_limit``, |ω| <= ``angular_limit``;
+- ``approach``: the footprint (padded by ``footprint_padding``) is moved along the commanded arc for
+  ``time_before_collision`` seconds in steps of ``simulation_time_step``; when it would hold ``min_points``
+  points after T seconds, the command is scaled by T / ``time_before_collision`` (Nav2's approach rule), so the
+  robot slows as the contact nears and stops short of it.
+
+Polygons are in the base frame (``points``) or the footprint padded by ``footprint_padding``; ``direction``
+(``forward`` / ``backward`` / ``any``) makes one active only while the command moves that way (what Nav2's
+VelocityPolygon does by velocity ranges), so a stop zone ahead does not hold a robot that backs away.
+
+Fail-safe: a source whose newest reading is older than ``source_timeout`` (a frozen or dead driver), missing,
+or with fewer than ``min_valid_returns`` finite returns (a black-out) stops the robot until fresh data comes.
+``base_shift_correction`` moves each source's points from its stamp to now with the measured twist.
+``point_memory`` (s): points seen in the last seconds are kept in the odometry frame (5 cm cells, within
+``memory_range`` of the robot) and checked with the fresh ones — a VLP-16 on a 0.6 m mast stops seeing a
+0.2 m box 1.5 m ahead (below its lowest ring), so without memory it would drive into what it saw a moment
+before. Points inside the footprint cannot be obstacles (the robot would be touching them) and are dropped.
+The approach check moves the footprint along the commanded arc and along the measured one (the twist the
+wheels report), taking the earlier contact: a command that is delayed, saturated or under-delivered by a weak
+wheel does not move the robot the way it says.
+``allow_rotation``: when the command is stopped but turning in place is free over the whole horizon, the
+rotation passes (a robot held at a wall can still turn away; Nav2 has no such rule). NaN readings are no
+returns.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lidarnav.errors import ConfigError
+from lidarnav.robot import Command, RobotConfig, integrate_arc
+
+ACTIONS = ("stop", "slowdown", "limit", "approach")
+DIRECTIONS = ("forward", "backward", "any")
+
+
+@dataclass(frozen=True)
+class PolygonConfig:
+    name: str
+    action_type: str
+    points: tuple[tuple[float, float], ...] | None = None  # base-frame polygon (convex); None: padded footprint
+    footprint_padding: float = 0.0
+    min_points: int = 3
+    slowdown_ratio: float = 0.5
+    linear_limit: float = 0.5
+    angular_limit: float = 1.0
+    time_before_collision: float = 1.2
+    simulation_time_step: float = 0.05
+    direction: str = "any"
+
+    def __post_init__(self) -> None:
+        if self.action_type not in ACTIONS:
+            raise ConfigError(f"polygon {self.name!r}: action_type must be one of {ACTIONS}, got {self.action_type!r}")
+        if self.direction not in DIRECTIONS:
+            raise ConfigError(f"polygon {self.name!r}: direction must be one of {DIRECTIONS}, got {self.direction!r}")
+        if self.points is not None and len(self.points) < 3:
+            raise ConfigError(f"polygon {self.name!r}: points needs at least 3 vertices")
+        if not (self.min_points >= 1 and 0 <= self.slowdown_ratio <= 1 and self.footprint_padding >= 0):
+            raise ConfigError(f"polygon {self.name!r}: need min_points >= 1, slowdown_ratio in [0, 1], padding >= 0")
+        if self.action_type == "approach" and not (
+            self.time_before_collision > 0 and 0 < self.simulation_time_step <= self.time_before_collision
+        ):
+            raise ConfigError(f"polygon {self.name!r}: need 0 < simulation_time_step <= time_before_collision")
+
+
+def default_polygons(robot: RobotConfig) -> tuple[PolygonConfig, ...]:
+    """A stop box just ahead of (and behind) the footprint, a slow-down box ahead, and the approach footprint.
+    Sized for <= 0.5 m/s with up to 0.3 s of command latency: 0.5 m/s x 0.3 s + braking at max_acc."""
+    if robot.footprint == "circle":
+        front, rear, hw = robot.radius, -robot.radius, robot.radius
+    else:
+        front, rear, hw = 0.5 * robot.length, -0.5 * robot.length, 0.5 * robot.width
+    return (
+        PolygonConfig("PolygonStop", "stop", ((0.0, -hw), (front + 0.10, -hw), (front + 0.10, hw), (0.0, hw)),
+                      direction="forward"),
+        PolygonConfig("PolygonStopRear", "stop", ((rear - 0.10, -hw), (0.0, -hw), (0.0, hw), (rear - 0.10, hw)),
+                      direction="backward"),
+        PolygonConfig("PolygonSlow", "slowdown", ((0.0, -hw), (front + 0.40, -hw), (front + 0.40, hw), (0.0, hw)),
+                      slowdown_ratio=0.6, direction="forward"),
+        PolygonConfig("FootprintApproach", "approach", None, footprint_padding=0.06, time_before_collision=1.2),
+    )
+
+
+@dataclass
+class CollisionMonitorConfig:
+    polygons: tuple[PolygonConfig, ...] | None = None  # None: default_polygons(robot)
+    source_timeout: float = 0.3  # s
+    base_shift_correction: bool = True
+    min_height: float = 0.05  # m above the floor: 3D points below are ground
+    max_height: float | None = None  # m above the floor; None: the robot's height
+    max_range: float = 4.0  # m: farther points cannot matter within the horizon
+    min_valid_returns: int = 10
+    allow_rotation: bool = True
+    point_memory: float = 10.0  # s (0 = off)
+    memory_range: float = 3.0  # m
+    memory_cell: float = 0.05  # m
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not (self.source_timeout > 0 and self.max_range > 0 and self.min_valid_returns >= 0):
+            raise ConfigError("CollisionMonitorConfig needs source_timeout > 0, max_range > 0, min_valid_returns >= 0")
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> CollisionMonitorConfig:
+        d = dict(d or {})
+        polys = d.pop("polygons", None)
+        try:
+            cfg = cls(**d)
+        except TypeError as e:
+            raise ConfigError(f"unknown collision monitor setting in {sorted(d)}: {e}") from None
+        if polys is not None:
+            cfg.polygons = tuple(p if isinstance(p, PolygonConfig) else PolygonConfig(**p) for p in polys)
+        return cfg
+
+
+@dataclass(frozen=True)
+class Source:
+    """One sensor's newest reading as base-frame points: ``points`` (N, 2) obstacle points, ``stamp`` (s),
+    ``valid_returns`` the reading's finite returns (ground included: they prove the sensor sees)."""
+
+    name: str
+    points: np.ndarray
+    stamp: float
+    valid_returns: int
+
+
+def scan_source(scan, mount, name: str = "scan") -> Source | None:
+    """A Source from a LaserScan and the LiDAR's (x, y, yaw) on the base; None when there is no scan."""
+    if scan is None:
+        return None
+    from lidarnav.planning.dwa import scan_points_base
+
+    r = np.asarray(scan.ranges)
+    valid = int(np.count_nonzero(np.isfinite(r)))
+    return Source(name, scan_points_base(scan, mount), float(scan.t), valid)
+
+
+def cloud_source(sweep, mount, min_z: float, max_z: float, name: str = "cloud") -> Source | None:
+    """A Source from a Lidar3D sweep: its points between ``min_z`` and ``max_z`` above the floor (the mount's
+    ``z`` is its height), in the base frame. ``mount`` is a :class:`~lidarnav.sensors.base.Mount`."""
+    if sweep is None:
+        return None
+    xyz = np.asarray(sweep.cloud.xyz, dtype=np.float64)
+    ok = np.all(np.isfinite(xyz), axis=1)
+    xyz = xyz[ok]
+    z = xyz[:, 2] + mount.z
+    band = (z >= min_z) & (z <= max_z)
+    c, s = math.cos(mount.yaw), math.sin(mount.yaw)
+    px = c * xyz[band, 0] - s * xyz[band, 1] + mount.x
+    py = s * xyz[band, 0] + c * xyz[band, 1] + mount.y
+    return Source(name, np.column_stack([px, py]), float(sweep.t), int(len(xyz)))
+
+
+class CollisionMonitor:
+    """``filter(t, command, sources, twist)`` → the command the motors get. ``stats`` counts the actions."""
+
+    def __init__(self, robot: RobotConfig, config: CollisionMonitorConfig | dict | None = None) -> None:
+        self.robot = robot
+        self.config = c = config if isinstance(config, CollisionMonitorConfig) else CollisionMonitorConfig.from_dict(
+            config)
+        self.polygons = c.polygons if c.polygons is not None else default_polygons(robot)
+        self.max_z = c.max_height if c.max_height is not None else robot.height
+        self._last_stamp: dict[str, float] = {}
+        self.stats: dict[str, int] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        self._memory = np.empty((0, 3))  # odometry-frame x, y, time seen
+        self.stats = {"steps": 0, "stop": 0, "slowdown": 0, "limit": 0, "approach": 0, "failsafe": 0, "rotation": 0}
+
+    def sources(self, scan=None, scan_mount=(0.0, 0.0, 0.0), sweep=None, sweep_mount=None) -> list[Source | None]:
+        out: list[Source | None] = []
+        if scan is not None or sweep is None:
+            out.append(scan_source(scan, scan_mount))
+        if sweep is not None:
+            out.append(cloud_source(sweep, sweep_mount, self.config.min_height, self.max_z))
+        return out
+
+    # -- geometry ---------------------------------------------------------------------------------
+    def _inside(self, poly: PolygonConfig, q: np.ndarray) -> np.ndarray:
+        """Points q (..., N, 2) in the robot frame inside the polygon (bool (..., N))."""
+        r = self.robot
+        pad = poly.footprint_padding
+        if poly.points is None:
+            if r.footprint == "circle":
+                return q[..., 0] ** 2 + q[..., 1] ** 2 <= (r.radius + pad) ** 2
+            return (np.abs(q[..., 0]) <= 0.5 * r.length + pad) & (np.abs(q[..., 1]) <= 0.5 * r.width + pad)
+        v = np.asarray(poly.points, dtype=np.float64)
+        area2 = float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]))
+        if area2 < 0:
+            v = v[::-1]
+        e = np.roll(v, -1, axis=0) - v
+        inside = np.ones(q.shape[:-1], dtype=bool)
+        for k in range(len(v)):
+            cross = e[k, 0] * (q[..., 1] - v[k, 1]) - e[k, 1] * (q[..., 0] - v[k, 0])
+            inside &= cross >= 0
+        return inside
+
+    def _gap(self, q: np.ndarray) -> np.ndarray:
+        """Signed gap (m) between the footprint and robot-frame points q (..., N, 2): < 0 inside."""
+        r = self.robot
+        if r.footprint == "circle":
+            return np.hypot(q[..., 0], q[..., 1]) - r.radius
+        return np.maximum(np.abs(q[..., 0]) - 0.5 * r.length, np.abs(q[..., 1]) - 0.5 * r.width)
+
+    def _contact_time(self, poly: PolygonConfig, pts: np.ndarray, v: float, w: float) -> float:
+        """Seconds until the footprint moved along (v, ω) comes within ``footprint_padding`` of min_points points
+        (of a custom polygon: holds them); inf if not within the horizon. A point already within the padding
+        counts only while the motion brings it closer (the robot may always move away)."""
+        if len(pts) == 0:
+            return math.inf
+        n = int(math.ceil(poly.time_before_collision / poly.simulation_time_step))
+        ts = np.arange(0, n + 1) * poly.simulation_time_step
+        poses = np.array([integrate_arc(0.0, 0.0, 0.0, v, w, t) for t in ts])
+        d = pts[None, :, :] - poses[:, None, :2]
+        c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+        q = np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
+        if poly.points is None:
+            g = self._gap(q)
+            hit = (g <= poly.footprint_padding) & (g < g[:1] - 1e-3)
+        else:
+            hit = self._inside(poly, q)
+        hits = np.count_nonzero(hit, axis=1) >= poly.min_points
+        if not hits.any():
+            return math.inf
+        return float(ts[int(np.argmax(hits))])
+
+    # -- the filter -------------------------------------------------------------------------------
+    def filter(self, t: float, command: Command, sources, twist=(0.0, 0.0), odom_pose=None) -> Command:
+        """The command the motors get. ``sources``: this step's :class:`Source` list (None = missing);
+        ``twist``: the measured (v, ω); ``odom_pose``: the wheel odometry's (x, y, θ) for the point memory."""
+        c = self.config
+        self.stats["steps"] += 1
+        live = []
+        for src in sources:
+            if src is None or t - src.stamp > c.source_timeout + 1e-9 or src.valid_returns < c.min_valid_returns:
+                self.stats["failsafe"] += 1
+                return Command(0.0, 0.0)
+            live.append(src)
+        pts = self._points_now(t, live, twist)
+        pts = pts[self._gap(pts) >= -0.01] if len(pts) else pts
+        if c.point_memory > 0 and odom_pose is not None:
+            pts = self._remember(t, pts, odom_pose)
+        v, w = float(command.v), float(command.omega)
+        if v == 0.0 and w == 0.0:
+            return command
+        mv, mw = (float(x) for x in twist)
+        scale = 1.0
+        lin_lim, ang_lim = math.inf, math.inf
+        stopped = False
+        for poly in self.polygons:
+            if poly.direction == "forward" and v <= 0 or poly.direction == "backward" and v >= 0:
+                continue
+            if poly.action_type == "approach":
+                tc = self._contact_time(poly, pts, v, w)
+                if abs(mv) > 0.05 and mv * v > 0:  # moving the way it is told: also along the measured arc
+                    tc = min(tc, self._contact_time(poly, pts, mv, mw))
+                if tc < poly.time_before_collision:
+                    self.stats["approach"] += 1
+                    scale = min(scale, tc / poly.time_before_collision)
+                    stopped |= tc <= 0.0
+                continue
+            n_in = int(np.count_nonzero(self._inside(poly, pts))) if len(pts) else 0
+            if n_in < poly.min_points:
+                continue
+            self.stats[poly.action_type] += 1
+            if poly.action_type == "stop":
+                stopped = True
+            elif poly.action_type == "slowdown":
+                scale = min(scale, poly.slowdown_ratio)
+            else:
+                lin_lim, ang_lim = min(lin_lim, poly.linear_limit), min(ang_lim, poly.angular_limit)
+        if stopped or scale <= 0.0:
+            if c.allow_rotation and w != 0.0 and self._rotation_free(pts, w):
+                self.stats["rotation"] += 1
+                return Command(0.0, w)
+            return Command(0.0, 0.0)
+        v, w = v * scale, w * scale
+        v = min(max(v, -lin_lim), lin_lim)
+        w = min(max(w, -ang_lim), ang_lim)
+        return Command(v, w)
+
+    def _rotation_free(self, pts: np.ndarray, w: float) -> bool:
+        for poly in self.polygons:
+            if poly.action_type == "approach" and self._contact_time(poly, pts, 0.0, w) < math.inf:
+                return False
+        return True
+
+    def _remember(self, t: float, pts: np.ndarray, odom_pose) -> np.ndarray:
+        """Add this step's points to the memory (odometry frame) and return them with the remembered ones, in
+        the base frame now."""
+        c = self.config
+        ox, oy, oth = (float(x) for x in odom_pose)
+        cs, sn = math.cos(oth), math.sin(oth)
+        new = np.column_stack([ox + cs * pts[:, 0] - sn * pts[:, 1], oy + sn * pts[:, 0] + cs * pts[:, 1],
+                               np.full(len(pts), t)]) if len(pts) else np.empty((0, 3))
+        mem = np.concatenate([new, self._memory]) if len(self._memory) else new
+        d2 = (mem[:, 0] - ox) ** 2 + (mem[:, 1] - oy) ** 2
+        mem = mem[(t - mem[:, 2] <= c.point_memory) & (d2 <= c.memory_range**2)]
+        if len(mem):
+            cell = np.floor(mem[:, :2] / c.memory_cell).astype(np.int64)
+            _, first = np.unique(cell, axis=0, return_index=True)  # newest first: the freshest sighting per cell
+            mem = mem[np.sort(first)]
+        self._memory = mem
+        dx, dy = mem[:, 0] - ox, mem[:, 1] - oy
+        out = np.column_stack([cs * dx + sn * dy, -sn * dx + cs * dy])
+        return out[self._gap(out) >= -0.01]
+
+    def _points_now(self, t: float, sources, twist) -> np.ndarray:
+        c = self.config
+        v, w = (float(x) for x in twist)
+        out = []
+        for src in sources:
+            p = np.asarray(src.points, dtype=np.float64).reshape(-1, 2)
+            p = p[np.all(np.isfinite(p), axis=1)]
+            p = p[np.einsum("ij,ij->i", p, p) <= c.max_range**2]
+            age = t - src.stamp
+            if c.base_shift_correction and age > 0 and (v != 0.0 or w != 0.0):
+                dx, dy, dth = integrate_arc(0.0, 0.0, 0.0, v, w, age)  # the base now, in the frame at the stamp
+                cs, sn = math.cos(dth), math.sin(dth)
+                d = p - np.array([dx, dy])
+                p = np.column_stack([cs * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + cs * d[:, 1]])
+            out.append(p)
+        return np.concatenate(out) if out else np.empty((0, 2))

@@ -1,0 +1,164 @@
+"""The collision monitor (lidarnav.navigation.safety): polygons, approach, fail-safe, memory, closed loop."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from lidarnav.errors import ConfigError
+from lidarnav.navigation.safety import CollisionMonitor, CollisionMonitorConfig, PolygonConfig, Source
+from lidarnav.robot import Command, preset
+from lidarnav.sensors import Lidar2D, Mount
+from lidarnav.sim.faults import fault
+from lidarnav.sim.realism import realism_config
+from lidarnav.sim.simulator import Simulator
+from lidarnav.world.scene import Scene, Solid
+
+P3DX = preset("p3dx")
+JACKAL = preset("jackal")
+
+
+def _wall(x: float, n: int = 60, y0: float = -1.0, y1: float = 1.0) -> Source:
+    ys = np.linspace(y0, y1, n)
+    return Source("scan", np.column_stack([np.full(n, x), ys]), 0.0, 360)
+
+
+def _mon(robot=P3DX, **kw) -> CollisionMonitor:
+    return CollisionMonitor(robot, CollisionMonitorConfig(**kw))
+
+
+def test_stop_ahead_but_free_to_back_away_and_turn():
+    m = _mon()
+    src = [_wall(P3DX.radius + 0.06)]
+    assert m.filter(0.0, Command(0.4, 0.0), src) == Command(0.0, 0.0)
+    assert m.stats["stop"] >= 1
+    back = m.filter(0.0, Command(-0.2, 0.0), src)
+    assert back == Command(-0.2, 0.0)
+    turn = m.filter(0.0, Command(0.3, 0.8), src)
+    assert turn == Command(0.0, 0.8)  # a circle turning in place touches nothing
+    assert m.stats["rotation"] >= 1
+
+
+def test_rectangle_robot_not_allowed_to_swing_its_corner_into_a_wall():
+    m = _mon(JACKAL)
+    # a wall along the robot's left side, 3 cm from its flank, within the corner's swing
+    n = 80
+    src = [Source("scan", np.column_stack([np.linspace(-0.4, 0.4, n), np.full(n, 0.5 * JACKAL.width + 0.03)]),
+                  0.0, 360)]
+    out = m.filter(0.0, Command(0.0, 1.0), src)
+    assert abs(out.omega) < 1.0
+
+
+@pytest.mark.parametrize("d", [0.5, 0.7])
+def test_slowdown_zone_and_approach_scale_with_distance(d):
+    m = _mon()
+    out = m.filter(0.0, Command(0.5, 0.0), [_wall(d)])
+    assert 0.0 < out.v < 0.5
+    far = _mon().filter(0.0, Command(0.5, 0.0), [_wall(3.5)])
+    assert far == Command(0.5, 0.0)
+
+
+def test_approach_slower_when_closer():
+    cfg = CollisionMonitorConfig(polygons=(PolygonConfig("A", "approach", footprint_padding=0.05),))
+    vs = [CollisionMonitor(P3DX, cfg).filter(0.0, Command(0.5, 0.0), [_wall(x)]).v for x in (0.9, 0.7, 0.5, 0.35)]
+    assert all(a > b for a, b in zip(vs, vs[1:], strict=False)), vs
+    assert vs[0] == 0.5
+
+
+@pytest.mark.parametrize(
+    "src,why",
+    [
+        (None, "missing"),
+        (Source("scan", np.zeros((0, 2)), 0.0, 0), "no returns (black-out)"),
+        (Source("scan", np.array([[3.0, 0.0]]), -1.0, 360), "stale (frozen driver)"),
+    ],
+)
+def test_failsafe_stops(src, why):
+    m = _mon()
+    assert m.filter(0.0, Command(0.3, 0.2), [src]) == Command(0.0, 0.0), why
+    assert m.stats["failsafe"] == 1
+
+
+def test_points_inside_footprint_are_dropped_and_nan_ignored():
+    m = _mon()
+    pts = np.array([[0.0, 0.0], [0.05, 0.02], [np.nan, 0.3], [np.inf, 1.0]])
+    assert m.filter(0.0, Command(0.3, 0.0), [Source("scan", pts, 0.0, 360)]) == Command(0.3, 0.0)
+
+
+def test_base_shift_correction_moves_old_points_closer():
+    m = _mon(source_timeout=1.0)
+    src = [Source("scan", np.array([[1.0, 0.0]] * 5), 0.0, 360)]
+    now = m._points_now(0.5, src, (0.4, 0.0))
+    np.testing.assert_allclose(now[0], [0.8, 0.0], atol=1e-9)
+
+
+def test_memory_keeps_what_left_the_field_of_view():
+    m = _mon()
+    # step 1: a low box seen 1.0 m ahead; step 2 (0.7 m driven): the sensor no longer sees it
+    m.filter(0.0, Command(0.0, 0.0), [_wall(1.0, y0=-0.2, y1=0.2)], odom_pose=(0.0, 0.0, 0.0))
+    out = m.filter(0.1, Command(0.4, 0.0), [Source("scan", np.array([[5.0, 3.0]] * 20), 0.1, 360)],
+                   odom_pose=(0.7, 0.0, 0.0))
+    assert out == Command(0.0, 0.0)
+    forget = _mon(point_memory=0.0)
+    forget.filter(0.0, Command(0.0, 0.0), [_wall(1.0, y0=-0.2, y1=0.2)], odom_pose=(0.0, 0.0, 0.0))
+    assert forget.filter(0.1, Command(0.4, 0.0), [Source("scan", np.array([[5.0, 3.0]] * 20), 0.1, 360)],
+                         odom_pose=(0.7, 0.0, 0.0)) == Command(0.4, 0.0)
+
+
+def test_config_errors():
+    with pytest.raises(ConfigError):
+        PolygonConfig("x", "explode")
+    with pytest.raises(ConfigError):
+        PolygonConfig("x", "stop", points=((0, 0), (1, 0)))
+    with pytest.raises(ConfigError, match="unknown collision monitor setting"):
+        CollisionMonitorConfig.from_dict({"sauce": 1})
+    cfg = CollisionMonitorConfig.from_dict({"polygons": [{"name": "S", "action_type": "stop"}], "source_timeout": 1})
+    assert cfg.polygons[0].name == "S"
+
+
+def _ram_wall(monitor: CollisionMonitor | None, latency: float, v: float = 0.5) -> tuple[bool, float]:
+    """A blind controller driving straight at a wall 2.5 m ahead; (collided, final distance to the wall)."""
+    sc = Scene(bounds=(-2.0, -3.0, 6.0, 3.0))
+    sc.add(Solid.rect(2.5, -2.0, 2.7, 2.0, material="wall"))
+    lid = Lidar2D(n_beams=360, max_range=10.0, noise_std=0.01, mount=Mount(0.0, 0.0, 0.2, 0.0), seed=3)
+    real = realism_config("p3dx", {"command_latency": latency, "command_jitter": 0.0}, 1)
+    sim = Simulator(sc, P3DX, {"scan": lid}, realism=real)
+    obs = sim.reset((0.0, 0.0, 0.0))
+    for _ in range(120):
+        cmd = Command(v, 0.0)
+        if monitor is not None:
+            src = monitor.sources(obs["scan"], (0.0, 0.0, 0.0))
+            cmd = monitor.filter(sim.state.t, cmd, src, (sim.state.v, sim.state.omega), sim.state.pose())
+        step = sim.step(cmd)
+        obs = step.observation
+        if step.collided:
+            return True, 0.0
+    return False, 2.5 - (sim.state.x + P3DX.radius)
+
+
+@pytest.mark.parametrize("latency", [0.04, 0.3])
+def test_closed_loop_monitor_stops_a_blind_controller(latency):
+    hit, _ = _ram_wall(None, latency)
+    assert hit
+    hit, gap = _ram_wall(_mon(), latency)
+    assert not hit and 0.0 < gap < 0.5
+
+
+def test_closed_loop_frozen_lidar_stops_the_robot():
+    sc = Scene(bounds=(-2.0, -3.0, 6.0, 3.0))
+    sc.add(Solid.rect(2.5, -2.0, 2.7, 2.0, material="wall"))
+    lid = Lidar2D(n_beams=360, max_range=10.0, mount=Mount(0.0, 0.0, 0.2, 0.0), seed=3,
+                  faults=fault("lidar_frozen").lidar)
+    sim = Simulator(sc, P3DX, {"scan": lid}, realism=realism_config("p3dx", {}, 1))
+    m = _mon()
+    obs = sim.reset((0.0, 0.0, 0.0))
+    for _ in range(100):
+        cmd = m.filter(sim.state.t, Command(0.5, 0.0), m.sources(obs["scan"], (0.0, 0.0, 0.0)),
+                       (sim.state.v, sim.state.omega))
+        step = sim.step(cmd)
+        obs = step.observation
+        assert not step.collided
+    assert m.stats["failsafe"] > 50
+    assert sim.state.x < 1.5 and math.isclose(sim.state.v, 0.0, abs_tol=1e-6)
