@@ -103,8 +103,16 @@ class ILEvalConfig:
     min_separation: float = 1.5  # m between the goals of one start (paper protocol)
     world_params: dict = field(default_factory=dict)  # per-kind generator parameters {"hall": {...}}
     classic_controller: str = "dwa"
+    fault: str = "none"  # a registered fault (lidarnav.sim.faults) on the live sensors, actuators or world
+    safety: bool = False  # the collision monitor (lidarnav.navigation.safety) between controller and motors
+    safety_params: dict = field(default_factory=dict)  # CollisionMonitorConfig fields
 
     def __post_init__(self) -> None:
+        from lidarnav.sim.faults import fault as get_fault
+
+        f = get_fault(self.fault)
+        if f.needs_realism and not self.realism:
+            raise ConfigError(f"ILEvalConfig: fault {f.name!r} acts through the realism layer: realism must be on")
         if self.localization not in ("ground_truth", "odometry", "scan_matching"):
             raise ConfigError(
                 f"ILEvalConfig.localization must be scan_matching, odometry or ground_truth, got {self.localization!r}"
@@ -271,22 +279,34 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
     from lidarnav.sensors import Mount, WheelOdometry
     from lidarnav.sensors.lidar import Lidar3D, Lidar3DConfig
     from lidarnav.sensors.proprio import WheelOdometryConfig
+    from lidarnav.sim.faults import fault as get_fault
     from lidarnav.sim.simulator import Simulator
 
     wall0 = time.perf_counter()
     r = preset(cfg.robot)
     base = int(ep.world_seed) % (2**31)
     real = _realism(cfg, base)
+    flt = get_fault(cfg.fault)
+    scene = flt.world(scene, base)
     lidar = Lidar3D(
         Lidar3DConfig(
             mount=Mount(r.lidar_mount[0], r.lidar_mount[1], r.lidar_mount[2], 0.0),
             noise_std=cfg.lidar_noise,
             seed=base + 2,
-        )
+        ),
+        faults=flt.lidar,
     )
     slip = real.odometry_noise if real is not None else cfg.odometry_slip
-    odom = WheelOdometry(WheelOdometryConfig(slip_std=slip, robot=r, seed=base + 3))
-    sim = Simulator(scene, r, {}, dt=cfg.dt, goal_tolerance=0.0, realism=real)
+    odom = WheelOdometry(
+        WheelOdometryConfig(slip_std=slip, robot=r, seed=base + 3, wheel_radius_error=flt.odometry_scale),
+        faults=flt.odometry,
+    )
+    sim = Simulator(scene, r, {}, dt=cfg.dt, goal_tolerance=0.0, realism=real, actuator=flt.actuator)
+    monitor = None
+    if cfg.safety:
+        from lidarnav.navigation.safety import CollisionMonitor
+
+        monitor = CollisionMonitor(r, cfg.safety_params)
     sim.reset(ep.start)
     odom.reset()
     reading = odom.read(sim.packed, 0, sim.state)
@@ -297,10 +317,14 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
     def sweep_now():
         st = sim.state
         sw = lidar.read(sim.packed, 0, sim.state_at(st.t - delay) if delay > 0 else st)
+        if sw.t < st.t - delay - 1e-9:  # a frozen LiDAR repeats its old sweep: its points are where they were
+            return sw, None, ts_last[0]
         twist = (st.v, st.omega) if cfg.localization == "ground_truth" else tuple(float(v) for v in reading.twist)
         pts = _planar_points(sw, lidar, ring, twist=twist) if cfg.localization == "scan_matching" else None
+        ts_last[0] = st.t - delay
         return sw, pts, st.t - delay
 
+    ts_last = [0.0]
     sweep, pts, ts = sweep_now()
     oracle = cfg.localization == "ground_truth"  # only the oracle mode is handed the true pose
 
@@ -314,6 +338,7 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
     mount = (r.lidar_mount[0], r.lidar_mount[1], 0.0)
     rest_since: float | None = None
     outcome, reason = "timeout", "time limit"
+    collision_speed = 0.0
     ms: list[float] = []
     while True:
         st = sim.state
@@ -338,12 +363,16 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
         t0 = time.perf_counter()
         cmd = controller.act(obs, goal)
         ms.append((time.perf_counter() - t0) * 1e3)
+        if monitor is not None:
+            cmd = monitor.filter(st.t, cmd, monitor.sources(sweep=sweep, sweep_mount=lidar.mount), (mv, mw), odom.pose)
+        v_before = st.v
         step = sim.step(cmd)
         reading = odom.read(sim.packed, 0, step.state)
         sweep, pts, ts = sweep_now()
         loc.update(step.state.t, odom.pose, pts, ts, oracle_pose=true_pose())
         if step.collided:
             outcome, reason = "collision", "collision"
+            collision_speed = abs(v_before)
             break
     st = sim.state
     tr = sim.trajectory
@@ -360,14 +389,18 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
         final=[round(st.x, 4), round(st.y, 4), round(st.theta, 4)],
         control_ms_mean=round(float(np.mean(ms)), 3) if ms else 0.0,
         estimate_error_m=round(math.hypot(loc.pose[0] - st.x, loc.pose[1] - st.y), 4),
+        collision_speed_mps=round(collision_speed, 4),
+        **({"safety": dict(monitor.stats)} if monitor is not None else {}),
     )
 
 
 def _realism(cfg: ILEvalConfig, base: int):
     """The RealismConfig of an episode (the robot's preset, ``realism_params`` on top), or None when off."""
+    from lidarnav.sim.faults import fault as get_fault
     from lidarnav.sim.realism import realism_config
 
-    return realism_config(cfg.robot, cfg.realism_params, base + 5) if cfg.realism else None
+    params = get_fault(cfg.fault).realism_params(cfg.realism_params)
+    return realism_config(cfg.robot, params, base + 5) if cfg.realism else None
 
 
 def _planar_points(sweep, lidar, ring: int, step: int = 4, twist: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
@@ -418,6 +451,9 @@ def _run_classic(ep: Episode, scene, cfg: ILEvalConfig) -> dict:
         controller_params={"max_vel_x": e.max_speed} if cfg.classic_controller == "dwa" else {},
         lidar_height=e.expert_scan_height,
         lidar_noise=cfg.lidar_noise,
+        fault=cfg.fault,
+        safety=cfg.safety,
+        safety_params=dict(cfg.safety_params),
     )
     nav = Navigator(scene, cfg.robot, nc, seed=int(ep.world_seed) % (2**31))
     res = nav.run(ep.start, Goal(ep.goal[0], ep.goal[1]))
@@ -441,6 +477,8 @@ def _run_classic(ep: Episode, scene, cfg: ILEvalConfig) -> dict:
         final=[round(st.x, 4), round(st.y, 4), round(st.theta, 4)],
         control_ms_mean=round(res.control_ms_mean, 3),
         estimate_error_m=round(res.estimate_error_m, 4),
+        collision_speed_mps=round(res.collision_speed_mps, 4),
+        **({"safety": res.safety_stats} if cfg.safety else {}),
     )
 
 
