@@ -24,6 +24,7 @@ from __future__ import annotations
 import bz2
 import gzip
 import math
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,7 @@ from lidarnav.errors import LogFileError
 from lidarnav.io.laserlog import LaserLog, ScanRecord
 
 DEFAULT_RANGE_MAX = 80.0
+MAX_LINE_CHARS = 1 << 24  # 100 000 beams (the most a message may declare) of "nnn.nnnnnnnnnn " fit easily
 
 
 def _open_text(path: Path):
@@ -107,7 +109,10 @@ class _Parser:
         t = self.floats([tok[-3]], lineno, f"{tag} ipc_timestamp")[0]
         if not (np.isfinite(vals).all() and math.isfinite(t)):
             self.fail(lineno, f"{tag}: pose or timestamp is not finite")
-        res = self.resolution if self.resolution is not None else (math.pi / (n - 1) if n % 2 == 1 else math.pi / n)
+        if self.resolution is not None:
+            res = self.resolution
+        else:  # (a single beam or none: any spacing will do)
+            res = math.pi / (n - 1) if n % 2 == 1 and n > 1 else math.pi / max(n, 1)
         key = ("F", n, res)
         ang = self.angle_cache.get(key)
         if ang is None:
@@ -175,8 +180,14 @@ def read_carmen(path, max_scans: int | None = None) -> LaserLog:
     lineno = 0
     try:
         with _open_text(path) as f:
-            for lineno, line in enumerate(f, 1):  # noqa: B007 - used in the error message
-                if not line or line[0] == "#":
+            while True:
+                line = f.readline(MAX_LINE_CHARS + 1)
+                if not line:
+                    break
+                lineno += 1
+                if len(line) > MAX_LINE_CHARS:
+                    raise LogFileError(path, lineno, f"line longer than {MAX_LINE_CHARS} characters")
+                if line[0] == "#":
                     continue
                 tok = line.split()
                 if not tok:
@@ -188,7 +199,7 @@ def read_carmen(path, max_scans: int | None = None) -> LaserLog:
                 h(tok, lineno)
                 if max_scans is not None and len(p.scans) >= max_scans:
                     break
-    except (OSError, EOFError) as e:
+    except (OSError, EOFError, zlib.error) as e:  # bz2 and gzip raise these for corrupt or truncated streams
         raise LogFileError(path, lineno, f"cannot read the file ({e}); truncated or not a CARMEN log?") from e
     if not p.scans:
         raise LogFileError(path, 0, "no FLASER or ROBOTLASER1 messages (not a CARMEN laser log?)")

@@ -122,9 +122,12 @@ def _floats(path, lineno: int, tag: str, toks: list[str], n: int) -> np.ndarray:
 
 def _int(path, lineno: int, tag: str, tok: str) -> int:
     try:
-        return int(tok)
+        v = int(tok)
     except ValueError:
         raise LogFileError(path, lineno, f"{tag}: vertex id {tok!r} is not an integer") from None
+    if not -(2**63) <= v < 2**63:
+        raise LogFileError(path, lineno, f"{tag}: vertex id {tok!r} does not fit in 64 bits")
+    return v
 
 
 def read_g2o(path) -> G2OGraph2D | G2OGraph3D:

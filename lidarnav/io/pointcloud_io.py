@@ -1007,6 +1007,12 @@ def read_npy(path) -> PointCloud:
     return PointCloud(np.array(arr[:, :3], dtype=np.float32), fields)
 
 
+def npy_array_from_bytes(path, buf: bytes) -> np.ndarray:
+    """The array of ``.npy`` bytes (a read-only view, no pickles), checked against the bytes there are before
+    anything is allocated; :class:`CloudFileError` (``path``, header or byte offset) for anything malformed."""
+    return _npy_array(path, buf)
+
+
 def _npy_array(path, buf: bytes) -> np.ndarray:
     f = io.BytesIO(buf)
     fmt = np.lib.format
@@ -1026,8 +1032,12 @@ def _npy_array(path, buf: bytes) -> np.ndarray:
         raise CloudFileError(path, "header", f"dtype {dtype} holds Python objects, which are not read")
     if dtype.subdtype is not None or dtype.itemsize == 0:
         raise CloudFileError(path, "header", f"dtype {dtype} is not a scalar or structured element type")
+    if not all(type(s) is int and s >= 0 for s in shape):  # the header parser lets (True, 5) and (4, -1) through
+        raise CloudFileError(path, "header", f"shape {shape!r} is not a tuple of integers >= 0")
+    if len(shape) > 32:
+        raise CloudFileError(path, "header", f"{len(shape)} dimensions (numpy allows at most 32)")
     off = f.tell()
-    count = math.prod(int(s) for s in shape)  # Python ints: a claimed shape cannot overflow
+    count = math.prod(shape)  # Python ints: a claimed shape cannot overflow
     need = count * dtype.itemsize
     if len(buf) - off < need:
         raise CloudFileError(

@@ -71,6 +71,8 @@ def _records(data: bytes, path: Path, base: int = 0):
         fields = _fields(h, path, base + i)
         if fields.get("op") == b"\x04" and fields.get("ver") == b"\x01\x00\x00\x00" and "count" in fields:
             # index data v1 holds count * 12 bytes; old writers stored a wrong data length here
+            if len(fields["count"]) != 4:
+                raise LogFileError(path, 0, f"byte offset {base + i}: index record 'count' of the wrong size")
             dl = 12 * struct.unpack("<I", fields["count"])[0]
         d = data[j + 4 : j + 4 + dl]
         if len(h) != hl or len(d) != dl:
@@ -79,45 +81,90 @@ def _records(data: bytes, path: Path, base: int = 0):
         i = j + 4 + dl
 
 
+_MAX_CHUNK_RATIO = 1000  # a chunk may expand to at most this many times its compressed size (plus 1 MiB)
+
+
+def _u32(path: Path, hdr: dict[str, bytes], key: str, off: int, fmt: str = "<I") -> tuple:
+    v = hdr.get(key)
+    if v is None or len(v) != struct.calcsize(fmt):
+        raise LogFileError(path, 0, f"byte offset {off}: record header field {key!r} missing or of the wrong size")
+    return struct.unpack(fmt, v)
+
+
+def _decompress(path: Path, comp: str, d: bytes, declared: int | None, off: int) -> bytes:
+    """A chunk's records; never more than the declared size or ``_MAX_CHUNK_RATIO`` times the compressed size."""
+    limit = _MAX_CHUNK_RATIO * len(d) + (1 << 20)
+    if declared is not None:
+        limit = min(limit, declared)
+    try:
+        if comp == "bz2":
+            dec = bz2.BZ2Decompressor()
+            out = dec.decompress(d, max_length=limit + 1)
+            complete = dec.eof
+        else:
+            import lz4.frame  # type: ignore[import-not-found]
+
+            dec = lz4.frame.LZ4FrameDecompressor()
+            out = dec.decompress(d, max_length=limit + 1)
+            complete = dec.eof
+    except ImportError:
+        raise LogFileError(path, 0, f"byte offset {off}: lz4 chunks need the lz4 package") from None
+    except (OSError, ValueError, EOFError, RuntimeError) as e:
+        raise LogFileError(path, 0, f"byte offset {off}: corrupt {comp} chunk ({e})") from None
+    if len(out) > limit:
+        raise LogFileError(path, 0, f"byte offset {off}: {comp} chunk expands beyond {limit} bytes")
+    if not complete:
+        raise LogFileError(path, 0, f"byte offset {off}: truncated {comp} chunk")
+    return out
+
+
 def _sequential_messages(path: Path):
     """(topic, msgtype, bag_time_ns, raw, msgdef) of every message, scanning chunks in file order (no index)."""
-    data = path.read_bytes()
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise LogFileError(path, 0, f"cannot read: {e.strerror or e}") from None
     magic = b"#ROSBAG V2.0\n"
     if not data.startswith(magic):
         raise LogFileError(path, 0, "not a ROS1 bag v2.0 (bad magic)")
     conns: dict[int, tuple[str, str, str]] = {}
 
-    def walk(buf: bytes, base: int):
+    def text(v: bytes, off: int, what: str) -> str:
+        try:
+            return v.decode("utf-8")
+        except UnicodeDecodeError:
+            raise LogFileError(path, 0, f"byte offset {off}: {what} is not UTF-8 text") from None
+
+    def walk(buf: bytes, base: int, in_chunk: bool):
         for hdr, d, off in _records(buf, path, base):
-            op = hdr.get("op", b"\x00")[0]
-            if op == 0x05:  # chunk
-                comp = hdr.get("compression", b"none").decode()
+            op = hdr.get("op", b"\x00")[:1]
+            if op == b"\x05":  # chunk
+                if in_chunk:
+                    raise LogFileError(path, 0, f"byte offset {off}: a chunk inside a chunk")
+                comp = text(hdr.get("compression", b"none"), off, "the chunk compression")
+                declared = _u32(path, hdr, "size", off)[0] if "size" in hdr else None
                 if comp == "none":
                     inner = d
-                elif comp == "bz2":
-                    inner = bz2.decompress(d)
-                elif comp == "lz4":
-                    import lz4.frame  # type: ignore[import-not-found]
-
-                    inner = lz4.frame.decompress(d)
+                elif comp in ("bz2", "lz4"):
+                    inner = _decompress(path, comp, d, declared, off)
                 else:
                     raise LogFileError(path, 0, f"byte offset {off}: unknown chunk compression {comp!r}")
-                yield from walk(inner, off)
-            elif op == 0x07:  # connection
-                (cid,) = struct.unpack("<I", hdr["conn"])
+                yield from walk(inner, off, True)
+            elif op == b"\x07":  # connection
+                (cid,) = _u32(path, hdr, "conn", off)
                 ch = _fields(d, path, off)
-                topic = hdr.get("topic", ch.get("topic", b"")).decode()
+                topic = text(hdr.get("topic", ch.get("topic", b"")), off, "the topic")
                 mdef = ch.get("message_definition", b"").decode("utf-8", "replace")
-                conns[cid] = (topic, _norm_type(ch.get("type", b"").decode()), mdef)
-            elif op == 0x02:  # message data
-                (cid,) = struct.unpack("<I", hdr["conn"])
-                sec, nsec = struct.unpack("<II", hdr["time"])
+                conns[cid] = (topic, _norm_type(text(ch.get("type", b""), off, "the message type")), mdef)
+            elif op == b"\x02":  # message data
+                (cid,) = _u32(path, hdr, "conn", off)
+                sec, nsec = _u32(path, hdr, "time", off, "<II")
                 if cid not in conns:
                     raise LogFileError(path, 0, f"byte offset {off}: message on unknown connection {cid}")
                 topic, mt, mdef = conns[cid]
                 yield topic, mt, sec * 1_000_000_000 + nsec, d, mdef
 
-    yield from walk(data[len(magic) :], len(magic))
+    yield from walk(data[len(magic) :], len(magic), False)
 
 
 def _indexed_messages(path: Path):

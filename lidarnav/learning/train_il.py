@@ -161,8 +161,8 @@ class TrainILConfig(BaseModel):
 def load_config(path) -> TrainILConfig:
     path = Path(path)
     try:
-        raw = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as e:
+        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
         raise ConfigError(f"{path}: cannot read training config: {e}") from e
     return config_from_dict(raw or {}, str(path))
 

@@ -93,23 +93,30 @@ class Pipeline:
                 params = item
             elif len(item) == 1:
                 sname, params = next(iter(item.items()))
+                if params is not None and not isinstance(params, dict):
+                    raise ConfigError(f"pipeline {name!r}: stage {i} ({sname!r}) parameters must be a mapping")
                 params = dict(params or {})
             else:
                 raise ConfigError(f"pipeline {name!r}: stage {i} needs a 'stage' key")
             try:
                 stages.append(build_stage(sname, **params))
             except ConfigError as e:
-                raise ConfigError(f"pipeline {name!r}, stage {i} ({sname}): {e}") from e
+                raise ConfigError(f"pipeline {name!r}, stage {i} ({sname!r}): {e}") from e
+            except (TypeError, ValueError, KeyError, AttributeError) as e:  # a value of the wrong type or shape
+                raise ConfigError(f"pipeline {name!r}, stage {i} ({sname!r}): bad parameters: {e}") from e
         return cls(stages, name)
 
     @classmethod
     def from_yaml(cls, path) -> Pipeline:
         path = Path(path)
         try:
-            cfg = yaml.safe_load(path.read_text())
-        except (OSError, yaml.YAMLError) as e:
+            cfg = yaml.safe_load(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
             raise ConfigError(f"{path}: cannot read pipeline config: {e}") from e
-        return cls.from_config(cfg, path.stem)
+        try:
+            return cls.from_config(cfg, path.stem)
+        except ConfigError as e:
+            raise ConfigError(f"{path}: {e}") from e
 
     @classmethod
     def preset(cls, name: str) -> Pipeline:
@@ -127,8 +134,8 @@ class Pipeline:
             if not (p.suffix in (".yaml", ".yml") and p.exists()):
                 raise ConfigError(f"{name_or_path!r} is neither a pipeline preset {sorted(PRESETS)} nor a YAML file")
             try:
-                config = yaml.safe_load(p.read_text())
-            except (OSError, yaml.YAMLError) as e:
+                config = yaml.safe_load(p.read_text(encoding="utf-8"))
+            except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
                 raise ConfigError(f"{p}: cannot read pipeline config: {e}") from e
             name = p.stem
             if isinstance(config, dict) and "stages" in config:
@@ -147,7 +154,12 @@ class Pipeline:
                 raise ConfigError(f"override {key!r}: expected STAGE.PARAM with a stage of pipeline {name!r}")
             for st in hits:
                 st[param] = value
-        return cls.from_config(config, name)
+        if name_or_path in PRESETS:
+            return cls.from_config(config, name)
+        try:
+            return cls.from_config(config, name)
+        except ConfigError as e:
+            raise ConfigError(f"{name_or_path}: {e}") from e
 
     def to_config(self) -> list[dict]:
         return [{"stage": s.stage_name, **s.params()} for s in self.stages]

@@ -140,8 +140,8 @@ class ControllerConfig:
     def from_yaml(cls, path, namespace: str | None = None):
         path = Path(path)
         try:
-            d = yaml.safe_load(path.read_text())
-        except (OSError, yaml.YAMLError) as e:
+            d = yaml.safe_load(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
             raise ConfigError(f"{path}: cannot read {cls.__name__} config: {e}") from e
         if d is None:
             d = {}

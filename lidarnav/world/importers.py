@@ -277,10 +277,13 @@ def load_barn_path(path) -> np.ndarray:
     path = Path(path)
     if not path.exists():
         raise WorldFileError(path, "<file>", "no such file")
+    from lidarnav.errors import CloudFileError
+    from lidarnav.io.pointcloud_io import npy_array_from_bytes
+
     try:
-        cells = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as e:
-        raise WorldFileError(path, "<npy>", f"not a readable .npy array: {e}") from e
+        cells = npy_array_from_bytes(path, _read_bytes(path))
+    except CloudFileError as e:
+        raise WorldFileError(path, "<npy>", f"not a readable .npy array: {e.where}: {e.message}") from e
     if cells.ndim != 2 or cells.shape[1] != 2 or not np.issubdtype(cells.dtype, np.number):
         raise WorldFileError(path, "<npy>", f"expected a numeric (K, 2) array, got {cells.dtype} {cells.shape}")
     cells = cells.astype(float)

@@ -49,7 +49,12 @@ def scene_from_dict(d, path="<dict>") -> Scene:
     if d.get("lidarnav_scene") != 1:
         raise WorldFileError(path, "lidarnav_scene", "missing or unsupported version (expected 1)")
     materials = dict(DEFAULT_MATERIALS)
-    for k, m in (d.get("materials") or {}).items():
+    raw_materials = d.get("materials") or {}
+    if not isinstance(raw_materials, dict):
+        raise WorldFileError(path, "materials", f"expected a mapping of name -> material, got {raw_materials!r:.80}")
+    for k, m in raw_materials.items():
+        if not isinstance(k, str) or not isinstance(m, dict):
+            raise WorldFileError(path, f"materials.{k}", "expected a name and a mapping with color, lidar_visibility")
         try:
             materials[k] = Material(
                 k,
@@ -69,7 +74,7 @@ def scene_from_dict(d, path="<dict>") -> Scene:
         kind = s.get("kind")
         z = _vec(path, f"{f}.z", s.get("z"), 2)
         mat = s.get("material", "wall")
-        if mat not in materials:
+        if not isinstance(mat, str) or mat not in materials:
             raise WorldFileError(path, f"{f}.material", f"unknown material {mat!r}")
         try:
             if kind == "circle":

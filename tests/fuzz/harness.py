@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import os
+import random
 import re
 import resource
 import signal
@@ -151,37 +152,47 @@ INTERESTING = (
 _TOKEN_RE = re.compile(rb"[-+]?(?:\d+\.?\d*(?:[eE][-+]?\d+)?|\.\d+)|[A-Za-z_][A-Za-z0-9_:./]*")
 
 
-@st.composite
-def mutated(draw, seeds: list[bytes], extra_tokens: tuple[bytes, ...] = (), max_ops: int = 4) -> bytes:
-    """A seed after 1..max_ops random mutations."""
-    data = bytearray(draw(st.sampled_from(seeds)))
-    tokens = INTERESTING + tuple(extra_tokens)
-    for _ in range(draw(st.integers(1, max_ops))):
-        op = draw(st.sampled_from(("flip", "set", "truncate", "delete", "insert", "replace", "duplicate", "random")))
+_OPS = ("replace",) * 30 + ("insert",) * 20 + ("flip",) * 15 + ("set",) * 5 + ("delete",) * 10 + ("duplicate",) * 8 + (
+    "random",
+) * 7 + ("truncate",) * 5
+
+
+def mutate(seed: bytes, rng: random.Random, tokens: tuple[bytes, ...], max_ops: int = 4) -> bytes:
+    """``seed`` after 1..max_ops mutations drawn uniformly by ``rng`` (a classic mutational fuzzer's choices:
+    hypothesis' own draws lean to small numbers, which would mostly truncate at byte 0)."""
+    data = bytearray(seed)
+    for _ in range(rng.randint(1, max_ops)):
+        op = rng.choice(_OPS)
         n = len(data)
-        pos = draw(st.integers(0, n))
+        pos = rng.randint(0, n)
         if op == "flip" and n:
-            i = min(pos, n - 1)
-            data[i] ^= 1 << draw(st.integers(0, 7))
+            data[min(pos, n - 1)] ^= 1 << rng.randint(0, 7)
         elif op == "set" and n:
-            data[min(pos, n - 1)] = draw(st.integers(0, 255))
+            data[min(pos, n - 1)] = rng.randint(0, 255)
         elif op == "truncate":
             del data[pos:]
         elif op == "delete":
-            del data[pos : pos + draw(st.integers(1, 64))]
+            del data[pos : pos + rng.randint(1, 64)]
         elif op == "insert":
-            data[pos:pos] = draw(st.sampled_from(tokens))
+            data[pos:pos] = rng.choice(tokens)
         elif op == "replace":
             spans = [m.span() for m in _TOKEN_RE.finditer(bytes(data))]
             if spans:
-                a, b = spans[draw(st.integers(0, len(spans) - 1))]
-                data[a:b] = draw(st.sampled_from(tokens))
+                a, b = rng.choice(spans)
+                data[a:b] = rng.choice(tokens)
         elif op == "duplicate":
-            k = draw(st.integers(1, 256))
-            data[pos:pos] = data[pos : pos + k]
+            data[pos:pos] = data[pos : pos + rng.randint(1, 256)]
         elif op == "random":
-            data[pos:pos] = draw(st.binary(min_size=1, max_size=32))
+            data[pos:pos] = rng.randbytes(rng.randint(1, 32))
     return bytes(data)
+
+
+@st.composite
+def mutated(draw, seeds: list[bytes], extra_tokens: tuple[bytes, ...] = (), max_ops: int = 4) -> bytes:
+    """A seed after 1..max_ops random mutations."""
+    seed = draw(st.sampled_from(seeds))
+    rng = random.Random(draw(st.integers(0, 2**64 - 1)))
+    return mutate(seed, rng, INTERESTING + tuple(extra_tokens), max_ops)
 
 
 def inputs(seeds: list[bytes], extra_tokens: tuple[bytes, ...] = (), max_random: int = 512):
@@ -193,3 +204,80 @@ def inputs(seeds: list[bytes], extra_tokens: tuple[bytes, ...] = (), max_random:
         st.sampled_from(seeds),
         st.binary(max_size=max_random),
     )
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# structured documents (YAML / JSON): replace, delete or add a value somewhere in the tree
+
+ODD_VALUES = (
+    None, True, False, 0, 1, -1, 2, 10**12, -(10**12), 2**64, 2**70, 0.5, -0.5, 1e308, -1e308, float("nan"),
+    float("inf"), float("-inf"), "", "x", "nan", "1", "0.5", "inf", "wall", "circle", "polygon", [], {}, [0], [1, 2],
+    [1, 2, 3], [1, 2, 3, 4], [[0, 0], [1, 0], [1, 1]], [[0, 0], [0, 0], [0, 0]], {"a": 1}, {"stage": "x"},
+    {1: 2}, {None: 1}, {"kind": "circle"}, ["x"], [None], "x" * 200,
+)
+
+
+def _paths(obj, prefix=()):
+    yield prefix
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _paths(v, (*prefix, k))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from _paths(v, (*prefix, i))
+
+
+def mutate_tree(doc, rng: random.Random, values=ODD_VALUES, max_ops: int = 3):
+    """A deep copy of ``doc`` with 1..max_ops values replaced, keys deleted or keys added."""
+    import copy
+
+    doc = copy.deepcopy(doc)
+    for _ in range(rng.randint(1, max_ops)):
+        paths = list(_paths(doc))
+        path = rng.choice(paths)
+        new = copy.deepcopy(rng.choice(values))
+        if not path:
+            doc = new if rng.random() < 0.2 else doc
+            continue
+        parent = doc
+        for k in path[:-1]:
+            parent = parent[k]
+        op = rng.choice(("replace", "replace", "replace", "delete", "add"))
+        if op == "replace":
+            parent[path[-1]] = new
+        elif op == "delete":
+            del parent[path[-1]]
+        elif isinstance(parent, dict):
+            parent[rng.choice(("extra", 7, None, "name", "kind", "stages", "image", "z"))] = new
+        else:
+            parent.insert(path[-1], new)
+    return doc
+
+
+def dump_doc(doc, fmt: str) -> bytes:
+    import yaml
+
+    if fmt == "json":
+        return json.dumps(doc, default=str).encode()
+    return yaml.safe_dump(doc, sort_keys=False, default_flow_style=None).encode()
+
+
+@st.composite
+def documents(draw, seeds: list, fmt: str = "yaml", values=ODD_VALUES, tokens: tuple[bytes, ...] = ()) -> bytes:
+    """A seed document mutated as a tree, then (sometimes) as text."""
+    rng = random.Random(draw(st.integers(0, 2**64 - 1)))
+    doc = mutate_tree(draw(st.sampled_from(seeds)), rng, values)
+    try:
+        text = dump_doc(doc, fmt)
+    except (TypeError, ValueError):
+        text = dump_doc(draw(st.sampled_from(seeds)), fmt)
+    if rng.random() < 0.3:
+        text = mutate(text, rng, INTERESTING + tuple(tokens), 2)
+    return text
+
+
+def doc_inputs(seeds: list, fmt: str = "yaml", values=ODD_VALUES, tokens: tuple[bytes, ...] = ()):
+    """Tree-mutated documents, text-mutated documents and random bytes."""
+    texts = [dump_doc(s, fmt) for s in seeds]
+    return st.one_of(documents(seeds, fmt, values, tokens), documents(seeds, fmt, values, tokens),
+                     inputs(texts, tokens, max_random=256))
