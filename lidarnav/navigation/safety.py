@@ -155,14 +155,13 @@ def cloud_source(sweep, mount, min_z: float, max_z: float, name: str = "cloud") 
     ``z`` is its height), in the base frame. ``mount`` is a :class:`~lidarnav.sensors.base.Mount`."""
     if sweep is None:
         return None
-    xyz = np.asarray(sweep.cloud.xyz, dtype=np.float64)
-    ok = np.all(np.isfinite(xyz), axis=1)
-    xyz = xyz[ok]
-    z = xyz[:, 2] + mount.z
-    band = (z >= min_z) & (z <= max_z)
+    xyz = np.asarray(sweep.cloud.xyz)
+    z = xyz[:, 2] + np.float32(mount.z)
+    band = xyz[(z >= min_z) & (z <= max_z)].astype(np.float64)  # NaN heights compare False: dropped
+    band = band[np.isfinite(band[:, 0]) & np.isfinite(band[:, 1])]
     c, s = math.cos(mount.yaw), math.sin(mount.yaw)
-    px = c * xyz[band, 0] - s * xyz[band, 1] + mount.x
-    py = s * xyz[band, 0] + c * xyz[band, 1] + mount.y
+    px = c * band[:, 0] - s * band[:, 1] + mount.x
+    py = s * band[:, 0] + c * band[:, 1] + mount.y
     return Source(name, np.column_stack([px, py]), float(sweep.t), int(len(xyz)))
 
 
@@ -314,7 +313,8 @@ class CollisionMonitor:
         mem = mem[(t - mem[:, 2] <= c.point_memory) & (d2 <= c.memory_range**2)]
         if len(mem):
             cell = np.floor(mem[:, :2] / c.memory_cell).astype(np.int64)
-            _, first = np.unique(cell, axis=0, return_index=True)  # newest first: the freshest sighting per cell
+            key = (cell[:, 0] << 32) ^ (cell[:, 1] & 0xFFFFFFFF)
+            _, first = np.unique(key, return_index=True)  # newest first: the freshest sighting per cell
             mem = mem[np.sort(first)]
         self._memory = mem
         dx, dy = mem[:, 0] - ox, mem[:, 1] - oy
