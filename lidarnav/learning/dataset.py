@@ -40,7 +40,9 @@ import hashlib
 import io
 import json
 import math
+import tokenize
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -197,14 +199,35 @@ def write_shard(path, arrays: dict[str, np.ndarray], meta: dict, compress: bool 
     return {"samples": int(len(arrays["cmd"])), "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
 
 
+# the most a deflated member can expand (zlib's limit is about 1032:1)
+_MAX_DEFLATE_RATIO = 1100
+# what a broken zip or .npy header raises in zipfile / zlib / numpy's header parser (literal_eval of the header)
+_NPZ_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, ValueError, EOFError, KeyError, SyntaxError,
+               NotImplementedError, RuntimeError, zlib.error, tokenize.TokenError, TypeError, OverflowError)
+
+
 def _npz_members(path: Path) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
-    """dtype and shape of every member of an ``.npz``, from the ``.npy`` headers (no data read)."""
+    """dtype and shape of every member of an ``.npz``, from the ``.npy`` headers (no data read).
+
+    Each member's header claim is checked against the bytes it holds (and those against the file's size), so a
+    shard that claims more than it has is refused here, before anything that size is allocated."""
     out = {}
     try:
+        file_size = path.stat().st_size
         with zipfile.ZipFile(path) as zf:
             for info in zf.infolist():
                 if not info.filename.endswith(".npy"):
                     raise CheckpointError(f"{path}: foreign member {info.filename!r} (not an .npy array)")
+                where = f"{path}: member {info.filename!r}"
+                if info.compress_size > file_size or (
+                    info.file_size > _MAX_DEFLATE_RATIO * max(info.compress_size, 1)
+                    if info.compress_type != zipfile.ZIP_STORED
+                    else info.file_size != info.compress_size
+                ):
+                    raise CheckpointError(
+                        f"{where}: claims {info.file_size} bytes from {info.compress_size} stored in a "
+                        f"{file_size}-byte file"
+                    )
                 with zf.open(info) as f:
                     version = np.lib.format.read_magic(f)
                     if version == (1, 0):
@@ -212,14 +235,24 @@ def _npz_members(path: Path) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
                     elif version == (2, 0):
                         shape, _, dtype = np.lib.format.read_array_header_2_0(f)
                     else:
-                        raise CheckpointError(f"{path}: member {info.filename!r}: .npy format {version}")
-                out[info.filename[:-4]] = (np.dtype(dtype), tuple(shape))
+                        raise CheckpointError(f"{where}: .npy format {version}")
+                    header_end = f.tell()
+                dtype = np.dtype(dtype)
+                if not all(type(n) is int and n >= 0 for n in shape):
+                    raise CheckpointError(f"{where}: shape {shape!r} is not a tuple of integers >= 0")
+                claim = math.prod(shape) * dtype.itemsize
+                if header_end + claim > info.file_size:
+                    raise CheckpointError(
+                        f"{where}: shape {tuple(shape)} {dtype} needs {claim} bytes, the member holds "
+                        f"{info.file_size - header_end}"
+                    )
+                out[info.filename[:-4]] = (dtype, tuple(shape))
     except CheckpointError:
         raise
     except FileNotFoundError as e:
         raise CheckpointError(f"{path}: shard file not found") from e
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
-        raise CheckpointError(f"{path}: truncated or not an .npz shard ({e})") from e
+    except _NPZ_ERRORS as e:
+        raise CheckpointError(f"{path}: truncated or not an .npz shard ({type(e).__name__}: {e})") from e
     return out
 
 
@@ -244,22 +277,33 @@ def _load_npz(path: Path, keys=None) -> dict[str, np.ndarray]:
             return {k: z[k] for k in (keys if keys is not None else z.files)}
     except FileNotFoundError as e:
         raise CheckpointError(f"{path}: shard file not found") from e
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as e:
-        raise CheckpointError(f"{path}: truncated or not an .npz shard ({e})") from e
+    except _NPZ_ERRORS as e:
+        raise CheckpointError(f"{path}: truncated or not an .npz shard ({type(e).__name__}: {e})") from e
+
+
+def _scalar(path: Path, z: dict[str, np.ndarray], key: str, kinds: str):
+    a = z[key]
+    if a.shape != () or a.dtype.kind not in kinds:
+        raise CheckpointError(f"{path}: {key!r} must be a scalar of kind {kinds!r}, got {a.dtype} {a.shape}")
+    return a[()]
 
 
 def _shard_meta(path: Path, z: dict[str, np.ndarray]) -> dict:
-    v = int(z["schema_version"])
+    v = int(_scalar(path, z, "schema_version", "iu"))
     if v != SCHEMA_VERSION:
         raise CheckpointError(f"{path}: schema_version {v}, this lidarnav reads {SCHEMA_VERSION}")
     try:
-        meta = json.loads(str(z["meta_json"]))
+        meta = json.loads(str(_scalar(path, z, "meta_json", "U")))
     except json.JSONDecodeError as e:
         raise CheckpointError(f"{path}: meta_json is not JSON ({e})") from e
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"{path}: meta_json must hold a JSON object, got {type(meta).__name__}")
     wp = z["waypoints"]
-    if wp.ndim != 2 or wp.shape[1] != 3:
-        raise CheckpointError(f"{path}: waypoints has shape {wp.shape}, expected (S+1, 3)")
-    meta.update(world_kind=str(z["world_kind"]), world_seed=int(z["world_seed"]), waypoints=wp)
+    if wp.ndim != 2 or wp.shape[1] != 3 or wp.dtype.kind not in "fiu":
+        raise CheckpointError(f"{path}: waypoints has shape {wp.shape} {wp.dtype}, expected numeric (S+1, 3)")
+    world_kind = str(_scalar(path, z, "world_kind", "U"))
+    world_seed = int(_scalar(path, z, "world_seed", "iu"))
+    meta.update(world_kind=world_kind, world_seed=world_seed, waypoints=wp)
     return meta
 
 
@@ -429,7 +473,7 @@ def open_dataset(directory, split: str | None = None, verify: bool = True) -> IL
             if verify and file_sha256(path) != s.sha256:
                 raise CheckpointError(f"{path}: sha256 differs from the manifest (modified or partly written)")
             n = _check_members(path, _npz_members(path))
-            ver = int(_load_npz(path, ["schema_version"])["schema_version"])
+            ver = int(_scalar(path, _load_npz(path, ["schema_version"]), "schema_version", "iu"))
             if ver != SCHEMA_VERSION:
                 raise CheckpointError(f"{path}: schema_version {ver}, this lidarnav reads {SCHEMA_VERSION}")
             if n != s.samples:

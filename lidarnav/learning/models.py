@@ -167,8 +167,10 @@ _CONFIGS: dict[str, type[_ModelConfig]] = {"navcnn": NavCNNConfig, "pfeiffer": P
 
 def model_config_from_dict(d: dict) -> ModelConfig:
     """A model config from its ``model_dump()`` (``kind`` picks the class)."""
-    if not isinstance(d, dict) or d.get("kind") not in _CONFIGS:
+    if not isinstance(d, dict) or not isinstance(d.get("kind"), str) or d["kind"] not in _CONFIGS:
         raise ConfigError(f"model config needs kind in {sorted(_CONFIGS)}, got {d!r:.200}")
+    if not all(isinstance(k, str) for k in d):
+        raise ConfigError(f"model config keys must be strings, got {sorted(map(repr, d))}")
     try:
         return _CONFIGS[d["kind"]](**d)
     except ValueError as e:

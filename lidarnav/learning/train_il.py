@@ -355,6 +355,9 @@ def check_state_dict(model: torch.nn.Module, state: dict, source: str) -> None:
         problems.append(f"missing keys {missing[:5]}{' ...' if len(missing) > 5 else ''}")
     if unexpected:
         problems.append(f"unexpected keys {unexpected[:5]}{' ...' if len(unexpected) > 5 else ''}")
+    not_tensors = [k for k in expected if k in state and not isinstance(state[k], torch.Tensor)]
+    if not_tensors:
+        problems.append(f"not tensors: {not_tensors[:5]}")
     for k, v in expected.items():
         if k in state and tuple(getattr(state[k], "shape", ())) != tuple(v.shape):
             problems.append(f"shape of {k!r}: file {tuple(state[k].shape)} vs model {tuple(v.shape)}")
@@ -383,15 +386,19 @@ def load_weights(path, expect_kind: str | None = None) -> tuple[torch.nn.Module,
     obj = _torch_load(path)
     if isinstance(obj, dict) and obj.get("format") == CHECKPOINT_FORMAT:
         meta = {k: v for k, v in obj.items() if k not in ("model_state", "optim_state")}
+        if "model_state" not in obj:
+            raise CheckpointError(f"{path}: checkpoint without 'model_state'")
         state = obj["model_state"]
     else:
         meta_path = path.with_suffix(".json")
         if not meta_path.is_file():
             raise CheckpointError(f"{path}: no {meta_path.name} beside the weights, so the architecture is unknown")
         try:
-            meta = json.loads(meta_path.read_text())
-        except (OSError, json.JSONDecodeError) as e:
+            meta = json.loads(meta_path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
             raise CheckpointError(f"{meta_path}: unreadable metadata: {e}") from e
+        if not isinstance(meta, dict):
+            raise CheckpointError(f"{meta_path}: expected a JSON object, got {type(meta).__name__}")
         if meta.get("format") != WEIGHTS_FORMAT:
             raise CheckpointError(f"{meta_path}: format {meta.get('format')!r}, expected {WEIGHTS_FORMAT!r}")
         state = obj
@@ -401,9 +408,18 @@ def load_weights(path, expect_kind: str | None = None) -> tuple[torch.nn.Module,
         raise CheckpointError(f"{path}: model_config: {e}") from e
     if expect_kind is not None and mcfg.kind != expect_kind:
         raise CheckpointError(f"{path}: holds a {mcfg.kind!r} model, expected {expect_kind!r}")
+    # the shapes are checked on a model without storage first: a config that claims a huge network is refused
+    # here, before its parameters are allocated (the weights that pass are as large as the file)
+    try:
+        with torch.device("meta"):
+            check_state_dict(build_model(mcfg), state, str(path))
+    except (ConfigError, ValueError, RuntimeError, TypeError, OverflowError) as e:  # torch's errors for odd sizes
+        raise CheckpointError(f"{path}: model_config {mcfg.kind!r} does not build: {str(e).splitlines()[0]}") from e
     model = build_model(mcfg)
-    check_state_dict(model, state, str(path))
-    model.load_state_dict(state)
+    try:
+        model.load_state_dict(state)
+    except (RuntimeError, TypeError, ValueError) as e:
+        raise CheckpointError(f"{path}: cannot load the weights: {e}") from e
     model.eval()
     return model, meta
 

@@ -369,8 +369,8 @@ def _read_pgm(path: Path) -> tuple[np.ndarray, int]:
             raise WorldFileError(path, "raster", f"truncated: {len(body)} of {w * h} samples")
         try:
             img = np.array([int(t) for t in body[: w * h]], dtype=np.int64).reshape(h, w)
-        except ValueError as e:
-            raise WorldFileError(path, "raster", "non-integer sample") from e
+        except (ValueError, OverflowError) as e:
+            raise WorldFileError(path, "raster", "non-integer sample (or one beyond 64 bits)") from e
     if img.size and int(img.max()) > maxval:
         raise WorldFileError(path, "raster", f"sample {int(img.max())} above maxval {maxval}")
     return img, maxval
@@ -391,7 +391,7 @@ def _read_map_image(yaml_path: Path, img_path: Path) -> tuple[np.ndarray, int]:
                 im = im.convert("L")
             arr = np.asarray(im)
             mode = im.mode
-    except (UnidentifiedImageError, OSError, ValueError) as e:
+    except (UnidentifiedImageError, OSError, ValueError, Image.DecompressionBombError) as e:
         raise WorldFileError(img_path, "<image>", f"cannot decode image: {e}") from e
     maxval = 65535 if mode.startswith("I") else 255
     if arr.ndim == 3:
@@ -473,12 +473,15 @@ def load_ros_map(
         occupied, unknown = occupied | unknown, np.zeros_like(unknown)
     ox, oy = float(origin[0]), float(origin[1])
     h, w = img.shape
-    scene = Scene(
-        bounds=(ox, oy, ox + w * res, oy + h * res), name=path.stem, meta={"source": "ros_map", "resolution": res}
-    )
-    scene.extend(_rect_solids(occupied, (ox, oy), res, wall_height, "wall"))
-    if unknown_as == "unknown":
-        scene.extend(_rect_solids(unknown, (ox, oy), res, wall_height, "unknown"))
+    try:  # an origin or resolution so large that the cells collapse in floating point makes degenerate shapes
+        scene = Scene(
+            bounds=(ox, oy, ox + w * res, oy + h * res), name=path.stem, meta={"source": "ros_map", "resolution": res}
+        )
+        scene.extend(_rect_solids(occupied, (ox, oy), res, wall_height, "wall"))
+        if unknown_as == "unknown":
+            scene.extend(_rect_solids(unknown, (ox, oy), res, wall_height, "unknown"))
+    except GeometryError as e:
+        raise WorldFileError(path, "origin", f"origin {origin}, resolution {res}: degenerate cells ({e})") from e
     return scene
 
 
