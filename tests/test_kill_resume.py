@@ -360,6 +360,8 @@ def test_torn_record_line_is_redone_and_a_damaged_one_refused(tmp_path, referenc
         evaluate(eps[:1], "il-cnn", "il-cnn-compact", ILEvalConfig(**EVAL_SET), record_file=side)
     with pytest.raises(CheckpointError, match="episodes"):
         evaluate(eps[:2], "il-cnn", "il-cnn-compact", cfg, record_file=side)
+    with pytest.raises(CheckpointError, match="weights_sha256"):  # other weights
+        evaluate(eps[:1], "il-cnn", "il-cnn-scan", cfg, record_file=side)
 
 
 def test_record_store_basics(tmp_path):

@@ -525,7 +525,7 @@ def evaluate(
     if record_file is not None:
         from lidarnav.eval.records import RecordStore
 
-        store = RecordStore(record_file, _record_header(episodes, controller, model, cfg, params), "episode")
+        store = RecordStore(record_file, _record_header(episodes, controller, model, cfg, params, ctl), "episode")
     try:
         return _evaluate(episodes, ctl, controller, model, cfg, workers, params, progress, store)
     finally:
@@ -533,21 +533,23 @@ def evaluate(
             store.close()
 
 
-def _record_header(episodes, controller: str, model, cfg: ILEvalConfig, params: dict) -> dict:
+def _record_header(episodes, controller: str, model, cfg: ILEvalConfig, params: dict, ctl=None) -> dict:
     """What the records of an evaluation depend on (a resumed run must match it)."""
     import hashlib
     import json
+    from pathlib import Path
 
     from lidarnav.eval.records import normalise
 
     if len({ep.index for ep in episodes}) != len(episodes):
         raise ConfigError("episodes must have distinct indices to be recorded")
     weights = None
-    if controller.startswith("il-"):
+    used = getattr(getattr(ctl, "config", None), "model", None)  # the weights the controller loaded
+    if isinstance(used, str | Path):
         from lidarnav.learning.dataset import file_sha256
         from lidarnav.learning.il_controller import resolve_weights
 
-        weights = file_sha256(resolve_weights(params.get("model", model or "il-cnn-compact")))
+        weights = file_sha256(resolve_weights(used))
     eps = json.dumps(normalise([asdict(ep) for ep in episodes]), sort_keys=True).encode()
     return {
         "evaluation": "il",
