@@ -162,3 +162,34 @@ def test_closed_loop_frozen_lidar_stops_the_robot():
         assert not step.collided
     assert m.stats["failsafe"] > 50
     assert sim.state.x < 1.5 and math.isclose(sim.state.v, 0.0, abs_tol=1e-6)
+
+
+def test_navigator_monitor_holds_a_controller_that_rams_walls():
+    """No controller can bypass the monitor: one that always drives straight at full speed, in the navigator
+    (whose recoveries also pass through the monitor), never touches the wall."""
+    from lidarnav.navigation.navigator import Navigator, NavigatorConfig
+    from lidarnav.planning.base import CONTROLLERS, Goal, register_controller
+
+    class Ram:
+        def __init__(self, **kw):
+            pass
+
+        def reset(self):
+            pass
+
+        def act(self, observation, goal):
+            return Command(0.5, 0.0)
+
+    if "test-ram" not in CONTROLLERS:
+        register_controller("test-ram")(Ram)
+    sc = Scene(bounds=(-2.0, -3.0, 8.0, 3.0))
+    sc.add(Solid.rect(3.0, -0.6, 3.2, 0.6, material="wall"))  # a wall across the straight line to the goal
+    for safety, hit in ((False, True), (True, False)):
+        nav = Navigator(sc, "p3dx", NavigatorConfig(controller="test-ram", realism=True, safety=safety,
+                                                    time_limit=25.0, progress_timeout=4.0), seed=2)
+        res = nav.run((0.0, 0.0, 0.0), Goal(6.0, 0.0))
+        assert res.collided is hit, (safety, res.reason)
+        if safety:
+            assert res.safety_stats["stop"] + res.safety_stats["approach"] > 0
+        else:
+            assert res.collision_speed_mps > 0.2
