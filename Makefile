@@ -11,6 +11,10 @@ sysdeps:
 	@dpkg -s libusb-1.0-0 >/dev/null 2>&1 || { command -v apt-get >/dev/null && \
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0 >/dev/null) || \
 	  echo "warning: libusb-1.0-0 not installed; Open3D peer tests will be skipped"; }
+# Headless Chromium opens the suite report (lidarnav bench suite) in its test: also a system step.
+	@command -v chromium >/dev/null 2>&1 || { command -v apt-get >/dev/null && \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) || \
+	  echo "warning: chromium not installed; the report screenshot test will be skipped"; }
 
 $(STAMP): pyproject.toml | sysdeps
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV) || python3 -m venv $(VENV)

@@ -476,6 +476,28 @@ def bench_perception(
         _fail(e)
 
 
+@bench_app.command("suite")
+def bench_suite(
+    file: Path = typer.Argument(..., help="suite file (YAML): worlds x controllers x faults x episodes"),
+    out: Path = typer.Option(..., "--out", help="folder for results.parquet, summary.json, report.html"),
+    ray: bool = typer.Option(False, "--ray", help="run the episodes on Ray (a local Ray without --ray-address)"),
+    ray_address: str | None = typer.Option(None, "--ray-address", help="a running Ray cluster (implies --ray)"),
+    workers: int | None = typer.Option(None, "--workers", min=1, help="processes (default 1; Ray: all CPUs)"),
+    fresh: bool = typer.Option(False, "--fresh", help="ignore the records of an earlier run in --out"),
+    json_only: bool = typer.Option(False, "--json", help="print only the JSON object"),
+) -> None:
+    """Run a suite (lidarnav/eval/suite.py): one Parquet row per episode and an HTML report; last line JSON."""
+    from lidarnav.eval.suite import run_cli
+
+    try:
+        text, res = run_cli(file, out, ray, ray_address, workers, fresh)
+    except LidarnavError as e:
+        _fail(e)
+    if not json_only:
+        typer.echo(text)
+    typer.echo(json.dumps(res))
+
+
 @app.command("demo")
 def demo(
     out: Path = typer.Option(Path("out"), "--out"),
