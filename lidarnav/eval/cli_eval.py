@@ -180,10 +180,15 @@ def il_cmd(
     json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
     progress: bool = typer.Option(False, "--progress", help="one line per finished episode on stderr"),
     set_: list[str] = typer.Option([], "--set", help="ILEvalConfig field=value (repeatable), e.g. time_base=10"),
+    worlds: list[str] = typer.Option(
+        [], "--worlds", help="given world files instead of --kinds (scene YAML/JSON, ROS map YAML, BARN .world, "
+        "MovingAI .map; a folder = its world files); more paths may follow the first"),
+    more_worlds: list[str] = typer.Argument(None, hidden=True),
 ) -> None:
     """Learned controllers (paper 000) and the classic navigator in closed loop on unseen worlds.
 
     Example: lidarnav eval il --model il-cnn-compact --kinds corridor,office,hall --episodes 60 --seed 0 --json
+    On your own maps: lidarnav eval il --model il-cnn-scan --worlds office.yaml lab.yaml --episodes 20 --seed 1
     """
     from lidarnav.eval.il_eval import run_cli
 
@@ -200,8 +205,12 @@ def il_cmd(
                 raise typer.BadParameter(f"--set expects field=value, got {it!r}")
             k, v = (s.strip() for s in it.split("=", 1))
             sets[k] = yaml.safe_load(v)
+        if more_worlds and not worlds:
+            raise typer.BadParameter(f"unexpected arguments {more_worlds} (world files go after --worlds)")
+        all_worlds = [*worlds, *(more_worlds or [])]
         text, summary = run_cli(model, kinds, episodes, seed, controller, workers, localization, paper_protocol,
-                                out, report if progress else None, sets, ideal=ideal, privileged_map=privileged_map)
+                                out, report if progress else None, sets, ideal=ideal, privileged_map=privileged_map,
+                                worlds=all_worlds or None)
     except LidarnavError as e:
         _fail(e)
     if not json_only:

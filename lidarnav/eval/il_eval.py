@@ -144,15 +144,58 @@ class Episode:
     goal: tuple[float, float, float]  # x, y, θ_T (bearing start -> goal)
     params: dict = field(default_factory=dict)
     name: str = ""  # paper protocol: UE1..UE4
+    world_file: str = ""  # a given world (scene YAML/JSON, ROS map YAML, BARN .world, MovingAI .map) instead of kind
 
     @property
     def distance(self) -> float:
         return math.hypot(self.goal[0] - self.start[0], self.goal[1] - self.start[1])
 
     def scene(self):
+        if self.world_file:
+            return _world_from_file(self.world_file)
         from lidarnav.world.generators import generate
 
         return generate(self.kind, int(self.world_seed), **dict(self.params))
+
+
+_FILE_WORLDS: dict[str, object] = {}
+
+
+def _world_from_file(path: str):
+    """The scene of a world file (cached per process: a worker loads each file once)."""
+    from lidarnav.world.importers import import_world
+
+    if path not in _FILE_WORLDS:
+        _FILE_WORLDS[path] = import_world(path)
+    return _FILE_WORLDS[path]
+
+
+WORLD_SUFFIXES = (".yaml", ".yml", ".json", ".world", ".world.gz", ".map")
+
+
+def world_files(paths) -> list[str]:
+    """World files from paths and comma-separated lists; a folder stands for its world files (sorted, not
+    recursive). A missing path or an empty list is a ConfigError."""
+    from pathlib import Path
+
+    out: list[str] = []
+    for item in paths:
+        for part in str(item).split(","):
+            if not part.strip():
+                continue
+            p = Path(part.strip())
+            if p.is_dir():
+                found = sorted(q for q in p.iterdir() if q.is_file() and q.name.lower().endswith(WORLD_SUFFIXES))
+                if not found:
+                    raise ConfigError(f"--worlds: folder {p} holds no world files ({', '.join(WORLD_SUFFIXES)})")
+                out.extend(str(q) for q in found)
+            elif p.is_file():
+                out.append(str(p))
+            else:
+                raise ConfigError(f"--worlds: {p} does not exist")
+    if not out:
+        raise ConfigError("--worlds needs at least one world file")
+    return out
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -222,6 +265,34 @@ def make_episodes(kinds, n: int, seed: int, config: ILEvalConfig | None = None) 
         scene = generate(kind, ws, **params)
         start, goals = sample_start_goal(scene, robot, cfg, np.random.default_rng([ws, 7]))
         out.append(Episode(i, kind, ws, start, goals[0], params))
+    return out
+
+
+def make_world_episodes(paths, n: int, seed: int, config: ILEvalConfig | None = None) -> list[Episode]:
+    """``n`` episodes over given world files (round robin): episode ``i`` draws its start and goal in world
+    ``paths[i % len(paths)]`` from ``default_rng([seed, i, 11])`` with the same rules as the generated episodes
+    (free space with ``clearance``, one connected component, ``min_leg``..``max_leg`` apart, route at most
+    ``max_detour`` x the straight line); its sensor seeds come from ``eval_world_seed(seed, i)``. A world with no
+    such pair is a SpawnError naming it."""
+    from pathlib import Path
+
+    from lidarnav.learning.collect import eval_world_seed
+    from lidarnav.robot import preset
+
+    cfg = config or ILEvalConfig()
+    files = world_files(paths)
+    if n < 1:
+        raise ConfigError(f"episodes must be >= 1, got {n}")
+    robot = preset(cfg.robot)
+    out = []
+    for i in range(int(n)):
+        f = files[i % len(files)]
+        scene = _world_from_file(f)
+        try:
+            start, goals = sample_start_goal(scene, robot, cfg, np.random.default_rng([int(seed), i, 11]))
+        except SpawnError as e:
+            raise SpawnError(f"{f}: {e}") from None
+        out.append(Episode(i, Path(f).name, eval_world_seed(seed, i), start, goals[0], {}, world_file=f))
     return out
 
 
@@ -736,6 +807,7 @@ def run_cli(
     overrides: dict | None = None,
     ideal: bool = False,
     privileged_map: bool = False,
+    worlds=None,
 ) -> tuple[str, dict]:
     """Everything ``lidarnav eval il`` does; returns (human-readable text, JSON summary). ``overrides``: fields
     of :class:`ILEvalConfig` (``--set time_base=10``). With ``out``, finished records go to ``out.partial.jsonl``
@@ -765,7 +837,10 @@ def run_cli(
         res = paper_protocol(name, model, seed, cfg, workers, progress=progress, record_file=sidecar)
         recs, summary, text = res["records"], res["summary"], res["tables"]
     else:
-        eps = make_episodes(kinds.split(","), episodes, seed, cfg)
+        if worlds:
+            eps = make_world_episodes(worlds, episodes, seed, cfg)
+        else:
+            eps = make_episodes(kinds.split(","), episodes, seed, cfg)
         recs = evaluate(eps, name, model, cfg, workers, progress=progress, record_file=sidecar)
         summary = summarise(recs, controller=name, model=model, seed=seed)
         text = ""
