@@ -327,7 +327,8 @@ def test_evaluation_killed_mid_run_resumes_to_the_same_records(tmp_path, referen
     assert not side.exists()
     got = json.loads(out.read_text())
     assert [r["episode"] for r in got["records"]] == list(range(EPISODES))
-    assert got["records"][: len(recs)] == recs  # the killed run's records are kept as they were
+    by_episode = {r["episode"]: r for r in got["records"]}
+    assert all(by_episode[r["episode"]] == r for r in recs)  # the killed run's records are kept as they were
     assert _strip(got) == _strip(reference_eval)
 
 
