@@ -36,8 +36,8 @@ def test_small_soak_leaks_nothing():
     assert v["env_episodes"] >= 200 and v["env_episodes_single"] == 100 and v["missions"] == 10
     assert v["env_episodes_vector"] >= 100 and v["env_steps"] > 200
     assert v["mission_success"] >= 0.8  # the missions are real ones: the navigator gets there
-    assert v["ok_fds"] and v["fds_end"] == v["fds_warm"], res.rows
-    assert v["ok_threads"] and v["threads_end"] == v["threads_warm"], res.rows
+    assert v["ok_fds"] and v["fds_end"] <= v["fds_warm"], res.rows  # (<=: an earlier test's garbage may close some)
+    assert v["ok_threads"] and v["threads_end"] <= v["threads_warm"], res.rows
     assert v["ok_rss"], res.rows
     assert v["ok"]
     table = soak_table(res)
