@@ -253,6 +253,7 @@ def faults_cmd(
     list_: bool = typer.Option(False, "--list", help="list the registered controllers and faults, then exit"),
     json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
     progress: bool = typer.Option(False, "--progress", help="one line per finished cell on stderr"),
+    set_: list[str] = typer.Option([], "--set", help="ILEvalConfig field=value (repeatable), e.g. max_leg=8"),
 ) -> None:
     """Every registered controller under every registered fault, on the same episodes (realism on).
 
@@ -273,7 +274,15 @@ def faults_cmd(
                    f"collision {cell['collision']:.2f} ({cell['episodes']} episodes)", err=True)
 
     try:
-        res = run_matrix(controller, faults, episodes, seed, kinds, safety, workers, out,
+        import yaml
+
+        sets = {}
+        for it in set_:
+            if "=" not in it:
+                raise typer.BadParameter(f"--set expects field=value, got {it!r}")
+            k, v = (s.strip() for s in it.split("=", 1))
+            sets[k] = yaml.safe_load(v)
+        res = run_matrix(controller, faults, episodes, seed, kinds, safety, workers, out, sets,
                          progress=report if progress else None)
     except LidarnavError as e:
         _fail(e)

@@ -121,7 +121,15 @@ def run_matrix(
     fault_list = _parse(faults, list(FAULTS), "faults")
     kind_list = [k.strip() for k in kinds.split(",") if k.strip()]
     base = dict(config or {})
-    base.setdefault("realism", True)
+    import dataclasses
+
+    known = {f.name for f in dataclasses.fields(ILEvalConfig)}
+    bad = sorted(set(base) - known - {"realism"})
+    if bad or "fault" in base or "safety" in base:
+        raise ConfigError(f"eval faults: unknown or reserved ILEvalConfig field(s) {bad or ['fault/safety']}")
+    if base.get("realism") is False:
+        raise ConfigError("eval faults runs with the realism layer on (latency and slip faults act through it)")
+    base["realism"] = True
     eps = make_episodes(kind_list, episodes, seed, ILEvalConfig(**base))
     cells: list[dict] = []
     cell_dir = Path(out) / "cells" if out is not None else None
