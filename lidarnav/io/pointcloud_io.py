@@ -1004,7 +1004,9 @@ def read_npy(path) -> PointCloud:
             f"{arr.shape} {arr.dtype}",
         )
     fields = {"intensity": _native(arr[:, 3])} if arr.shape[1] >= 4 else {}
-    return PointCloud(np.array(arr[:, :3], dtype=np.float32), fields)
+    with np.errstate(over="ignore", invalid="ignore"):  # float64 beyond float32 range becomes inf
+        xyz = np.array(arr[:, :3], dtype=np.float32)
+    return PointCloud(xyz, fields)
 
 
 def npy_array_from_bytes(path, buf: bytes) -> np.ndarray:
@@ -1019,6 +1021,7 @@ def _npy_array(path, buf: bytes) -> np.ndarray:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", SyntaxWarning)  # from literal_eval of a garbled header
+            warnings.simplefilter("ignore", DeprecationWarning)  # (invalid escape sequences, on older Pythons)
             version = fmt.read_magic(f)
             if version == (1, 0):
                 shape, fortran, dtype = fmt.read_array_header_1_0(f)

@@ -170,6 +170,9 @@ def load_config(path) -> TrainILConfig:
 def config_from_dict(raw: dict, source: str = "config") -> TrainILConfig:
     if not isinstance(raw, dict):
         raise ConfigError(f"{source}: expected a mapping, got {type(raw).__name__}")
+    bad = [k for k in raw if not isinstance(k, str)]
+    if bad:
+        raise ConfigError(f"{source}: field names must be strings, got {bad[0]!r}")
     try:
         cfg = TrainILConfig(**raw)
         cfg.model.build_config()

@@ -130,7 +130,9 @@ class ControllerConfig:
                 continue
             out[key] = tuple(v) if isinstance(v, list) else v
         if unknown:
-            raise ConfigError(f"{cls.__name__}: unknown parameter(s) {sorted(unknown)}; known: {sorted(names)}")
+            raise ConfigError(
+                f"{cls.__name__}: unknown parameter(s) {sorted(map(str, unknown))}; known: {sorted(names)}"
+            )
         try:
             return cls(**out)
         except TypeError as e:
