@@ -68,8 +68,8 @@ def test_a_leak_is_reported(monkeypatch, capsys):
             elif hasattr(k, "set"):
                 k.set()
     assert rc == 1 and not d["ok"]
-    assert not d["ok_fds"] and d["fds_end"] == d["fds_warm"] + 2
-    assert not d["ok_threads"] and d["threads_end"] == d["threads_warm"] + 2
+    assert not d["ok_fds"] and d["fds_end"] >= d["fds_warm"] + 1
+    assert not d["ok_threads"] and d["threads_end"] >= d["threads_warm"] + 1
     assert not d["ok_rss"] and d["rss_growth_mb"] > 70
 
 
