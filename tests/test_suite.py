@@ -166,3 +166,16 @@ def test_report_renders_in_headless_chromium(suite_run, tmp_path):
     assert img.std() > 10  # not a blank page: text, tables and charts
     dark = (img.sum(axis=2) < 200).mean()  # some dark text pixels, not all dark
     assert 0.002 < dark < 0.5
+
+
+def test_cli_refuses_a_bad_suite_file(tmp_path):
+    from typer.testing import CliRunner
+
+    from lidarnav.cli import app
+
+    f = tmp_path / "bad.yaml"
+    f.write_text("worlds: {kinds: [office], seeds: [1]}\ncontrollers: [dwa]\nfaults: [lidar_melted]\n")
+    res = CliRunner().invoke(app, ["bench", "suite", str(f), "--out", str(tmp_path / "out"), "--json"])
+    assert res.exit_code == 2
+    assert "faults: unknown fault(s) lidar_melted" in res.output
+    assert not (tmp_path / "out").exists()  # nothing was run or written

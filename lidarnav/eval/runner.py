@@ -104,6 +104,8 @@ def run_tasks(
         dup = sorted({k for k in keys if keys.count(k) > 1})
         raise ConfigError(f"task keys must be distinct; repeated: {', '.join(dup[:5])}")
     shas = [task_sha(s) for s in tasks]
+    from lidarnav.eval.records import normalise
+
     store = None
     if record_file is not None:
         from lidarnav.eval.records import RecordStore
@@ -120,8 +122,8 @@ def run_tasks(
         bar = _bar(len(tasks), len(done), desc, progress)
         try:
 
-            def finish(rec: dict) -> None:
-                done[rec["task"]] = store.append(rec) if store is not None else rec
+            def finish(rec: dict) -> None:  # records as JSON reads them back, whichever backend made them
+                done[rec["task"]] = store.append(rec) if store is not None else normalise(rec)
                 bar.update(1)
                 if on_record is not None:
                     on_record(done[rec["task"]], len(done), len(tasks))

@@ -27,7 +27,7 @@ background:#fbfcfd}
 h1{font-size:24px;margin:0 0 6px}h2{font-size:18px;margin:28px 0 8px;border-bottom:1px solid #d8dee6;
 padding-bottom:4px}
 table{border-collapse:collapse;font-size:13px;margin:6px 0}th,td{border:1px solid #d8dee6;padding:3px 8px}
-th{background:#eef2f6;text-align:left}td.n{text-align:right;font-variant-numeric:tabular-nums}
+th{background:#eef2f6;text-align:left}td{white-space:nowrap}td.n{text-align:right;font-variant-numeric:tabular-nums}
 tr:nth-child(even) td{background:#f5f7f9}code{background:#eef2f6;padding:1px 4px;border-radius:3px}
 .meta td{border:none;padding:1px 10px 1px 0}.note{background:#fff4d6;border:1px solid #e8cf7a;padding:6px 10px}
 .figs{display:flex;flex-wrap:wrap;gap:12px}.figs figure{margin:0}figcaption{font-size:12px;color:#4a5866}
@@ -102,7 +102,7 @@ def trajectory_png(records: list[dict], scene, title: str, success_radius: float
     plt = _plt()
     from matplotlib.patches import Circle
 
-    fig, ax = plt.subplots(figsize=(6.2, 5.6))
+    fig, ax = plt.subplots(figsize=(5.6, 5.1))
     _draw_scene(ax, scene)
     r0 = records[0]
     sx, sy = r0["start"][0], r0["start"][1]
