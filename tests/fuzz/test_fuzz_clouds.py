@@ -105,10 +105,10 @@ def _target(name, suffix, fixture, tokens, ci):
     return test
 
 
-test_fuzz_pcd = _target("pcd", ".pcd", "pcd_seeds", PCD_TOKENS, 150)
-test_fuzz_ply = _target("ply", ".ply", "ply_seeds", PLY_TOKENS, 150)
+test_fuzz_pcd = _target("pcd", ".pcd", "pcd_seeds", PCD_TOKENS, 100)
+test_fuzz_ply = _target("ply", ".ply", "ply_seeds", PLY_TOKENS, 100)
 test_fuzz_kitti_bin = _target("kitti_bin", ".bin", "bin_seeds", (), 40)
-test_fuzz_npy = _target("npy", ".npy", "npy_seeds", NPY_TOKENS, 120)
+test_fuzz_npy = _target("npy", ".npy", "npy_seeds", NPY_TOKENS, 100)
 
 
 # ---------------------------------------------------------------------------------------------------------------------

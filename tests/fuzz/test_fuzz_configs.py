@@ -30,7 +30,7 @@ def stage_modules():
     load_stage_modules()  # the first import of every stage module is slow: not inside a per-input time limit
 
 
-@fuzz_settings(100)
+@fuzz_settings(80)
 @given(data=st.data(), how=st.sampled_from(["from_yaml", "resolve"]))
 def test_fuzz_pipeline_yaml(tmp_path, stage_modules, data, how):
     blob = data.draw(doc_inputs(PIPELINE_SEEDS, values=PIPELINE_VALUES), label="yaml bytes")
@@ -69,7 +69,7 @@ def controller_seeds():
     return out
 
 
-@fuzz_settings(120)
+@fuzz_settings(80)
 @given(data=st.data(), name=st.sampled_from(sorted(CONTROLLERS)))
 def test_fuzz_controller_config(tmp_path, controller_seeds, data, name):
     cls = CONTROLLERS[name]

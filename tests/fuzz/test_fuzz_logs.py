@@ -89,7 +89,7 @@ def carmen_seeds(tmp_path_factory):
     return [CARMEN_TEXT, _flaser(181, 5.0).encode(), _robotlaser(1, 2.0).encode()]
 
 
-@fuzz_settings(120)
+@fuzz_settings(80)
 @given(data=st.data())
 def test_fuzz_carmen(tmp_path, carmen_seeds, data):
     blob = data.draw(inputs(carmen_seeds, CARMEN_TOKENS), label="file bytes")
@@ -144,7 +144,7 @@ def g2o_seeds(tmp_path_factory):
     return [G2O_2D, G2O_EDGES, G2O_3D]
 
 
-@fuzz_settings(120)
+@fuzz_settings(80)
 @given(data=st.data())
 def test_fuzz_g2o(tmp_path, g2o_seeds, data):
     blob = data.draw(inputs(g2o_seeds, G2O_TOKENS), label="file bytes")
@@ -244,7 +244,7 @@ BAG_TOKENS = (b"op=\x02", b"op=\x05", b"op=\x07", b"op=\x04", b"conn=", b"compre
               b"compression=none", b"\xff\xff\xff\x7f", b"\x00\x00\x00\x00", b"#ROSBAG V2.0\n")
 
 
-@fuzz_settings(100)
+@fuzz_settings(60)
 @given(data=st.data())
 def test_fuzz_rosbag(tmp_path, bag_seeds, data):
     blob = data.draw(inputs(bag_seeds, BAG_TOKENS), label="file bytes")

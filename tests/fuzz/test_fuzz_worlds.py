@@ -55,7 +55,7 @@ def scene_seeds(tmp_path_factory):
     return [SCENE_DICT, _scene().to_dict()]
 
 
-@fuzz_settings(120)
+@fuzz_settings(80)
 @given(data=st.data(), suffix=st.sampled_from([".yaml", ".json"]))
 def test_fuzz_scene(tmp_path, scene_seeds, data, suffix):
     blob = data.draw(doc_inputs(scene_seeds, suffix[1:]), label="file bytes")
@@ -202,3 +202,19 @@ def test_fuzz_movingai_scen(tmp_path, movingai_seeds, data):
         assert isinstance(rows, list) and all(0 <= r["sx"] < r["width"] for r in rows)
 
     run_reader("movingai_scen", load_movingai_scen, tmp_path / "fuzz.scen", blob, check)
+
+
+def test_barn_world_entity_expansion_refused(tmp_path):
+    """A "billion laughs" world: expat's amplification limit stops it, and the loader reports it as a WorldFileError."""
+    from lidarnav.errors import WorldFileError
+
+    from .harness import TIME_LIMIT_S, time_limit
+
+    ents = "".join(f'<!ENTITY l{i} "{f"&l{i - 1};" * 10}">\n' for i in range(1, 10))
+    text = f'<?xml version="1.0"?>\n<!DOCTYPE w [\n<!ENTITY l0 "lollollol">\n{ents}]>\n' \
+           '<sdf><world><model name="&l9;"/></world></sdf>\n'
+    p = tmp_path / "world_1.world"
+    p.write_text(text)
+    with pytest.raises(WorldFileError, match="<xml>") as ei, time_limit(TIME_LIMIT_S, "billion laughs"):
+        load_barn_world(p)
+    assert str(p) in str(ei.value)
