@@ -13,7 +13,8 @@ Backends (:func:`run_tasks`):
   spawned processes (one thread each for numba / BLAS, no orphan left when the parent is killed);
 - ``"ray"``: one Ray task per spec (``num_cpus=1``). ``ray_address`` connects to a running cluster
   (``"auto"``, ``"ray://host:10001"``); without one a local Ray instance of ``workers`` CPUs is started (and shut
-  down at the end). A Ray already initialised by the caller is used as it is.
+  down at the end). A Ray already initialised by the caller is used as it is. Every node of a cluster needs
+  lidarnav (the same version) installed: tasks are pickled by reference to their module.
 
 Records come back in the order of ``tasks`` whatever order they finish in; each carries ``task`` (the key) and
 ``task_sha256`` (the hash of the spec). **Resume**: with ``record_file`` (a JSON-lines sidecar,

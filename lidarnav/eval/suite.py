@@ -13,7 +13,7 @@ A suite file (YAML or JSON)::
     episode_seed: 0                         # seeds the start/goal draws (default 0)
     safety: false                           # the collision monitor between controller and motors
     config: {localization: scan_matching}   # ILEvalConfig fields (realism, lidar_noise, time_base, ...)
-    learning_curves: [runs/il/history.json] # training histories drawn in the report (paths from the file)
+    learning_curves: [runs/il/history.json] # training histories (or checkpoint folders) for the report
 
 Unknown keys, kinds, faults and controllers are refused with :class:`~lidarnav.errors.ConfigError` naming the key.
 
@@ -262,6 +262,8 @@ def parse_suite(data, source: str = "", base_dir: Path | None = None) -> Suite:
         p = Path(c).expanduser()
         if not p.is_absolute() and base_dir is not None and not p.exists():
             p = base_dir / p
+        if p.is_dir():  # a checkpoint folder of `lidarnav train il`
+            p = p / "history.json"
         if not p.is_file():
             raise ConfigError(f"{_where(source)}learning_curves[{i}]: no such file {c!r}")
         resolved.append(str(p))

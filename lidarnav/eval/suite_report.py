@@ -162,6 +162,9 @@ def learning_curve_png(history: list[dict], title: str) -> bytes:
     fig, ax = plt.subplots(figsize=(6.2, 3.6))
     for k in keys:
         ax.plot(xs, [r.get(k, math.nan) for r in history], "-o", ms=3, lw=1.4, label=k)
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel(xkey or "row")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
