@@ -1,6 +1,7 @@
 """``lidarnav export`` (issue 24): every shipped learned controller as ONNX and TorchScript, equal to eager PyTorch
 on inputs recorded from a simulated episode; the ONNX controller with onnxruntime alone (torch import blocked);
-the package imports no torch; the extras. The wheel test (a fresh venv) runs only with LIDARNAV_WHEEL_TEST=1."""
+the package imports no torch; the extras. The wheel test (fresh venvs: ``[learning]``, and ``[onnx]`` without torch)
+runs only with LIDARNAV_WHEEL_TEST=1."""
 
 from __future__ import annotations
 
@@ -244,5 +245,16 @@ def test_wheel_installs_and_runs(tmp_path):
     assert "reached" in out and "il-cnn (il-cnn-compact)" in out, out[-2000:]
     out = run(cli, "eval", "il", "--model", "il-cnn-compact", "--kinds", "office", "--episodes", "1", "--json",
               cwd=work, env=env)
+    assert json.loads(out.strip().splitlines()[-1])["episodes"] == 1
+    # the runtime extra alone: no torch in that venv, the exported controller drives an episode with onnxruntime
+    onnx_file = tmp_path / "il-cnn-compact.onnx"
+    assert export_model("il-cnn-compact", "onnx", onnx_file, steps=5)["ok"]
+    lean = tmp_path / "venv-onnx"
+    run(sys.executable, "-m", "venv", lean)
+    run(lean / "bin" / "python", "-m", "pip", "install", "--quiet", f"{wheel}[onnx]", cwd=tmp_path)
+    p = subprocess.run([lean / "bin" / "python", "-c", "import torch"], capture_output=True, text=True)
+    assert p.returncode != 0 and "No module named 'torch'" in p.stderr
+    out = run(lean / "bin" / "lidarnav", "eval", "il", "--controller", "il-cnn", "--model", onnx_file, "--kinds",
+              "office", "--episodes", "1", "--json", cwd=work, env=env)
     assert json.loads(out.strip().splitlines()[-1])["episodes"] == 1
     print(f"wheel test: {time.perf_counter() - t0:.0f} s")
