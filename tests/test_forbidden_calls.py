@@ -52,23 +52,21 @@ def _strip_comments(text: str) -> str:
     import io
     import tokenize
 
-    lines = text.splitlines(keepends=True)
-    out = [list(line) for line in lines]
+    starts = [0] + [m.end() for m in re.finditer("\n", text)]  # tokenize counts rows by "\n" only
+    spans = []
     try:
         for tok in tokenize.generate_tokens(io.StringIO(text).readline):
-            if tok.type not in (tokenize.COMMENT, tokenize.STRING):
-                continue
-            (r0, c0), (r1, c1) = tok.start, tok.end
-            for r in range(r0, r1 + 1):
-                row = out[r - 1]
-                a = c0 if r == r0 else 0
-                b = c1 if r == r1 else len(row)
-                for c in range(a, min(b, len(row))):
-                    if row[c] != "\n":
-                        row[c] = " "
+            if tok.type in (tokenize.COMMENT, tokenize.STRING):
+                spans.append((starts[tok.start[0] - 1] + tok.start[1], starts[tok.end[0] - 1] + tok.end[1]))
     except (tokenize.TokenError, IndentationError, SyntaxError):
         return text
-    return "".join("".join(row) for row in out)
+    parts, pos = [], 0
+    for a, b in spans:
+        parts.append(text[pos:a])
+        parts.append(re.sub(r"[^\n]", " ", text[a:b]))
+        pos = b
+    parts.append(text[pos:])
+    return "".join(parts)
 
 
 def _call_args(code: str, start: int) -> str:
@@ -86,6 +84,9 @@ def _call_args(code: str, start: int) -> str:
 
 def find_forbidden(text: str, module: str = "<string>") -> list[str]:
     """Every forbidden call in the Python source ``text`` as ``"module:line: what"``."""
+    patterns = [rx for rx, _ in _ALWAYS + _LISTENERS] + [_TORCH_LOAD]
+    if not any(rx.search(text) for rx in patterns):  # blanking only removes matches: nothing to look at
+        return []
     code = _strip_comments(text)
     found = []
 
