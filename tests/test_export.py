@@ -198,7 +198,9 @@ def test_extras():
     assert any(r.startswith("onnxruntime==") for r in extra["onnx"])
     assert {"lidarnav[learning,onnx]"} <= set(extra["export"])
     assert any(r.startswith("onnxscript==") for r in extra["export"])
-    assert "lidarnav[learning,onnx,export]" in extra["dev"]
+    self_refs = [r for r in extra["dev"] if r.startswith("lidarnav[")]
+    pulled = {x.strip() for r in self_refs for x in r[len("lidarnav["):-1].split(",")}
+    assert {"learning", "onnx", "export"} <= pulled, extra["dev"]
     assert any(r.startswith("build") for r in extra["dev"])
 
 
