@@ -334,13 +334,28 @@ def _record(ep: Episode, outcome: str, reason: str, err: float, length: float, t
     }
 
 
-def run_episode(ep: Episode, controller, config: ILEvalConfig | None = None, scene=None) -> dict:
-    """Drive one episode; ``controller`` None runs the classic navigator. Returns the episode record."""
+def run_episode(ep: Episode, controller, config: ILEvalConfig | None = None, scene=None,
+                trajectory_every: int = 0) -> dict:
+    """Drive one episode; ``controller`` None runs the classic navigator. Returns the episode record; with
+    ``trajectory_every`` > 0 it carries ``trajectory``: the true [x, y] every that many control steps and the last."""
     cfg = config or ILEvalConfig()
     scene = scene if scene is not None else ep.scene()
     if controller is None:
-        return _run_classic(ep, scene, cfg)
-    return _run_learned(ep, scene, controller, cfg)
+        rec, tr = _run_classic(ep, scene, cfg)
+    else:
+        rec, tr = _run_learned(ep, scene, controller, cfg)
+    if trajectory_every > 0:
+        rec["trajectory"] = _subsample(tr, int(trajectory_every))
+    return rec
+
+
+def _subsample(tr: np.ndarray, every: int) -> list[list[float]]:
+    if not len(tr):
+        return []
+    idx = list(range(0, len(tr), every))
+    if idx[-1] != len(tr) - 1:
+        idx.append(len(tr) - 1)
+    return [[round(float(tr[i, 1]), 3), round(float(tr[i, 2]), 3)] for i in idx]
 
 
 def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
@@ -462,7 +477,7 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
         estimate_error_m=round(math.hypot(loc.pose[0] - st.x, loc.pose[1] - st.y), 4),
         collision_speed_mps=round(collision_speed, 4),
         **({"safety": dict(monitor.stats)} if monitor is not None else {}),
-    )
+    ), tr
 
 
 def _realism(cfg: ILEvalConfig, base: int):
@@ -550,7 +565,7 @@ def _run_classic(ep: Episode, scene, cfg: ILEvalConfig) -> dict:
         estimate_error_m=round(res.estimate_error_m, 4),
         collision_speed_mps=round(res.collision_speed_mps, 4),
         **({"safety": res.safety_stats} if cfg.safety else {}),
-    )
+    ), res.trajectory
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -560,12 +575,15 @@ _WORKER: dict = {}
 
 
 def _worker_init(controller: str, model: str | None, robot: str, params: dict) -> None:
-    import torch
-
     from lidarnav._procs import exit_with_parent
 
     exit_with_parent()  # a killed evaluation leaves no worker behind
-    torch.set_num_threads(1)
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ModuleNotFoundError:  # an install without the learning extra (classic or ONNX controllers)
+        pass
     _WORKER["ctl"] = build_controller(controller, model, robot, **params)
 
 
@@ -763,6 +781,10 @@ def resolve_controller(controller: str, model: str | None) -> str:
         return controller
     if model is None:
         return "il-cnn"
+    if str(model).lower().endswith(".onnx"):  # an exported controller: its kind is in the file's metadata
+        from lidarnav.learning.onnx_net import OnnxNet
+
+        return "il-cnn" if OnnxNet(model, threads=1).config.kind == "navcnn" else "il-pfeiffer"
     from lidarnav.learning.il_controller import resolve_weights
     from lidarnav.learning.train_il import load_weights
 

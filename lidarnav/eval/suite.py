@@ -44,7 +44,6 @@ pose), read from the episode's simulator, which the report draws.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import math
@@ -389,47 +388,6 @@ def _controller(name: str, model: str | None, robot: str):
     return _CONTROLLERS[k]
 
 
-@contextlib.contextmanager
-def _simulators():
-    """Every :class:`~lidarnav.sim.simulator.Simulator` built inside the block (to read the trajectory of the
-    episode run by ``il_eval.run_episode``, whose record carries only the final pose)."""
-    from lidarnav.sim.simulator import Simulator
-
-    made: list = []
-    orig = Simulator.__init__
-
-    def init(self, *a, **kw):
-        orig(self, *a, **kw)
-        made.append(self)
-
-    Simulator.__init__ = init
-    try:
-        yield made
-    finally:
-        Simulator.__init__ = orig
-
-
-def _trajectory(sims: list, final, every: int) -> list[list[float]]:
-    """x, y of the driven simulator's states every ``every`` steps and the last (the simulator whose last
-    state is the record's final pose; the last one built when none matches)."""
-    best = None
-    for s in reversed(sims):
-        tr = s.trajectory
-        if not len(tr):
-            continue
-        if best is None:
-            best = tr
-        if final is not None and math.hypot(tr[-1, 1] - final[0], tr[-1, 2] - final[1]) < 1e-3:
-            best = tr
-            break
-    if best is None:
-        return []
-    idx = list(range(0, len(best), every))
-    if idx[-1] != len(best) - 1:
-        idx.append(len(best) - 1)
-    return [[round(float(best[i, 1]), 3), round(float(best[i, 2]), 3)] for i in idx]
-
-
 def run_suite_task(spec: dict) -> dict:
     """One episode of a suite (a runner task): il_eval's episode record, plus the cell's fields and the
     trajectory."""
@@ -439,11 +397,8 @@ def run_suite_task(spec: dict) -> dict:
     ep = Episode(int(spec["episode"]), spec["kind"], int(spec["world_seed"]), tuple(spec["start"]),
                  tuple(spec["goal"]), dict(spec["params"]))
     ctl = _controller(spec["il_controller"], spec["model"], cfg.robot)
-    with _simulators() as sims:
-        rec = run_episode(ep, ctl, cfg)
-    traj = _trajectory(sims, rec.get("final"), int(spec.get("trajectory_every", TRAJECTORY_EVERY)))
-    rec.update(cell=spec["cell"], controller=spec["controller"], fault=spec["fault"], safety=bool(cfg.safety),
-               trajectory=traj)
+    rec = run_episode(ep, ctl, cfg, trajectory_every=int(spec.get("trajectory_every", TRAJECTORY_EVERY)))
+    rec.update(cell=spec["cell"], controller=spec["controller"], fault=spec["fault"], safety=bool(cfg.safety))
     return rec
 
 
