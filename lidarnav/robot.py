@@ -1,7 +1,21 @@
 """Differential-drive (unicycle) kinematics with velocity and acceleration limits, wheel speeds,
-footprints and robot presets (Pioneer P3-DX, Clearpath Jackal, TurtleBot3-like).
+footprints and robot presets (Pioneer P3-DX, Clearpath Jackal, TurtleBot3-like, paper 004's tracked crawler).
 
 Wheel speeds (rad/s) relate to the body twist by v = r/2 (w_r + w_l), ω = r/L (w_r − w_l).
+
+Tracked crawler (paper 004, eq. 6): a skid-steered track base turns about an instantaneous centre of rotation
+farther out than its track gauge B suggests, because the tracks slip sideways. The paper writes the motion with a
+*virtual* track spacing d_LR:
+
+    r_c = v_c / ω_c = (v_l + v_r) d_LR / (2 (v_r − v_l)),   i.e.  v = (v_l + v_r) / 2,  ω = (v_r − v_l) / d_LR,
+
+with v_l, v_r the track (sprocket) speeds. :class:`TrackModel` holds B and the yaw slip s (the fraction of the
+rigid-body yaw rate (v_r − v_l) / B lost by skidding), so d_LR = B / (1 − s). In the simulator the crawler preset's
+``wheel_base`` is the gauge B (what the tracks' encoders and a naive odometry assume) and the realism layer's yaw
+slip (:data:`lidarnav.sim.realism.REALISM_PRESETS` ``"crawler"``: k_ω ~ N(1 − 0.15, 0.07) per episode) scales the
+body's yaw rate, so the body turns at k_ω (v_r − v_l) / B = (v_r − v_l) / d_LR on average: the paper's eq. 6 with
+d_LR = B / 0.85; its spread is the floor-to-floor variation of d_LR. Longitudinal track slip is the realism layer's
+``slip_v_std`` (4 % for the crawler).
 """
 
 from __future__ import annotations
@@ -84,6 +98,49 @@ class RobotConfig:
         return replace(self, **kw)
 
 
+@dataclass(frozen=True)
+class TrackModel:
+    """Paper 004 eq. 6 for a tracked (crawler) base: ``gauge`` B (m, between the track centre lines),
+    ``yaw_slip`` s in [0, 0.5) (fraction of the rigid yaw rate lost by skidding); d_LR = B / (1 − s)."""
+
+    gauge: float
+    yaw_slip: float = 0.15
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.gauge) and self.gauge > 0):
+            raise ConfigError(f"TrackModel.gauge must be > 0, got {self.gauge!r}")
+        if not (math.isfinite(self.yaw_slip) and 0 <= self.yaw_slip < 0.5):
+            raise ConfigError(f"TrackModel.yaw_slip must be in [0, 0.5), got {self.yaw_slip!r}")
+
+    @property
+    def d_lr(self) -> float:
+        """Virtual track spacing d_LR (m)."""
+        return self.gauge / (1.0 - self.yaw_slip)
+
+    def twist(self, v_l: float, v_r: float) -> tuple[float, float]:
+        """Body (v, ω) from the track speeds (m/s): v = (v_l + v_r) / 2, ω = (v_r − v_l) / d_LR."""
+        return (0.5 * (v_l + v_r), (v_r - v_l) / self.d_lr)
+
+    def track_speeds(self, v: float, omega: float) -> tuple[float, float]:
+        """(v_l, v_r) (m/s) that give the body twist (v, ω) on a floor with this slip."""
+        h = 0.5 * self.d_lr * omega
+        return (v - h, v + h)
+
+    def turn_radius(self, v_l: float, v_r: float) -> float:
+        """r_c of eq. 6, (v_l + v_r) d_LR / (2 (v_r − v_l)); ``inf`` for equal track speeds."""
+        if v_r == v_l:
+            return math.inf
+        return (v_l + v_r) * self.d_lr / (2.0 * (v_r - v_l))
+
+
+def track_model(config: RobotConfig) -> TrackModel:
+    """The :class:`TrackModel` of a tracked preset (``extra["track_model"]``); ConfigError for wheeled robots."""
+    tm = config.extra.get("track_model") if isinstance(config.extra, dict) else None
+    if not isinstance(tm, dict):
+        raise ConfigError(f"robot {config.name!r} has no track model (extra['track_model'])")
+    return TrackModel(float(tm["gauge"]), float(tm["yaw_slip"]))
+
+
 PRESETS: dict[str, RobotConfig] = {
     # Pioneer P3-DX (paper 000): 195 mm wheels, 381 mm track, ~0.45 m long x 0.38 m wide.
     "p3dx": RobotConfig(
@@ -135,6 +192,31 @@ PRESETS: dict[str, RobotConfig] = {
         width=0.178,
         height=0.192,
         lidar_mount=(-0.032, 0.0, 0.172),
+    ),
+    # Paper 004's logistics inspection crawler (Fig. 11; its size is not given): a tracked base taken as
+    # 0.70 x 0.50 m, 0.45 m high, track gauge B = 0.42 m, 80 mm sprockets; limits of its tests (§5: 1 m/s,
+    # 1.5 rad/s); VLP-16 on top at 0.55 m. ``wheel_base`` is B; eq. 6's d_LR = B / (1 - 0.15) comes from the
+    # realism layer's "crawler" yaw slip (module docstring). A D435i-like depth camera looks forward and down
+    # from the front (``extra["depth_camera"]``, see lidarnav.sensors.depth.DepthCameraConfig.d435i).
+    "crawler": RobotConfig(
+        "crawler",
+        wheel_radius=0.08,
+        wheel_base=0.42,
+        max_v=1.0,
+        min_v=-0.5,
+        max_omega=1.5,
+        max_acc=1.0,
+        max_alpha=2.0,
+        footprint="rect",
+        radius=0.43,
+        length=0.70,
+        width=0.50,
+        height=0.45,
+        lidar_mount=(0.0, 0.0, 0.55),
+        extra={
+            "track_model": {"gauge": 0.42, "yaw_slip": 0.15},
+            "depth_camera": {"x": 0.33, "y": 0.0, "z": 0.35, "pitch_deg": 20.0},
+        },
     ),
 }
 

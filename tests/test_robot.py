@@ -218,7 +218,7 @@ def test_step_integrates_the_limited_twist():
 # presets and validation
 # ---------------------------------------------------------------------------------------------
 def test_presets_are_valid_and_distinct():
-    assert set(PRESETS) == {"p3dx", "jackal", "turtlebot3"}
+    assert set(PRESETS) == {"p3dx", "jackal", "turtlebot3", "crawler"}
     dicts = []
     for name, cfg in PRESETS.items():
         assert isinstance(cfg, RobotConfig) and cfg.name == name
