@@ -1,7 +1,9 @@
-"""Sensors: ray-casting kernels, Lidar2D, Lidar3D (VLP-16 profile), Camera, Imu, WheelOdometry, faults."""
+"""Sensors: ray-casting kernels, Lidar2D, Lidar3D (VLP-16 profile), Camera, DepthCamera (D435i-like), Imu,
+WheelOdometry, faults."""
 
 from lidarnav.sensors.base import Faults, Mount, Sensor
 from lidarnav.sensors.camera import Camera, CameraConfig
+from lidarnav.sensors.depth import DepthCamera, DepthCameraConfig, DepthFrame
 from lidarnav.sensors.lidar import (
     VLP16,
     LaserScan,
@@ -25,6 +27,9 @@ __all__ = [
     "VLP16",
     "Camera",
     "CameraConfig",
+    "DepthCamera",
+    "DepthCameraConfig",
+    "DepthFrame",
     "Faults",
     "Imu",
     "ImuConfig",
