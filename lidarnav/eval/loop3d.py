@@ -359,26 +359,43 @@ def _downsample(xyz: np.ndarray, voxel: float) -> np.ndarray:
     return voxel_downsample(np.asarray(xyz, np.float64), voxel)
 
 
-def run_loop3d(config: Loop3DConfig | None = None, out_dir=None) -> Loop3DResult:
-    """Run the whole loop (simulate, front end, loop closure, GTSAM, voxel map); optionally write
-    ``map.ply``, ``trajectory.csv`` and ``summary.json`` into ``out_dir``."""
+@dataclass
+class BackendResult:
+    """What :func:`slam_backend` returns: front-end poses ``frontend`` and optimised poses ``optimized`` as
+    4 × 4 matrices (K of each), the graph, accepted loops (i, j, fitness, rmse), rejected candidates, front-end
+    registration failures, the optimiser's report (None without loops) and timings (s)."""
+
+    frontend: list
+    optimized: list
+    graph: PoseGraph3D
+    loops: list[tuple[int, int, float, float]]
+    rejected: int
+    failures: int
+    opt: object
+    timings: dict[str, float]
+
+
+def slam_backend(small: list[np.ndarray], odometry: np.ndarray, first_pose: np.ndarray, cfg: Loop3DConfig,
+                 T_first: np.ndarray | None = None) -> BackendResult:
+    """The mapping back end shared by this loop run and :mod:`lidarnav.eval.mapbuild`: LiDAR odometry (the
+    odometry guess refined by scan-to-submap point-to-plane ICP against the previous ``submap_size`` keyframes),
+    loop candidates by distance verified by ICP, a GTSAM Pose3 graph optimised when a loop was accepted.
+
+    ``small``: the keyframe clouds used for registration (base frame); ``odometry``: (K, 3) x, y, yaw of the
+    odometry guess; the first keyframe is anchored at ``first_pose`` (x, y, yaw) or the 4 × 4 ``T_first``.
+    """
     from lidarnav.slam.icp3d import RegistrationConfig, register
 
-    cfg = config or Loop3DConfig()
-    t0 = time.perf_counter()
-    scene, _, gt, od, sweeps = simulate_keyframes(cfg)
-    t_sim = time.perf_counter() - t0
-    K = gt.shape[0]
+    K = len(small)
     reg_cfg = RegistrationConfig(method="point_to_plane", max_correspondence_distance=cfg.reg_max_distance,
                                  max_iterations=30, kernel="huber", kernel_scale=0.1, voxel_size=0.0,
                                  k_neighbors=10, min_fitness=0.3, translation_tolerance=1e-4,
                                  rotation_tolerance=1e-5, compute_information=False)
-    small = [_downsample(s, cfg.reg_voxel) for s in sweeps]
 
     # front end: odometry guess + scan-to-submap ICP
     t1 = time.perf_counter()
-    T = [se2_to_T(*gt[0])]
-    odT = [se2_to_T(*p) for p in od]
+    T = [se2_to_T(*first_pose) if T_first is None else np.asarray(T_first, float)]
+    odT = [se2_to_T(*p) for p in odometry]
     failures = 0
     for i in range(1, K):
         guess = T[-1] @ relative(odT[i - 1], odT[i])
@@ -435,7 +452,23 @@ def run_loop3d(config: Loop3DConfig | None = None, out_dir=None) -> Loop3DResult
     opt = graph.optimize() if loops else None
     Topt = [graph.nodes[k] for k in range(K)]
     t_opt = time.perf_counter() - t3
-    optimized = np.array([_pose_xyyaw(x) for x in Topt])
+    return BackendResult(T, Topt, graph, loops, rejected, failures, opt,
+                         {"frontend": t_front, "loop_detection": t_loop, "optimize": t_opt})
+
+
+def run_loop3d(config: Loop3DConfig | None = None, out_dir=None) -> Loop3DResult:
+    """Run the whole loop (simulate, front end, loop closure, GTSAM, voxel map); optionally write
+    ``map.ply``, ``trajectory.csv`` and ``summary.json`` into ``out_dir``."""
+    cfg = config or Loop3DConfig()
+    t0 = time.perf_counter()
+    scene, _, gt, od, sweeps = simulate_keyframes(cfg)
+    t_sim = time.perf_counter() - t0
+    K = gt.shape[0]
+    small = [_downsample(s, cfg.reg_voxel) for s in sweeps]
+    be = slam_backend(small, od, gt[0], cfg)
+    frontend = np.array([_pose_xyyaw(x) for x in be.frontend])
+    optimized = np.array([_pose_xyyaw(x) for x in be.optimized])
+    opt, loops, Topt = be.opt, be.loops, be.optimized
 
     t4 = time.perf_counter()
     vmap = VoxelMap(VoxelMapConfig(voxel_size=cfg.map_voxel, max_range=cfg.map_max_range))
@@ -449,10 +482,9 @@ def run_loop3d(config: Loop3DConfig | None = None, out_dir=None) -> Loop3DResult
         "after_loop_closure": TrajectoryError.of(optimized, gt),
     }
     result = Loop3DResult(
-        cfg, gt, od, frontend, optimized, loops, rejected, errors, vmap,
-        {"simulate": t_sim, "frontend": t_front, "loop_detection": t_loop, "optimize": t_opt, "map": t_map,
-         "total": time.perf_counter() - t0},
-        failures,
+        cfg, gt, od, frontend, optimized, loops, be.rejected, errors, vmap,
+        {"simulate": t_sim, **be.timings, "map": t_map, "total": time.perf_counter() - t0},
+        be.failures,
         {"world": f"warehouse seed {cfg.world_seed} size {list(cfg.world_size)}", "solids": len(scene),
          "graph_error": None if opt is None else [round(opt.initial_error, 3), round(opt.final_error, 3)],
          "loop_weights_min": None if opt is None or not opt.loop_weights else round(min(opt.loop_weights.values()), 3)},
