@@ -11,7 +11,10 @@ Modes: ``odometry`` (wheel odometry alone), ``scan-matching`` (PL-ICP LiDAR odom
 ``slam`` (pose graph with loop closure, :func:`lidarnav.slam.slam2d.run_slam`). ``eval`` prints a table and, as its
 last line, one JSON object with ``relations``, ``trans_mean_m``, ``trans_std_m``, ``rot_mean_deg``, ``rot_std_deg``,
 ``realtime_factor`` (log duration / pose-estimation time; reading the file is not counted), the short/long-gap
-split and counts.
+split and counts; in ``slam`` mode also ``loops_accepted``, ``loops_refused``, ``diagnosis`` (closure counts by
+outcome, front-end / loop edge chi² after optimisation, warnings) and ``closures`` (the accepted ones and those
+refused after passing the match scores, with their scores). ``--diagnose DIR`` writes every candidate to
+``DIR/closures.json`` and the map with the closures drawn to ``DIR/map.png``.
 """
 
 from __future__ import annotations
@@ -58,8 +61,10 @@ def _read(log_path: Path, scan_topic: str | None, odom_topic: str | None, max_sc
     return read_laser_log(log_path, **kw)
 
 
-def estimate_poses(log, mode: Mode, on_pose=None) -> tuple[np.ndarray, float, dict]:
-    """(N, 3) base poses for ``mode``, the processing time (s) and extra info for the summary."""
+def estimate_poses(log, mode: Mode, on_pose=None, diagnose: Path | None = None) -> tuple[np.ndarray, float, dict]:
+    """(N, 3) base poses for ``mode``, the processing time (s) and extra info for the summary; in ``slam`` mode the
+    info holds the loop closures accepted and refused and the run's diagnosis, and ``diagnose`` (a directory) gets
+    ``closures.json`` and ``map.png`` (:func:`lidarnav.slam.diagnose.write_diagnosis`, not timed)."""
     t0 = time.perf_counter()
     info: dict = {}
     if mode == Mode.odometry:
@@ -87,7 +92,19 @@ def estimate_poses(log, mode: Mode, on_pose=None) -> tuple[np.ndarray, float, di
         if on_pose:
             for k, p in enumerate(poses):
                 on_pose(k, p)
+        from lidarnav.slam.diagnose import closures_summary
+
+        info = {"keyframes": int(len(result.keyframes)), "loops_accepted": len(result.loops),
+                "loops_refused": sum(c.status == "refused" for c in result.closures), **closures_summary(result)}
+        for w in result.diagnosis.get("warnings", []):
+            typer.secho(f"warning: {w}", fg="yellow", err=True)
     dt = time.perf_counter() - t0
+    if diagnose is not None:
+        if mode != Mode.slam:
+            raise LidarnavError("--diagnose needs --mode slam")
+        from lidarnav.slam.diagnose import write_diagnosis
+
+        info["diagnosis_files"] = write_diagnosis(diagnose, log, result)
     return poses, dt, info
 
 
@@ -118,6 +135,8 @@ def eval_cmd(
     max_scans: int | None = typer.Option(None, "--max-scans", help="use only the first N scans"),
     scan_topic: str | None = typer.Option(None, help="ROS bag LaserScan topic (auto)"),
     odom_topic: str | None = typer.Option(None, help="ROS bag Odometry topic (auto)"),
+    diagnose: Path | None = typer.Option(None, "--diagnose", help="slam mode: write closures.json and map.png "
+                                         "(closures drawn) into this directory"),
 ) -> None:
     """Relation error (Kuemmerle et al. 2009) of wheel odometry, scan matching or full SLAM on a log."""
     from lidarnav.slam.relations import evaluate_relations, read_relations
@@ -129,7 +148,7 @@ def eval_cmd(
         rels = read_relations(relations, log.times)
         if len(rels) == 0:
             raise LidarnavError(f"{relations}: no relation matches a scan time of {log_path}")
-        poses, dt, info = estimate_poses(log, mode)
+        poses, dt, info = estimate_poses(log, mode, diagnose=diagnose)
         summary = evaluate_relations(poses, rels)
     except LidarnavError as e:
         _fail(e)
@@ -172,6 +191,8 @@ def run_cmd(
     max_scans: int | None = typer.Option(None, "--max-scans", help="use only the first N scans"),
     scan_topic: str | None = typer.Option(None, help="ROS bag LaserScan topic (auto)"),
     odom_topic: str | None = typer.Option(None, help="ROS bag Odometry topic (auto)"),
+    diagnose: Path | None = typer.Option(None, "--diagnose", help="slam mode: write closures.json and map.png "
+                                         "(closures drawn) into this directory"),
 ) -> None:
     """Estimate poses over a log, write them (incrementally, then atomically) and draw the occupancy map.
 
@@ -193,7 +214,7 @@ def run_cmd(
                 if k % 50 == 0:
                     fp.flush()
 
-            poses, dt, info = estimate_poses(log, mode, on_pose)
+            poses, dt, info = estimate_poses(log, mode, on_pose, diagnose=diagnose)
         atomic_write_text(poses_path, _poses_text(times, poses))
         partial.unlink(missing_ok=True)
         t_map = time.perf_counter()

@@ -368,3 +368,79 @@ def find_candidates(poses, times, current: int, config: LoopClosureConfig | None
         if len(out) >= cfg.max_candidates:
             break
     return out
+
+
+# --------------------------------------------------------------------------------------------- consistency
+def se2_adjoint(pose) -> np.ndarray:
+    """Adjoint of an SE(2) pose (x, y, theta) acting on tangents ordered (x, y, theta)."""
+    x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+    c, s = math.cos(th), math.sin(th)
+    return np.array([[c, -s, y], [s, c, -x], [0.0, 0.0, 1.0]])
+
+
+def chain_covariance(rels, covs) -> np.ndarray:
+    """Covariance of the composition ``rels[0] (+) rels[1] (+) ...`` (right perturbations, in the frame of the
+    chain's end) from the independent edge covariances ``covs``."""
+    sig = np.zeros((3, 3))
+    for z, s in zip(rels, covs, strict=True):
+        a = se2_adjoint(_se2_inv(np.asarray(z, float)))
+        sig = a @ sig @ a.T + s
+    return sig
+
+
+def _se2_inv(p: np.ndarray) -> np.ndarray:
+    c, s = math.cos(p[2]), math.sin(p[2])
+    return np.array([-c * p[0] - s * p[1], s * p[0] - c * p[1], -p[2]])
+
+
+def se2_residual(measured, predicted) -> np.ndarray:
+    """``measured^-1 (+) predicted`` as (dx, dy, dtheta) with the angle wrapped."""
+    m, p = np.asarray(measured, float), np.asarray(predicted, float)
+    c, s = math.cos(m[2]), math.sin(m[2])
+    dx, dy = p[0] - m[0], p[1] - m[1]
+    return np.array([c * dx + s * dy, -s * dx + c * dy, _wrap(p[2] - m[2])])
+
+
+def mahalanobis2(r, cov) -> float:
+    """``r^T cov^-1 r`` (inf when ``cov`` is singular)."""
+    try:
+        return float(np.asarray(r) @ np.linalg.solve(np.asarray(cov, float), np.asarray(r)))
+    except np.linalg.LinAlgError:
+        return math.inf
+
+
+def isotropic_bound(cov, lever: float = 0.0) -> np.ndarray:
+    """A diagonal covariance that bounds ``cov`` in any planar rotation: the larger translational eigenvalue on
+    both axes, plus the rotation's variance times ``lever``² (a rotation error moved ``lever`` metres away)."""
+    c = np.asarray(cov, float)
+    lam = float(np.linalg.eigvalsh(0.5 * (c[:2, :2] + c[:2, :2].T))[-1])
+    lam += float(c[2, 2]) * lever * lever
+    return np.diag([lam, lam, float(c[2, 2])])
+
+
+def pair_consistency(z1, cov1, a: int, b: int, z2, cov2, c: int, d: int, poses, chain_cov) -> float:
+    """Chi² of the cycle of two loop closures (``a -> b`` measured ``z1``, ``c -> d`` measured ``z2``) closed by the
+    estimated motion ``a -> c`` on the old side and ``d -> b`` on the new side; ``chain_cov(i, j)`` gives the front
+    end's covariance of the motion between keyframes ``i`` and ``j``. Small (≲ 11.3, 3 dof 99 %) when both closures
+    agree on where the new part of the trajectory lies in the old one."""
+    P = np.asarray(poses, float)
+
+    def between(i, j):
+        return se2_residual(P[i], P[j]) if i != j else np.zeros(3)
+
+    t_ac, t_db = between(a, c), between(d, b)
+    z2 = np.asarray(z2, float)
+    pred = _compose(_compose(t_ac, z2), t_db)
+    r = se2_residual(z1, pred)
+    lever = math.hypot(z2[0], z2[1]) + math.hypot(t_db[0], t_db[1])
+    sig = isotropic_bound(cov1) + isotropic_bound(cov2, math.hypot(t_db[0], t_db[1]))
+    if a != c:
+        sig = sig + isotropic_bound(chain_cov(min(a, c), max(a, c)), lever)
+    if b != d:
+        sig = sig + isotropic_bound(chain_cov(min(b, d), max(b, d)))
+    return mahalanobis2(r, sig)
+
+
+def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], _wrap(a[2] + b[2])])

@@ -37,7 +37,16 @@ from lidarnav.errors import ConfigError
 from lidarnav.geometry import se2_between, se2_compose, se2_transform_points, wrap_angle
 from lidarnav.io.laserlog import LaserLog
 from lidarnav.slam.icp2d import IcpConfig, ReferenceScan, match_scans
-from lidarnav.slam.loop_closure import CorrelativeMatcher, LoopClosureConfig, find_candidates, verify_loop
+from lidarnav.slam.loop_closure import (
+    CorrelativeMatcher,
+    LoopClosureConfig,
+    chain_covariance,
+    find_candidates,
+    mahalanobis2,
+    pair_consistency,
+    se2_residual,
+    verify_loop,
+)
 from lidarnav.slam.posegraph import KERNELS, PoseGraph2D
 
 
@@ -59,6 +68,7 @@ class SlamConfig:
     max_match_points: int = 200  # scans thinned evenly to this many points for per-scan matching (keyframes: all)
     local_map_keyframes: int = 6  # keyframes merged into the front end's local map
     local_map_range: float = 25.0  # points farther than this from the keyframe are left out of the local map
+    max_range: float = 25.0  # returns farther than this from the laser are not matched (sparse, no partner in the map)
     use_wheel_odometry: bool = True  # initial guesses from wheel odometry when the log has it
     min_inlier_ratio: float = 0.4  # a front-end match with fewer inliers is treated as failed
     hypothesis_gap: float = 0.05  # m; motion hypotheses closer than this (and hypothesis_gap_deg) count as one
@@ -68,12 +78,30 @@ class SlamConfig:
     odom_sigma_floor: tuple[float, float, float] = (0.01, 0.01, math.radians(0.25))  # ICP odometry edge floor
     odom_cov_scale: float = 1.0  # ICP covariance multiplier on odometry edges
     fallback_sigma: tuple[float, float, float] = (0.1, 0.1, math.radians(5.0))  # edge when matching failed
+    # wheel odometry as a second edge beside the ICP edge of every keyframe pair (when the log has odometry):
+    # sigma_xy = odom_sigma_xy[0] + odom_sigma_xy[1] * distance, sigma_theta = odom_sigma_theta[0] +
+    # odom_sigma_theta[1] * |turn| + odom_sigma_theta[2] * distance (rad/m); dropped when it disagrees with the ICP
+    # edge by more than odom_gate_chi2 (Mahalanobis, both covariances): stale or slipping odometry
+    odom_edges: bool = False
+    odom_sigma_xy: tuple[float, float] = (0.01, 0.05)
+    odom_sigma_theta: tuple[float, float, float] = (math.radians(0.25), 0.05, math.radians(1.0))
+    odom_gate_chi2: float = 16.27
     loop: LoopClosureConfig = field(default_factory=_default_loop)
     loop_closure: bool = True  # False: scan-matching odometry + graph without loops
     loop_every: int = 1  # try loop closure on every n-th keyframe
     loop_cooldown: int = 3  # after an accepted loop, skip this many keyframes before trying again
     loop_kernel: str | None = "cauchy"  # robust kernel of loop edges (None: plain Gaussian)
     loop_kernel_param: float = 1.0
+    # closure verification beyond the match scores (see :class:`_ClosureGate`) and the final residual check
+    loop_odom_chi2: float = 30.0  # correction vs front-end drift (Mahalanobis², drift covariance x drift_scale)
+    drift_scale: float = 4.0  # the front end's chained covariance is inflated this much (ICP covariances are tight)
+    pair_chi2: float = 11.34  # cycle chi² of two closures below this: consistent (3 dof, 99 %)
+    min_cluster: int = 2  # mutually consistent closures needed before the first is accepted in a new area
+    cluster_window: int = 40  # keyframes a closure waits for a consistent partner; also "recent" for accepted ones
+    final_check: bool = True  # after the final optimisation, drop closures that strain the front-end edges
+    frontend_chi2: float = 16.27  # a front-end edge above this chi² (3 dof, 99.9 %) disagrees with the graph
+    final_loop_chi2: float = 100.0  # a loop edge above this chi² after the final optimisation is dropped
+    final_rounds: int = 20  # at most this many closures dropped (one re-optimisation each)
     optimizer: str = "batch"  # periodic optimisation: "batch" (LM every optimize_every keyframes) or "isam2"
     optimize_every: int = 25  # batch-optimise at most every n keyframes when a loop was added since
     optimize_iterations: int = 10  # LM iterations of the periodic optimisations
@@ -86,9 +114,19 @@ class SlamConfig:
             ("local_map_keyframes", self.local_map_keyframes >= 1),
             ("max_match_points", self.max_match_points >= 10),
             ("local_map_range", self.local_map_range > 0),
+            ("max_range", self.max_range > 0),
             ("min_inlier_ratio", 0 <= self.min_inlier_ratio <= 1),
             ("recovery_window", self.recovery_window >= 0),
             ("odom_cov_scale", self.odom_cov_scale > 0),
+            ("odom_gate_chi2", self.odom_gate_chi2 > 0),
+            ("loop_odom_chi2", self.loop_odom_chi2 > 0),
+            ("drift_scale", self.drift_scale > 0),
+            ("pair_chi2", self.pair_chi2 > 0),
+            ("min_cluster", self.min_cluster >= 1),
+            ("cluster_window", self.cluster_window >= 1),
+            ("frontend_chi2", self.frontend_chi2 > 0),
+            ("final_loop_chi2", self.final_loop_chi2 > 0),
+            ("final_rounds", self.final_rounds >= 0),
             ("loop_every", self.loop_every >= 1),
             ("loop_cooldown", self.loop_cooldown >= 0),
             ("keyframe_epsilon_scale", 0 < self.keyframe_epsilon_scale <= 1),
@@ -104,6 +142,10 @@ class SlamConfig:
             v = getattr(self, name)
             if len(v) != 3 or not all(x > 0 for x in v):
                 raise ConfigError(f"SlamConfig.{name} must be 3 positive sigmas, got {v!r}")
+        if len(self.odom_sigma_xy) != 2 or len(self.odom_sigma_theta) != 3 or self.odom_sigma_xy[0] <= 0 or \
+                self.odom_sigma_theta[0] <= 0 or min(*self.odom_sigma_xy, *self.odom_sigma_theta) < 0:
+            raise ConfigError("SlamConfig.odom_sigma_xy must be (floor > 0, per metre >= 0) and odom_sigma_theta "
+                              "(floor > 0, per rad >= 0, per metre >= 0)")
         if self.optimizer not in ("batch", "isam2"):
             raise ConfigError(f"SlamConfig.optimizer must be 'batch' or 'isam2', got {self.optimizer!r}")
         if self.loop_kernel is not None and self.loop_kernel not in KERNELS:
@@ -122,9 +164,36 @@ class LoopEdge:
     scan_from: int  # scan indices of the same
     scan_to: int
     pose: np.ndarray  # kf_to in the frame of kf_from
-    score: float
-    inlier_ratio: float
-    mean_error: float
+    score: float  # correlative score (mean likelihood of the scan points, 0..1)
+    inlier_ratio: float  # ICP inlier ratio
+    mean_error: float  # ICP mean residual (m)
+    cov: np.ndarray | None = None  # (3, 3) covariance of ``pose`` (the ICP match's, floored)
+    t_from: float = 0.0  # scan times of the two keyframes
+    t_to: float = 0.0
+    correction: tuple[float, float] = (0.0, 0.0)  # (m, deg) the closure moves kf_to against the running estimate
+    odom_chi2: float = math.nan  # Mahalanobis² of that correction under the front end's drift since kf_from
+    pair_chi2: float = math.nan  # smallest cycle chi² with another closure (nan: none to compare with)
+    status: str = "pending"  # "accepted" | "refused" | "pending"
+    stage: str = ""  # where it was refused: match | odometry | consistency | unconfirmed | final
+    reason: str = ""
+
+    def to_dict(self) -> dict:
+        cov = self.cov if self.cov is not None and np.all(np.isfinite(self.cov)) else None
+        return {
+            "status": self.status, "stage": self.stage, "reason": self.reason,
+            "kf_from": self.kf_from, "kf_to": self.kf_to, "scan_from": self.scan_from, "scan_to": self.scan_to,
+            "t_from": self.t_from, "t_to": self.t_to,
+            "pose": [round(float(v), 5) for v in self.pose],
+            "sigma": None if cov is None else [round(float(v), 5) for v in np.sqrt(np.diag(cov))],
+            "score": round(float(self.score), 4), "inlier_ratio": round(float(self.inlier_ratio), 4),
+            "mean_error_m": round(float(self.mean_error), 5) if math.isfinite(self.mean_error) else None,
+            "correction_m": round(self.correction[0], 4), "correction_deg": round(self.correction[1], 3),
+            "odom_chi2": _r(self.odom_chi2), "pair_chi2": _r(self.pair_chi2),
+        }
+
+
+def _r(v: float, nd: int = 3):
+    return round(float(v), nd) if math.isfinite(v) else None
 
 
 @dataclass
@@ -138,6 +207,8 @@ class SlamResult:
     loop_attempts: int = 0
     anchors: np.ndarray | None = None  # (N,) keyframe index each scan's pose is relative to
     relative: np.ndarray | None = None  # (N, 3) scan pose in its anchor keyframe's frame
+    closures: list[LoopEdge] = field(default_factory=list)  # every verified candidate, accepted and refused
+    diagnosis: dict = field(default_factory=dict)  # see :func:`_diagnose`
 
     @property
     def keyframe_poses(self) -> np.ndarray:
@@ -209,6 +280,14 @@ def run_slam(log: LaserLog, config: SlamConfig | None = None, progress=False) ->
     icp_fine = cfg.icp.replace(epsilon_xy=cfg.icp.epsilon_xy * cfg.keyframe_epsilon_scale,
                                epsilon_theta=cfg.icp.epsilon_theta * cfg.keyframe_epsilon_scale)
     last_opt_kf = 0
+    n_odo_edges = [0, 0]  # wheel-odometry edges added, refused by the gate
+    kf_edge: list[tuple[np.ndarray, np.ndarray]] = [(np.zeros(3), np.zeros((3, 3)))]  # front-end edge into kf k
+    closures: list[LoopEdge] = []  # every verified candidate, accepted or refused
+    gate = _ClosureGate(cfg)
+
+    def chain_cov(i: int, j: int) -> np.ndarray:
+        return chain_covariance([kf_edge[q][0] for q in range(i + 1, j + 1)],
+                                [kf_edge[q][1] for q in range(i + 1, j + 1)])
 
     def add_keyframe(k: int, pose: np.ndarray, pts: np.ndarray) -> int:
         idx = len(kf_scan)
@@ -229,7 +308,7 @@ def run_slam(log: LaserLog, config: SlamConfig | None = None, progress=False) ->
         pts = np.concatenate(chunks) if chunks else np.zeros((0, 2))
         return ReferenceScan(pts, cfg.icp), pts
 
-    pts0 = log.scans[0].points("base")
+    pts0 = _scan_points(log.scans[0], cfg)
     p0 = np.asarray(log.scans[0].odom, float) if use_odo else np.zeros(3)
     est[0] = p0
     cur_kf = add_keyframe(0, p0, pts0)
@@ -263,7 +342,7 @@ def run_slam(log: LaserLog, config: SlamConfig | None = None, progress=False) ->
         else:
             hyps.append(g_cv)
         kf_pose = graph.pose(cur_kf)
-        pts = sc.points("base")
+        pts = _scan_points(sc, cfg)
         mpts = pts
         if pts.shape[0] > cfg.max_match_points:
             mpts = pts[np.linspace(0, pts.shape[0] - 1, cfg.max_match_points).round().astype(np.int64)]
@@ -310,11 +389,16 @@ def run_slam(log: LaserLog, config: SlamConfig | None = None, progress=False) ->
                 cov = 0.5 * (cov + cov.T) + np.diag(np.asarray(cfg.odom_sigma_floor) ** 2)
                 graph.add_odometry(cur_kf, idx, rel, cov=cov)
             else:
+                cov = np.diag(np.asarray(cfg.fallback_sigma) ** 2)
                 graph.add_odometry(cur_kf, idx, rel, sigmas=cfg.fallback_sigma)
+            if use_odo and cfg.odom_edges:
+                n_odo_edges[0 if _add_wheel_edge(graph, cfg, cur_kf, idx, log.scans[kf_scan[cur_kf]].odom, sc.odom,
+                                                 rel, cov) else 1] += 1
             anchors[k] = idx
             relative[k] = 0.0
             cur_kf = idx
             # ---------------------------------------------------------------- loop closure
+            kf_edge.append((rel.copy(), cov.copy()))
             if cfg.loop_closure and idx % cfg.loop_every == 0 and idx - last_loop_kf > cfg.loop_cooldown:
                 t0 = time.perf_counter()
                 kfp = graph.poses()
@@ -327,13 +411,21 @@ def run_slam(log: LaserLog, config: SlamConfig | None = None, progress=False) ->
                         continue
                     guess_l = se2_between(kfp[c], kfp[idx])
                     res = verify_loop(None, pts, guess_l, cfg.loop, matcher=m, reference=sref)
-                    if res.accepted:
-                        graph.add_loop(c, idx, res.pose, cov=res.cov, kernel=cfg.loop_kernel,
+                    cand = LoopEdge(c, idx, kf_scan[c], k, res.pose, res.score, res.inlier_ratio, res.mean_error,
+                                    cov=res.cov, t_from=kf_times[c], t_to=kf_times[idx])
+                    corr = se2_residual(guess_l, res.pose)
+                    cand.correction = (float(math.hypot(corr[0], corr[1])), float(math.degrees(abs(corr[2]))))
+                    closures.append(cand)
+                    if not res.accepted:
+                        cand.status, cand.stage, cand.reason = "refused", "match", res.reason
+                        continue
+                    for q in gate.offer(cand, kfp, chain_cov):
+                        graph.add_loop(q.kf_from, q.kf_to, q.pose, cov=q.cov, kernel=cfg.loop_kernel,
                                        kernel_param=cfg.loop_kernel_param)
-                        loops.append(LoopEdge(c, idx, kf_scan[c], k, res.pose, res.score, res.inlier_ratio,
-                                              res.mean_error))
+                        loops.append(q)
                         pending_loops += 1
                         last_loop_kf = idx
+                gate.expire(idx)
                 t_loop += time.perf_counter() - t0
             if cfg.optimizer == "isam2":
                 t0 = time.perf_counter()
@@ -353,8 +445,12 @@ def run_slam(log: LaserLog, config: SlamConfig | None = None, progress=False) ->
         bar(k, n)
     bar.close()
     t0 = time.perf_counter()
+    gate.expire(10**9)
     if len(graph) > 1:
         graph.optimize(iterations=cfg.final_iterations)
+    if cfg.final_check and loops:
+        loops = _final_check(graph, loops, cfg)
+    diagnosis = _diagnose(graph, closures, loops, cfg, n_odo_edges)
     t_opt += time.perf_counter() - t0
     kfp = graph.poses()
     poses = np.empty((n, 3))
@@ -373,7 +469,208 @@ def run_slam(log: LaserLog, config: SlamConfig | None = None, progress=False) ->
         "log_duration_s": log.duration,
         "realtime_factor": log.duration / total if total > 0 else float("nan"),
     }
-    return SlamResult(poses, np.asarray(kf_scan, np.int64), graph, loops, valid, timing, attempts, anchors, relative)
+    return SlamResult(poses, np.asarray(kf_scan, np.int64), graph, loops, valid, timing, attempts, anchors, relative,
+                      closures, diagnosis)
+
+
+def _refuse(c: LoopEdge, stage: str, reason: str) -> None:
+    c.status, c.stage, c.reason = "refused", stage, reason
+
+
+def _accept(c: LoopEdge, reason: str) -> None:
+    c.status, c.stage, c.reason = "accepted", "", reason
+
+
+class _ClosureGate:
+    """Geometric verification of closures that passed the match scores (a closure is cheap to refuse and costly
+    to accept wrongly):
+
+    1. **Odometry consistency** — the correction the closure applies to the running estimate must be plausible
+       under the front end's drift since the old keyframe: Mahalanobis² of the correction under ``drift_scale`` x
+       the chained front-end covariance (+ the closure's own) at most ``loop_odom_chi2``.
+    2. **Pairwise consistency** (in the spirit of pairwise consistency maximisation, Mangelson et al. 2018) — two
+       closures ``a -> b`` and ``c -> d`` with the estimated motions ``a -> c`` and ``d -> b`` form a cycle that
+       must be the identity within its covariance (:func:`~lidarnav.slam.loop_closure.pair_consistency`). A closure
+       near recently accepted ones (within ``cluster_window`` keyframes) must agree with at least one of them; in a
+       new area it waits (``pending``) until ``min_cluster`` mutually consistent closures exist, or is refused as
+       unconfirmed after ``cluster_window`` keyframes.
+    """
+
+    def __init__(self, cfg: SlamConfig) -> None:
+        self.cfg = cfg
+        self.pending: list[LoopEdge] = []
+        self.accepted: list[LoopEdge] = []
+
+    def offer(self, cand: LoopEdge, kfp: np.ndarray, chain_cov) -> list[LoopEdge]:
+        """The closures to add to the graph now (``cand`` and pending partners it confirms), possibly none."""
+        cfg = self.cfg
+        guess = se2_between(kfp[cand.kf_from], kfp[cand.kf_to])
+        r = se2_residual(guess, cand.pose)
+        cand.odom_chi2 = mahalanobis2(r, cfg.drift_scale * chain_cov(cand.kf_from, cand.kf_to) + cand.cov)
+        if not cand.odom_chi2 <= cfg.loop_odom_chi2:
+            _refuse(cand, "odometry", f"correction {cand.correction[0]:.2f} m / {cand.correction[1]:.1f} deg has chi2 "
+                    f"{cand.odom_chi2:.1f} > {cfg.loop_odom_chi2} under the front end's drift")
+            return []
+
+        def chi(o: LoopEdge) -> float:
+            return pair_consistency(cand.pose, cand.cov, cand.kf_from, cand.kf_to, o.pose, o.cov, o.kf_from, o.kf_to,
+                                    kfp, chain_cov)
+
+        recent = [o for o in self.accepted if cand.kf_to - o.kf_to <= cfg.cluster_window]
+        if recent:
+            vals = [chi(o) for o in recent]
+            cand.pair_chi2 = min(vals)
+            if cand.pair_chi2 <= cfg.pair_chi2:
+                _accept(cand, f"consistent with {sum(v <= cfg.pair_chi2 for v in vals)} of {len(recent)} recent "
+                        "accepted closures")
+                self.accepted.append(cand)
+                return [cand]
+            _refuse(cand, "consistency", f"contradicts the {len(recent)} recent accepted closure(s): cycle chi2 "
+                    f"{cand.pair_chi2:.1f} > {cfg.pair_chi2}")
+            return []
+        vals = [(chi(o), o) for o in self.pending]
+        cand.pair_chi2 = min((v for v, _ in vals), default=math.nan)
+        cons = [o for v, o in vals if v <= cfg.pair_chi2]
+        if len(cons) + 1 >= cfg.min_cluster:
+            for o in cons:
+                self.pending.remove(o)
+                o.pair_chi2 = min(o.pair_chi2, cand.pair_chi2) if math.isfinite(o.pair_chi2) else cand.pair_chi2
+                _accept(o, f"confirmed by a consistent closure at keyframe {cand.kf_to}")
+            _accept(cand, f"consistent with {len(cons)} pending closure(s)" if cons else "accepted alone")
+            self.accepted += cons + [cand]
+            return cons + [cand]
+        self.pending.append(cand)
+        return []
+
+    def expire(self, newest: int) -> None:
+        for o in list(self.pending):
+            if newest - o.kf_to > self.cfg.cluster_window or newest >= 10**9:
+                self.pending.remove(o)
+                _refuse(o, "unconfirmed", f"no consistent second closure within {self.cfg.cluster_window} keyframes")
+
+
+def _frontend_errors(graph: PoseGraph2D):
+    return graph.edge_errors(("odometry", "wheel"))
+
+
+def _strain(graph: PoseGraph2D, cfg: SlamConfig) -> tuple[float, list, np.ndarray, list]:
+    """Excess chi² of the optimised graph over the noise: front-end edges above ``frontend_chi2`` and loop edges
+    above ``final_loop_chi2``; plus the offending front-end edges and the loop edges' chi²."""
+    ferr, fedges = _frontend_errors(graph)
+    lerr, ledges = graph.edge_errors(("loop",))
+    bad = [fedges[q] for q in np.flatnonzero(ferr > cfg.frontend_chi2)]
+    j = float(np.clip(ferr - cfg.frontend_chi2, 0, None).sum() + np.clip(lerr - cfg.final_loop_chi2, 0, None).sum())
+    return j, bad, lerr, ledges
+
+
+def _final_check(graph: PoseGraph2D, loops: list[LoopEdge], cfg: SlamConfig) -> list[LoopEdge]:
+    """Drop closures that the optimised graph cannot reconcile with the front end. While front-end edges exceed
+    ``frontend_chi2`` (or loop edges ``final_loop_chi2``), the suspect loops (those whose cycle contains such a
+    front-end edge, and the loops over their own limit) are tried in order of decreasing chi²: the loop is removed
+    and the graph re-optimised; the removal stands when it at least halves the excess chi² (the strain was the
+    loop's), otherwise the loop is put back. At most ``final_rounds`` tries. Returns the loops kept; dropped ones
+    are marked refused (stage ``final``)."""
+    kept = list(loops)
+    tried: set[tuple[int, int]] = set()
+    for _ in range(cfg.final_rounds):
+        j0, bad, lerr, ledges = _strain(graph, cfg)
+        if j0 <= 0 or not ledges:
+            break
+        sus = [q for q, e in enumerate(ledges) if (e.i, e.j) not in tried and (
+            lerr[q] > cfg.final_loop_chi2 or any(e.i <= b.i and b.j <= e.j for b in bad))]
+        if not sus:
+            break
+        q = max(sus, key=lambda q: lerr[q])
+        e = ledges[q]
+        tried.add((e.i, e.j))
+        before = graph.poses()
+        graph.edges.remove(e)
+        graph.optimize(iterations=cfg.final_iterations)
+        j1 = _strain(graph, cfg)[0]
+        if j1 <= 0.5 * j0:
+            for lp in kept:
+                if lp.kf_from == e.i and lp.kf_to == e.j and np.allclose(lp.pose, e.measurement):
+                    _refuse(lp, "final", f"removing it cut the graph's excess chi2 from {j0:.1f} to {j1:.1f} "
+                            f"({len(bad)} front-end edges above {cfg.frontend_chi2}; its own chi2 {lerr[q]:.1f})")
+                    kept.remove(lp)
+                    break
+        else:
+            graph.edges.append(e)
+            graph.set_poses(before)
+    return kept
+
+
+def _diagnose(graph: PoseGraph2D, closures: list[LoopEdge], loops: list[LoopEdge], cfg: SlamConfig,
+              n_odo_edges) -> dict:
+    """Counts of closures by outcome, front-end and loop edge chi² after the final optimisation, warnings."""
+    ferr, fedges = _frontend_errors(graph)
+    lerr, _ = graph.edge_errors(("loop",))
+    refused: dict[str, int] = {}
+    for c in closures:
+        if c.status == "refused":
+            refused[c.stage] = refused.get(c.stage, 0) + 1
+    over = np.flatnonzero(ferr > cfg.frontend_chi2)
+    out = {
+        "closures_verified": len(closures),
+        "closures_accepted": len(loops),
+        "closures_refused": refused,
+        "wheel_edges": int(n_odo_edges[0]),
+        "wheel_edges_gated": int(n_odo_edges[1]),
+        "frontend_chi2_median": _r(float(np.median(ferr))) if ferr.size else None,
+        "frontend_chi2_p99": _r(float(np.percentile(ferr, 99))) if ferr.size else None,
+        "frontend_chi2_max": _r(float(ferr.max())) if ferr.size else None,
+        "frontend_edges_over": int(over.size),
+        "loop_chi2_max": _r(float(lerr.max())) if lerr.size else None,
+        "warnings": [],
+    }
+    if over.size:
+        w = fedges[int(over[np.argmax(ferr[over])])]
+        out["warnings"].append(
+            f"the optimised graph disagrees with the front end beyond its covariance on {over.size} of {ferr.size} "
+            f"edges (chi2 > {cfg.frontend_chi2}); worst chi2 {ferr.max():.1f} between keyframes {w.i} and {w.j}")
+    n_unconf = refused.get("unconfirmed", 0) + refused.get("consistency", 0) + refused.get("final", 0)
+    if n_unconf > max(3, len(loops)):
+        out["warnings"].append(f"{n_unconf} closures passed the match scores but failed the consistency checks "
+                               f"({len(loops)} accepted): self-similar places or a drifting front end")
+    return out
+
+
+def wheel_odometry_sigmas(cfg: SlamConfig, delta: np.ndarray) -> np.ndarray:
+    """(3,) sigmas of a wheel-odometry increment ``delta`` under the noise model of ``cfg``."""
+    dist = math.hypot(delta[0], delta[1])
+    sxy = cfg.odom_sigma_xy[0] + cfg.odom_sigma_xy[1] * dist
+    sth = cfg.odom_sigma_theta[0] + cfg.odom_sigma_theta[1] * abs(delta[2]) + cfg.odom_sigma_theta[2] * dist
+    return np.array([sxy, sxy, sth])
+
+
+def _add_wheel_edge(graph: PoseGraph2D, cfg: SlamConfig, i: int, j: int, odo_i, odo_j, rel: np.ndarray,
+                    rel_cov: np.ndarray) -> bool:
+    """Add the wheel-odometry edge i -> j unless it disagrees with the scan-matching edge ``rel`` (cov ``rel_cov``)
+    by more than ``cfg.odom_gate_chi2``; True when added."""
+    d = se2_between(np.asarray(odo_i, float), np.asarray(odo_j, float))
+    sig = wheel_odometry_sigmas(cfg, d)
+    cov = np.diag(sig**2)
+    e = d - rel
+    e[2] = wrap_angle(e[2])
+    try:
+        m2 = float(e @ np.linalg.solve(cov + rel_cov, e))
+    except np.linalg.LinAlgError:
+        return False
+    if not m2 <= cfg.odom_gate_chi2:
+        return False
+    graph.add_edge(i, j, d, sigmas=sig, kind="wheel")
+    return True
+
+
+def _scan_points(sc, cfg: SlamConfig) -> np.ndarray:
+    """Base-frame points of a scan's valid returns nearer than ``cfg.max_range`` to the laser."""
+    r = sc.ranges
+    keep = sc.valid_mask() & (r < cfg.max_range)
+    if keep.all():
+        return sc.points("base")
+    sub = copy.copy(sc)
+    sub.ranges = np.where(keep, r, np.inf)
+    return sub.points("base")
 
 
 def _submap(c: int, kfp: np.ndarray, kf_points: list[np.ndarray], cfg: SlamConfig, newest: int):
