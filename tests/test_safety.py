@@ -193,3 +193,22 @@ def test_navigator_monitor_holds_a_controller_that_rams_walls():
             assert res.safety_stats["stop"] + res.safety_stats["approach"] > 0
         else:
             assert res.collision_speed_mps > 0.2
+
+
+def test_degraded_mode_limits_speed_and_counts_sparse_points():
+    m = _mon()
+    sparse = Source("scan", np.array([[1.0, 0.0]]), 0.0, 30, rays=360)  # 8 % of the rays return
+    out = m.filter(0.0, Command(0.5, 0.0), [sparse])
+    assert out.v <= 0.15 + 1e-12 and m.stats["degraded"] == 1
+    # one point ahead is a contact in degraded mode (three are needed otherwise)
+    healthy = Source("scan", np.array([[0.45, 0.0]]), 0.0, 300, rays=360)
+    assert _mon().filter(0.0, Command(0.3, 0.0), [healthy]).v == 0.3  # one point: neither contact nor slow-down
+    weak = Source("scan", np.array([[0.45, 0.0]]), 0.0, 30, rays=360)
+    assert _mon().filter(0.0, Command(0.3, 0.0), [weak]).v < 0.15
+
+
+def test_no_rotation_while_still_rolling():
+    m = _mon()
+    src = [_wall(P3DX.radius + 0.06)]
+    assert m.filter(0.0, Command(0.3, 0.8), src, twist=(0.2, 0.0)) == Command(0.0, 0.0)
+    assert m.filter(0.0, Command(0.3, 0.8), src, twist=(0.0, 0.0)) == Command(0.0, 0.8)

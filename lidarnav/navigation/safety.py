@@ -30,13 +30,21 @@ before. Points inside the footprint cannot be obstacles (the robot would be touc
 The approach check moves the footprint along the commanded arc and along the measured one (the twist the
 wheels report), taking the earlier contact: a command that is delayed, saturated or under-delivered by a weak
 wheel does not move the robot the way it says.
-``allow_rotation``: when the command is stopped but turning in place is free over the whole horizon, the
-rotation passes (a robot held at a wall can still turn away; Nav2 has no such rule). NaN readings are no
-returns.
+``allow_rotation``: when the command is stopped, the robot is at rest (measured |v| < 0.02 m/s: a rotation
+command while it still rolls lets latency and motor lag carry it on) and turning in place is free over the whole
+horizon, the rotation passes (a robot held at a wall can still turn away; Nav2 has no such rule). NaN readings
+are no returns.
+
+Degraded mode: when a source returns fewer than ``degraded_fraction`` of its rays (heavy dropout, a LiDAR behind
+dirt or glass, but not a black-out, which stops), obstacles are sparse: |v| is limited to
+``degraded_linear_limit`` and the approach counts ``degraded_min_points`` points as a contact. A 2D scanner in a
+hall wider than its range can read this sparse too (0.53 of 360 beams in our widest halls at 10 m): set
+``degraded_fraction`` lower (0 = off) for open spaces.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -106,6 +114,9 @@ class CollisionMonitorConfig:
     max_range: float = 4.0  # m: farther points cannot matter within the horizon
     min_valid_returns: int = 10
     allow_rotation: bool = True
+    degraded_fraction: float = 0.3
+    degraded_linear_limit: float = 0.15  # m/s
+    degraded_min_points: int = 1
     point_memory: float = 10.0  # s (0 = off)
     memory_range: float = 3.0  # m
     memory_cell: float = 0.05  # m
@@ -137,6 +148,7 @@ class Source:
     points: np.ndarray
     stamp: float
     valid_returns: int
+    rays: int = 0  # rays of the reading (0: unknown); valid_returns / rays below degraded_fraction = degraded
 
 
 def scan_source(scan, mount, name: str = "scan") -> Source | None:
@@ -147,7 +159,7 @@ def scan_source(scan, mount, name: str = "scan") -> Source | None:
 
     r = np.asarray(scan.ranges)
     valid = int(np.count_nonzero(np.isfinite(r)))
-    return Source(name, scan_points_base(scan, mount), float(scan.t), valid)
+    return Source(name, scan_points_base(scan, mount), float(scan.t), valid, int(r.size))
 
 
 def cloud_source(sweep, mount, min_z: float, max_z: float, name: str = "cloud") -> Source | None:
@@ -162,7 +174,7 @@ def cloud_source(sweep, mount, min_z: float, max_z: float, name: str = "cloud") 
     c, s = math.cos(mount.yaw), math.sin(mount.yaw)
     px = c * band[:, 0] - s * band[:, 1] + mount.x
     py = s * band[:, 0] + c * band[:, 1] + mount.y
-    return Source(name, np.column_stack([px, py]), float(sweep.t), int(len(xyz)))
+    return Source(name, np.column_stack([px, py]), float(sweep.t), int(len(xyz)), int(np.size(sweep.range_image)))
 
 
 class CollisionMonitor:
@@ -180,7 +192,8 @@ class CollisionMonitor:
 
     def reset(self) -> None:
         self._memory = np.empty((0, 3))  # odometry-frame x, y, time seen
-        self.stats = {"steps": 0, "stop": 0, "slowdown": 0, "limit": 0, "approach": 0, "failsafe": 0, "rotation": 0}
+        self.stats = {"steps": 0, "stop": 0, "slowdown": 0, "limit": 0, "approach": 0, "failsafe": 0, "rotation": 0,
+                      "degraded": 0}
 
     def sources(self, scan=None, scan_mount=(0.0, 0.0, 0.0), sweep=None, sweep_mount=None) -> list[Source | None]:
         out: list[Source | None] = []
@@ -246,10 +259,12 @@ class CollisionMonitor:
         c = self.config
         self.stats["steps"] += 1
         live = []
+        degraded = False
         for src in sources:
             if src is None or t - src.stamp > c.source_timeout + 1e-9 or src.valid_returns < c.min_valid_returns:
                 self.stats["failsafe"] += 1
                 return Command(0.0, 0.0)
+            degraded |= src.rays > 0 and src.valid_returns < c.degraded_fraction * src.rays
             live.append(src)
         pts = self._points_now(t, live, twist)
         pts = pts[self._gap(pts) >= -0.01] if len(pts) else pts
@@ -261,11 +276,16 @@ class CollisionMonitor:
         mv, mw = (float(x) for x in twist)
         scale = 1.0
         lin_lim, ang_lim = math.inf, math.inf
+        if degraded:
+            self.stats["degraded"] += 1
+            lin_lim = c.degraded_linear_limit
         stopped = False
         for poly in self.polygons:
             if poly.direction == "forward" and v <= 0 or poly.direction == "backward" and v >= 0:
                 continue
             if poly.action_type == "approach":
+                if degraded:
+                    poly = dataclasses.replace(poly, min_points=min(poly.min_points, c.degraded_min_points))
                 tc = self._contact_time(poly, pts, v, w)
                 if abs(mv) > 0.05 and mv * v > 0:  # moving the way it is told: also along the measured arc
                     tc = min(tc, self._contact_time(poly, pts, mv, mw))
@@ -285,7 +305,7 @@ class CollisionMonitor:
             else:
                 lin_lim, ang_lim = min(lin_lim, poly.linear_limit), min(ang_lim, poly.angular_limit)
         if stopped or scale <= 0.0:
-            if c.allow_rotation and w != 0.0 and self._rotation_free(pts, w):
+            if c.allow_rotation and w != 0.0 and abs(mv) < 0.02 and self._rotation_free(pts, w):
                 self.stats["rotation"] += 1
                 return Command(0.0, w)
             return Command(0.0, 0.0)
