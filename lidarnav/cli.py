@@ -39,6 +39,7 @@ def _register_subapps() -> None:
     for module, attr, name in [
         ("lidarnav.planning.cli_plan", "plan_app", "plan"),
         ("lidarnav.eval.cli_eval", "eval_app", "eval"),
+        ("lidarnav.eval.cli_map", "map_app", "map"),
         ("lidarnav.slam.cli_slam", "slam_app", "slam"),
         ("lidarnav.learning.cli_learning", "dataset_app", "dataset"),
         ("lidarnav.learning.cli_learning", "train_app", "train"),

@@ -120,7 +120,10 @@ class Loop3DConfig:
     ``odom_slip_std`` slip and ``odom_wheel_base_error`` / ``odom_wheel_radius_error`` calibration errors.
     Front end: a keyframe every ``keyframe_distance`` m or ``keyframe_angle`` rad; sweeps voxel-downsampled at
     ``reg_voxel``; registered against the previous ``submap_size`` keyframes (``frontend="icp"``) or not at
-    all (``frontend="odometry"``); ICP ``reg_max_distance``.
+    all (``frontend="odometry"``); ICP ``reg_max_distance``, ``reg_max_iterations`` and the step tolerances
+    ``reg_rotation_tolerance`` / ``reg_translation_tolerance``; a registration that runs out of iterations is not
+    used (the odometry guess stands) unless ``reg_accept_unconverged`` and its fitness is >= 0.9 with an RMSE
+    <= ``loop_max_rmse`` (point-to-plane ICP can cycle between correspondence sets near the optimum).
     Loops: candidates within ``loop_radius`` and ``loop_min_separation`` keyframes back, at most one per
     keyframe, accepted with fitness >= ``loop_min_fitness`` and RMSE <= ``loop_max_rmse``.
     Graph: ``odom_sigmas`` / ``loop_sigmas`` (rx, ry, rz, tx, ty, tz) and the robust ``loop_kernel``.
@@ -142,6 +145,10 @@ class Loop3DConfig:
     keyframe_angle: float = 0.35
     reg_voxel: float = 0.25
     reg_max_distance: float = 0.8
+    reg_max_iterations: int = 30
+    reg_rotation_tolerance: float = 1e-5  # rad: an ICP step smaller than this (and the translation one) converged
+    reg_translation_tolerance: float = 1e-4  # m
+    reg_accept_unconverged: bool = False  # use an ICP that ran out of iterations if it fits well (see below)
     submap_size: int = 10
     frontend: str = "icp"
     loop_radius: float = 3.0
@@ -157,14 +164,15 @@ class Loop3DConfig:
 
     def __post_init__(self) -> None:
         for name in ("speed", "dt", "keyframe_distance", "keyframe_angle", "reg_voxel", "reg_max_distance",
-                     "loop_radius", "loop_max_rmse", "map_voxel", "map_max_range"):
+                     "loop_radius", "loop_max_rmse", "map_voxel", "map_max_range", "reg_rotation_tolerance",
+                     "reg_translation_tolerance"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"Loop3DConfig.{name} must be a finite value > 0, got {v!r}")
         if self.frontend not in ("icp", "odometry"):
             raise ConfigError(f"Loop3DConfig.frontend must be 'icp' or 'odometry', got {self.frontend!r}")
-        if self.laps < 1 or self.submap_size < 1 or self.loop_min_separation < 1:
-            raise ConfigError("Loop3DConfig needs laps, submap_size and loop_min_separation >= 1")
+        if self.laps < 1 or self.submap_size < 1 or self.loop_min_separation < 1 or self.reg_max_iterations < 1:
+            raise ConfigError("Loop3DConfig needs laps, submap_size, loop_min_separation and reg_max_iterations >= 1")
         if not 0 <= self.loop_min_fitness <= 1:
             raise ConfigError(f"Loop3DConfig.loop_min_fitness must be in [0, 1], got {self.loop_min_fitness}")
 
@@ -388,9 +396,10 @@ def slam_backend(small: list[np.ndarray], odometry: np.ndarray, first_pose: np.n
 
     K = len(small)
     reg_cfg = RegistrationConfig(method="point_to_plane", max_correspondence_distance=cfg.reg_max_distance,
-                                 max_iterations=30, kernel="huber", kernel_scale=0.1, voxel_size=0.0,
-                                 k_neighbors=10, min_fitness=0.3, translation_tolerance=1e-4,
-                                 rotation_tolerance=1e-5, compute_information=False)
+                                 max_iterations=cfg.reg_max_iterations, kernel="huber", kernel_scale=0.1,
+                                 voxel_size=0.0, k_neighbors=10, min_fitness=0.3,
+                                 translation_tolerance=cfg.reg_translation_tolerance,
+                                 rotation_tolerance=cfg.reg_rotation_tolerance, compute_information=False)
 
     # front end: odometry guess + scan-to-submap ICP
     t1 = time.perf_counter()
@@ -405,6 +414,8 @@ def slam_backend(small: list[np.ndarray], odometry: np.ndarray, first_pose: np.n
             try:
                 res = register(small[i], target, guess, reg_cfg)
                 ok = res.converged and res.fitness >= 0.5
+                if not ok and cfg.reg_accept_unconverged and res.iterations >= cfg.reg_max_iterations:
+                    ok = res.fitness >= 0.9 and res.rmse <= cfg.loop_max_rmse
             except MatchError:
                 ok = False
             if ok:
@@ -426,7 +437,8 @@ def slam_backend(small: list[np.ndarray], odometry: np.ndarray, first_pose: np.n
     t2 = time.perf_counter()
     loops: list[tuple[int, int, float, float]] = []
     rejected = 0
-    loop_cfg = replace(reg_cfg, max_correspondence_distance=max(cfg.reg_max_distance, 1.0), max_iterations=40)
+    loop_cfg = replace(reg_cfg, max_correspondence_distance=max(cfg.reg_max_distance, 1.0),
+                       max_iterations=max(40, cfg.reg_max_iterations))
     pos = frontend[:, :2]
     for i in range(cfg.loop_min_separation, K):
         old = np.arange(0, i - cfg.loop_min_separation + 1)
