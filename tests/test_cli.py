@@ -145,6 +145,7 @@ def test_bench_sim_json_last_line():
         ["navigate"],
         ["plan", "movingai"],
         ["eval", "barn"],
+        ["map", "build"],
         ["slam", "eval"],
         ["slam", "run"],
         ["slam", "g2o"],
