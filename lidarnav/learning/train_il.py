@@ -412,7 +412,13 @@ def load_weights(path, expect_kind: str | None = None) -> tuple[torch.nn.Module,
     if expect_kind is not None and mcfg.kind != expect_kind:
         raise CheckpointError(f"{path}: holds a {mcfg.kind!r} model, expected {expect_kind!r}")
     # the shapes are checked on a model without storage first: a config that claims a huge network is refused
-    # here, before its parameters are allocated (the weights that pass are as large as the file)
+    # here, before its parameters are allocated (the weights that pass are as large as the file); a config that
+    # claims more layers than the file holds tensors is refused before even that (building 10^21 blocks never ends)
+    held = len(state) if isinstance(state, dict) else 0
+    layers = mcfg.n_res_blocks + len(mcfg.fc)
+    if layers > held:
+        raise CheckpointError(f"{path}: model_config claims {layers} residual blocks + FC layers, the weights hold "
+                              f"{held} tensors")
     try:
         with torch.device("meta"):
             check_state_dict(build_model(mcfg), state, str(path))

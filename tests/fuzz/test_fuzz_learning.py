@@ -180,6 +180,11 @@ def weights_seeds(tmp_path_factory):
     for name in ("best.pt", "last.pt"):
         m, _ = load_weights(d / name)
         assert m.config.channels == 4
+    # the first build of the other architecture (and torch's first meta-device build) is slow: not under the limit
+    nav = build_model("navcnn", "compact").config.model_dump(mode="json")
+    (d / "best.json").write_text(json.dumps({**meta, "model_kind": "navcnn", "model_config": nav}))
+    with pytest.raises(CheckpointError, match="does not fit"):
+        load_weights(d / "best.pt")
     return {"pt": pt, "meta": meta, "ckpt": ckpt}
 
 
