@@ -249,3 +249,38 @@ BAG_TOKENS = (b"op=\x02", b"op=\x05", b"op=\x07", b"op=\x04", b"conn=", b"compre
 def test_fuzz_rosbag(tmp_path, bag_seeds, data):
     blob = data.draw(inputs(bag_seeds, BAG_TOKENS), label="file bytes")
     run_reader("rosbag", read_rosbag, tmp_path / "fuzz.bag", blob, _well_formed_log)
+
+
+def _record(fields: dict[str, bytes], data: bytes) -> bytes:
+    import struct
+
+    head = b"".join(struct.pack("<I", len(k) + 1 + len(v)) + k.encode() + b"=" + v for k, v in fields.items())
+    return struct.pack("<I", len(head)) + head + struct.pack("<I", len(data)) + data
+
+
+@pytest.mark.parametrize("declared", [20_000_000, None])
+def test_bag_chunk_bomb_refused_before_expanding(tmp_path, bag_seeds, declared):
+    """A bz2 chunk of 20 MB of zeros (a few dozen bytes compressed): expanded at most to its declared size and to
+    1000 x its compressed size, so it is refused without the 20 MB."""
+    import struct
+    import tracemalloc
+
+    from lidarnav.errors import LogFileError
+
+    from .harness import TIME_LIMIT_S, time_limit
+
+    comp = bz2.compress(b"\0" * 20_000_000)
+    fields = {"op": b"\x05", "compression": b"bz2"}
+    if declared is not None:
+        fields["size"] = struct.pack("<I", declared)
+    p = tmp_path / "bomb.bag"
+    p.write_bytes(b"#ROSBAG V2.0\n" + _record(fields, comp))
+    tracemalloc.start()
+    try:
+        with pytest.raises(LogFileError) as ei, time_limit(TIME_LIMIT_S, "bag chunk bomb"):
+            read_rosbag(p)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert str(p) in str(ei.value)
+    assert peak < 8 * 2**20, f"{peak / 2**20:.0f} MB allocated before refusing"

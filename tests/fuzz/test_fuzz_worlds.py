@@ -218,3 +218,38 @@ def test_barn_world_entity_expansion_refused(tmp_path):
     with pytest.raises(WorldFileError, match="<xml>") as ei, time_limit(TIME_LIMIT_S, "billion laughs"):
         load_barn_world(p)
     assert str(p) in str(ei.value)
+
+
+@pytest.mark.parametrize(
+    "name, blob",
+    [
+        ("pgm_p5", b"P5\n1000000 1000000\n255\n" + b"\0" * 64),
+        ("pgm_p2", b"P2\n1000000 1000000\n255\n0 0 0\n"),
+        ("movingai", b"type octile\nheight 1000000000000\nwidth 1000000000000\nmap\n..\n"),
+    ],
+)
+def test_huge_claimed_grid_refused_before_allocating(tmp_path, ros_map_seeds, movingai_seeds, name, blob):
+    import tracemalloc
+
+    from lidarnav.errors import WorldFileError
+
+    from .harness import TIME_LIMIT_S, time_limit
+
+    if name == "movingai":
+        p = tmp_path / "huge.map"
+        p.write_bytes(blob)
+        call, named = (lambda: load_movingai_map(p)), p
+    else:
+        (tmp_path / "huge.pgm").write_bytes(blob)
+        p = tmp_path / "huge.yaml"
+        p.write_text(yaml.safe_dump({"image": "huge.pgm", "resolution": 0.05, "origin": [0, 0, 0]}))
+        call, named = (lambda: load_ros_map(p)), tmp_path / "huge.pgm"
+    tracemalloc.start()
+    try:
+        with pytest.raises(WorldFileError) as ei, time_limit(TIME_LIMIT_S, name):
+            call()
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert str(named) in str(ei.value)
+    assert peak < 8 * 2**20, f"{name}: {peak / 2**20:.0f} MB allocated before refusing"
