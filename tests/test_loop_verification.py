@@ -196,3 +196,45 @@ def test_synthetic_run_diagnosis_and_files(tmp_path):
     assert len(doc["closures"]) == len(res.closures)
     assert {c["status"] for c in doc["closures"]} <= {"accepted", "refused"}
     assert (tmp_path / "diag" / "map.png").stat().st_size > 1000 and out["map_png"].endswith("map.png")
+
+
+def test_cli_eval_slam_json_and_diagnose(tmp_path):
+    """``lidarnav slam eval LOG RELATIONS --mode slam --json --diagnose DIR`` on a synthetic CARMEN log."""
+    import sys
+    from pathlib import Path
+
+    from typer.testing import CliRunner
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_slam2d import synthetic_log
+
+    from lidarnav.slam.cli_slam import slam_app
+
+    log, true = synthetic_log(laps=2)
+    lines = []
+    for s in log.scans:
+        rng = " ".join(f"{r:.3f}" for r in s.ranges)
+        o = s.odom
+        lines.append(f"FLASER {len(s.ranges)} {rng} {o[0]:.6f} {o[1]:.6f} {o[2]:.6f} {o[0]:.6f} {o[1]:.6f} "
+                     f"{o[2]:.6f} {1000 + s.t:.6f} host {s.t:.6f}\n")
+    clf = tmp_path / "synth.clf"
+    clf.write_text("".join(lines))
+    rels = []
+    for i in range(0, len(true) - 5, 7):
+        for j in (i + 3, (i + 150) % len(true)):
+            r = se2_between(true[i], true[j])
+            rels.append(f"{1000 + log.scans[i].t:.6f} {1000 + log.scans[j].t:.6f} {r[0]:.6f} {r[1]:.6f} 0 0 0 "
+                        f"{r[2]:.6f}\n")
+    relf = tmp_path / "synth.relations"
+    relf.write_text("".join(rels))
+    out = CliRunner().invoke(slam_app, ["eval", str(clf), str(relf), "--mode", "slam", "--json", "--diagnose",
+                                        str(tmp_path / "d")])
+    assert out.exit_code == 0, out.output
+    js = json.loads(out.stdout.strip().splitlines()[-1])
+    assert js["trans_mean_m"] < 0.05 and js["loops_accepted"] >= 1
+    assert js["diagnosis"]["closures_accepted"] == js["loops_accepted"]
+    assert all(c["status"] == "accepted" or c["stage"] != "match" for c in js["closures"])
+    assert (tmp_path / "d" / "map.png").is_file() and (tmp_path / "d" / "closures.json").is_file()
+    bad = CliRunner().invoke(slam_app, ["eval", str(clf), str(relf), "--mode", "odometry", "--diagnose",
+                                        str(tmp_path / "e")])
+    assert bad.exit_code == 2

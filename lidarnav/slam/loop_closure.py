@@ -310,8 +310,10 @@ class LoopResult:
 
 
 def verify_loop(submap_points, scan_points, guess, config: LoopClosureConfig | None = None,
-                matcher: CorrelativeMatcher | None = None, reference: ReferenceScan | None = None) -> LoopResult:
-    """Correlative search around ``guess`` then PL-ICP; accept or reject with a reason."""
+                matcher: CorrelativeMatcher | None = None, reference: ReferenceScan | None = None,
+                linear_window: float | None = None, angular_window: float | None = None) -> LoopResult:
+    """Correlative search around ``guess`` (windows: the config's unless given, m and rad) then PL-ICP; accept or
+    reject with a reason."""
     cfg = config or LoopClosureConfig()
     g = np.asarray(guess, float).reshape(3)
     nan3 = np.full((3, 3), np.nan)
@@ -319,7 +321,7 @@ def verify_loop(submap_points, scan_points, guess, config: LoopClosureConfig | N
         m = matcher or CorrelativeMatcher(submap_points, cfg)
     except MatchError as e:
         return LoopResult(False, g, nan3, 0.0, reason=str(e))
-    cs = m.match(scan_points, g)
+    cs = m.match(scan_points, g, linear_window, angular_window)
     if not cs.found:
         return LoopResult(False, g, nan3, 0.0, reason=f"correlative score below {cfg.min_score}")
     ref = reference if reference is not None else ReferenceScan(submap_points, cfg.icp)
@@ -344,8 +346,9 @@ def verify_loop(submap_points, scan_points, guess, config: LoopClosureConfig | N
 
 
 def find_candidates(poses, times, current: int, config: LoopClosureConfig | None = None,
-                    exclude: set[int] | None = None) -> list[int]:
-    """Indices (into ``poses``) of earlier keyframes near keyframe ``current``, nearest first."""
+                    exclude: set[int] | None = None, radius=None) -> list[int]:
+    """Indices (into ``poses``) of earlier keyframes near keyframe ``current``, nearest first; ``radius`` (a number,
+    or one per earlier keyframe) replaces ``config.search_radius``."""
     cfg = config or LoopClosureConfig()
     poses = np.asarray(poses, float)
     times = np.asarray(times, float)
@@ -353,7 +356,8 @@ def find_candidates(poses, times, current: int, config: LoopClosureConfig | None
     if last < 0:
         return []
     d = np.hypot(poses[: last + 1, 0] - poses[current, 0], poses[: last + 1, 1] - poses[current, 1])
-    ok = (d <= cfg.search_radius) & (times[current] - times[: last + 1] >= cfg.min_time_gap)
+    rad = cfg.search_radius if radius is None else np.broadcast_to(np.asarray(radius, float), (len(poses),))[: last + 1]
+    ok = (d <= rad) & (times[current] - times[: last + 1] >= cfg.min_time_gap)
     idx = np.flatnonzero(ok)
     idx = idx[np.argsort(d[idx], kind="stable")]
     out: list[int] = []

@@ -11,11 +11,20 @@ Pipeline (:func:`run_slam`), one pass over the log:
    motion; its odometry edge to the previous keyframe is the ICP pose with the ICP covariance (floored), or the
    wheel-odometry increment with a large covariance when matching failed.
 3. **Loop closure** (:mod:`lidarnav.slam.loop_closure`) — earlier keyframes near the new one in the current
-   estimate are verified by correlative scan-to-submap matching + PL-ICP; accepted closures become loop edges
-   with a robust kernel (Cauchy by default), and the graph is re-optimised (batch Levenberg–Marquardt).
-4. **Final** batch optimisation (the periodic ones are batch LM every ``optimize_every`` keyframes, or iSAM2);
-   every scan's pose is its anchor keyframe's optimised pose composed with the scan's matched pose relative to
-   that keyframe (non-keyframe scans "ride" on their keyframe).
+   estimate are verified by correlative scan-to-submap matching + PL-ICP (correlative score, ICP inlier ratio,
+   mean residual, degeneracy). The search radius and windows widen with the front end's drift since the
+   candidate (or since the last accepted closure), up to ``loop_max_*``. A closure that passes the match scores
+   must then pass :class:`_ClosureGate`: its correction must be plausible under that drift, and it must agree
+   with recent accepted closures or, in a new area, with at least ``min_cluster - 1`` other pending closures
+   (cycle chi² of each pair). Accepted closures become loop edges with their ICP covariance and a robust kernel
+   (Cauchy by default), and the graph is re-optimised (batch Levenberg–Marquardt).
+4. **Final** batch optimisation (the periodic ones are batch LM every ``optimize_every`` keyframes, or iSAM2),
+   then :func:`_final_check`: loop edges that stay far off after optimisation, and loops whose acceptance
+   strains the front-end edges beyond their covariance, are dropped. Every scan's pose is its anchor keyframe's
+   optimised pose composed with the scan's matched pose relative to that keyframe (non-keyframe scans "ride" on
+   their keyframe). :attr:`SlamResult.closures` keeps every verified candidate with its scores and the stage that
+   refused it; :attr:`SlamResult.diagnosis` the counts, the edge chi² after optimisation and warnings (e.g. when
+   the optimised graph disagrees with the front end by more than its covariance).
 5. **Motion hypotheses** — the wheel-odometry increment, a constant-velocity prediction and the odometry since the
    keyframe are all tried when they disagree (mit-csail's odometry stalls and then jumps); the best match wins.
 
@@ -52,7 +61,7 @@ from lidarnav.slam.posegraph import KERNELS, PoseGraph2D
 
 def _default_loop() -> LoopClosureConfig:
     return LoopClosureConfig(resolution=0.1, sigma=0.1, linear_window=3.0, angular_window_deg=30.0, depth=5,
-                             max_scan_points=150)
+                             max_scan_points=150, min_score=0.5, min_inlier_ratio=0.6)
 
 
 @dataclass(frozen=True)
@@ -61,7 +70,7 @@ class SlamConfig:
 
     icp: IcpConfig = field(default_factory=lambda: IcpConfig(
         max_correspondence_dist=0.3, max_linear_correction=0.5, max_angular_correction_deg=30.0, epsilon_xy=1e-3,
-        epsilon_theta=1e-3))
+        epsilon_theta=1e-3, outliers_maxPerc=0.7))  # 30 % trimmed: people, glass, clutter (fr-clinic)
     keyframe_epsilon_scale: float = 0.1  # a scan that becomes a keyframe is re-matched with epsilons scaled by this
     kf_dist_linear: float = 0.3  # motion since the last keyframe that makes a new keyframe ...
     kf_dist_angular: float = math.radians(15.0)  # ... or rotation
@@ -70,7 +79,7 @@ class SlamConfig:
     local_map_range: float = 25.0  # points farther than this from the keyframe are left out of the local map
     max_range: float = 25.0  # returns farther than this from the laser are not matched (sparse, no partner in the map)
     use_wheel_odometry: bool = True  # initial guesses from wheel odometry when the log has it
-    min_inlier_ratio: float = 0.4  # a front-end match with fewer inliers is treated as failed
+    min_inlier_ratio: float = 0.3  # a front-end match with fewer inliers is treated as failed
     hypothesis_gap: float = 0.05  # m; motion hypotheses closer than this (and hypothesis_gap_deg) count as one
     hypothesis_gap_deg: float = 2.0
     recovery_window: float = 0.5  # ± m of the correlative search when front-end ICP fails (0 disables)
@@ -92,6 +101,13 @@ class SlamConfig:
     loop_cooldown: int = 3  # after an accepted loop, skip this many keyframes before trying again
     loop_kernel: str | None = "cauchy"  # robust kernel of loop edges (None: plain Gaussian)
     loop_kernel_param: float = 1.0
+    # loop search widened by the front end's drift since the candidate (since the last accepted closure at most):
+    # radius = loop.search_radius + loop_window_sigmas * sigma_xy, windows = loop_window_sigmas * sigma (xy, theta),
+    # never below the loop config's and capped here (caps equal to the loop config's: fixed search as before)
+    loop_window_sigmas: float = 3.0
+    loop_max_radius: float = 30.0
+    loop_max_window: float = 15.0
+    loop_max_angle_deg: float = 45.0
     # closure verification beyond the match scores (see :class:`_ClosureGate`) and the final residual check
     loop_odom_chi2: float = 30.0  # correction vs front-end drift (Mahalanobis², drift covariance x drift_scale)
     drift_scale: float = 4.0  # the front end's chained covariance is inflated this much (ICP covariances are tight)
@@ -120,6 +136,10 @@ class SlamConfig:
             ("odom_cov_scale", self.odom_cov_scale > 0),
             ("odom_gate_chi2", self.odom_gate_chi2 > 0),
             ("loop_odom_chi2", self.loop_odom_chi2 > 0),
+            ("loop_window_sigmas", self.loop_window_sigmas >= 0),
+            ("loop_max_radius", self.loop_max_radius > 0),
+            ("loop_max_window", self.loop_max_window >= 0),
+            ("loop_max_angle_deg", 0 <= self.loop_max_angle_deg <= 180),
             ("drift_scale", self.drift_scale > 0),
             ("pair_chi2", self.pair_chi2 > 0),
             ("min_cluster", self.min_cluster >= 1),
@@ -284,6 +304,7 @@ def run_slam(log: LaserLog, config: SlamConfig | None = None, progress=False) ->
     kf_edge: list[tuple[np.ndarray, np.ndarray]] = [(np.zeros(3), np.zeros((3, 3)))]  # front-end edge into kf k
     closures: list[LoopEdge] = []  # every verified candidate, accepted or refused
     gate = _ClosureGate(cfg)
+    drift = _Drift()
 
     def chain_cov(i: int, j: int) -> np.ndarray:
         return chain_covariance([kf_edge[q][0] for q in range(i + 1, j + 1)],
@@ -399,10 +420,15 @@ def run_slam(log: LaserLog, config: SlamConfig | None = None, progress=False) ->
             cur_kf = idx
             # ---------------------------------------------------------------- loop closure
             kf_edge.append((rel.copy(), cov.copy()))
+            drift.add(rel, cov)
             if cfg.loop_closure and idx % cfg.loop_every == 0 and idx - last_loop_kf > cfg.loop_cooldown:
                 t0 = time.perf_counter()
                 kfp = graph.poses()
-                for c in find_candidates(kfp, np.asarray(kf_times), idx, cfg.loop):
+                since = gate.accepted[-1].kf_to if gate.accepted else None
+                sxy, sth = drift.sigmas(idx, since, cfg.drift_scale)
+                radius = np.minimum(cfg.loop.search_radius + cfg.loop_window_sigmas * sxy,
+                                    max(cfg.loop_max_radius, cfg.loop.search_radius))
+                for c in find_candidates(kfp, np.asarray(kf_times), idx, cfg.loop, radius=radius):
                     attempts += 1
                     if c not in matchers:
                         matchers[c] = _submap(c, kfp, kf_points, cfg, idx)
@@ -410,7 +436,12 @@ def run_slam(log: LaserLog, config: SlamConfig | None = None, progress=False) ->
                     if m is None:
                         continue
                     guess_l = se2_between(kfp[c], kfp[idx])
-                    res = verify_loop(None, pts, guess_l, cfg.loop, matcher=m, reference=sref)
+                    lw = float(np.clip(cfg.loop_window_sigmas * sxy[c], cfg.loop.linear_window,
+                                       max(cfg.loop_max_window, cfg.loop.linear_window)))
+                    aw = float(np.clip(cfg.loop_window_sigmas * sth[c], math.radians(cfg.loop.angular_window_deg),
+                                       math.radians(max(cfg.loop_max_angle_deg, cfg.loop.angular_window_deg))))
+                    res = verify_loop(None, pts, guess_l, cfg.loop, matcher=m, reference=sref, linear_window=lw,
+                                      angular_window=aw)
                     cand = LoopEdge(c, idx, kf_scan[c], k, res.pose, res.score, res.inlier_ratio, res.mean_error,
                                     cov=res.cov, t_from=kf_times[c], t_to=kf_times[idx])
                     corr = se2_residual(guess_l, res.pose)
@@ -479,6 +510,45 @@ def _refuse(c: LoopEdge, stage: str, reason: str) -> None:
 
 def _accept(c: LoopEdge, reason: str) -> None:
     c.status, c.stage, c.reason = "accepted", "", reason
+
+
+class _Drift:
+    """Prefix sums over the front-end chain for the drift of keyframe ``j`` relative to every earlier keyframe
+    ``i`` in O(1) each: var_xy(i, j) = sum_q sxy_q² + sth_q² (S_j - S_q)², var_th(i, j) = sum_q sth_q² over the
+    edges q in (i, j], with S the path length (a heading error at edge q moves keyframe j sideways by its lever)."""
+
+    def __init__(self) -> None:
+        self.s = [0.0]
+        self.a = [0.0]
+        self.b = [0.0]
+        self.c = [0.0]
+        self.d = [0.0]
+
+    def add(self, rel: np.ndarray, cov: np.ndarray) -> None:
+        sxy2 = float(np.linalg.eigvalsh(0.5 * (cov[:2, :2] + cov[:2, :2].T))[-1])
+        sth2 = float(cov[2, 2])
+        s = self.s[-1] + math.hypot(rel[0], rel[1])
+        self.s.append(s)
+        self.a.append(self.a[-1] + sth2)
+        self.b.append(self.b[-1] + sth2 * s)
+        self.c.append(self.c[-1] + sth2 * s * s)
+        self.d.append(self.d[-1] + sxy2)
+
+    def var(self, i, j: int) -> tuple[np.ndarray, np.ndarray]:
+        i = np.asarray(i)
+        s, a, b, c, d = (np.asarray(v) for v in (self.s, self.a, self.b, self.c, self.d))
+        sj = s[j]
+        vxy = (d[j] - d[i]) + sj * sj * (a[j] - a[i]) - 2 * sj * (b[j] - b[i]) + (c[j] - c[i])
+        return np.maximum(vxy, 0.0), np.maximum(a[j] - a[i], 0.0)
+
+    def sigmas(self, j: int, since: int | None, scale: float) -> tuple[np.ndarray, np.ndarray]:
+        """(j+1,) sigmas (m, rad) of keyframe ``j`` relative to each keyframe 0..j, inflated by ``scale`` (variance)
+        and, after a closure accepted at keyframe ``since``, at most the drift since then."""
+        vxy, vth = self.var(np.arange(j + 1), j)
+        if since is not None and since < j:
+            lxy, lth = self.var(since, j)
+            vxy, vth = np.minimum(vxy, lxy), np.minimum(vth, lth)
+        return np.sqrt(scale * vxy), np.sqrt(scale * vth)
 
 
 class _ClosureGate:
@@ -553,32 +623,44 @@ def _frontend_errors(graph: PoseGraph2D):
     return graph.edge_errors(("odometry", "wheel"))
 
 
-def _strain(graph: PoseGraph2D, cfg: SlamConfig) -> tuple[float, list, np.ndarray, list]:
-    """Excess chi² of the optimised graph over the noise: front-end edges above ``frontend_chi2`` and loop edges
-    above ``final_loop_chi2``; plus the offending front-end edges and the loop edges' chi²."""
-    ferr, fedges = _frontend_errors(graph)
-    lerr, ledges = graph.edge_errors(("loop",))
-    bad = [fedges[q] for q in np.flatnonzero(ferr > cfg.frontend_chi2)]
-    j = float(np.clip(ferr - cfg.frontend_chi2, 0, None).sum() + np.clip(lerr - cfg.final_loop_chi2, 0, None).sum())
-    return j, bad, lerr, ledges
+def _drop(kept: list[LoopEdge], e, why: str) -> None:
+    for lp in kept:
+        if lp.kf_from == e.i and lp.kf_to == e.j and np.allclose(lp.pose, e.measurement):
+            _refuse(lp, "final", why)
+            kept.remove(lp)
+            return
 
 
 def _final_check(graph: PoseGraph2D, loops: list[LoopEdge], cfg: SlamConfig) -> list[LoopEdge]:
-    """Drop closures that the optimised graph cannot reconcile with the front end. While front-end edges exceed
-    ``frontend_chi2`` (or loop edges ``final_loop_chi2``), the suspect loops (those whose cycle contains such a
-    front-end edge, and the loops over their own limit) are tried in order of decreasing chi²: the loop is removed
-    and the graph re-optimised; the removal stands when it at least halves the excess chi² (the strain was the
-    loop's), otherwise the loop is put back. At most ``final_rounds`` tries. Returns the loops kept; dropped ones
-    are marked refused (stage ``final``)."""
+    """Drop closures that the optimised graph cannot reconcile with the front end:
+
+    1. loop edges whose chi² after the optimisation exceeds ``final_loop_chi2`` (outliers that the robust kernel
+       already all but ignores) are removed together and the graph re-optimised (up to three times);
+    2. while front-end edges exceed ``frontend_chi2``, the loops whose cycle contains such an edge are tried in
+       order of decreasing chi²: the loop is removed and the graph re-optimised; the removal stands when it at
+       least halves the front-end excess chi² (the strain was the loop's), otherwise the loop is put back.
+
+    At most ``final_rounds`` re-optimisations in step 2. Returns the loops kept; dropped ones are marked refused
+    (stage ``final``)."""
     kept = list(loops)
+    for _ in range(3):
+        lerr, ledges = graph.edge_errors(("loop",))
+        out = [(e, v) for e, v in zip(ledges, lerr, strict=True) if v > cfg.final_loop_chi2]
+        if not out:
+            break
+        for e, v in out:
+            graph.edges.remove(e)
+            _drop(kept, e, f"loop chi2 {v:.1f} > {cfg.final_loop_chi2} after the optimisation (an outlier)")
+        graph.optimize(iterations=cfg.final_iterations)
     tried: set[tuple[int, int]] = set()
     for _ in range(cfg.final_rounds):
-        j0, bad, lerr, ledges = _strain(graph, cfg)
-        if j0 <= 0 or not ledges:
-            break
-        sus = [q for q, e in enumerate(ledges) if (e.i, e.j) not in tried and (
-            lerr[q] > cfg.final_loop_chi2 or any(e.i <= b.i and b.j <= e.j for b in bad))]
-        if not sus:
+        ferr, fedges = _frontend_errors(graph)
+        j0 = float(np.clip(ferr - cfg.frontend_chi2, 0, None).sum())
+        bad = [fedges[q] for q in np.flatnonzero(ferr > cfg.frontend_chi2)]
+        lerr, ledges = graph.edge_errors(("loop",))
+        sus = [q for q, e in enumerate(ledges) if (e.i, e.j) not in tried and any(e.i <= b.i and b.j <= e.j
+                                                                                   for b in bad)]
+        if j0 <= 0 or not sus:
             break
         q = max(sus, key=lambda q: lerr[q])
         e = ledges[q]
@@ -586,14 +668,11 @@ def _final_check(graph: PoseGraph2D, loops: list[LoopEdge], cfg: SlamConfig) -> 
         before = graph.poses()
         graph.edges.remove(e)
         graph.optimize(iterations=cfg.final_iterations)
-        j1 = _strain(graph, cfg)[0]
+        ferr1, _ = _frontend_errors(graph)
+        j1 = float(np.clip(ferr1 - cfg.frontend_chi2, 0, None).sum())
         if j1 <= 0.5 * j0:
-            for lp in kept:
-                if lp.kf_from == e.i and lp.kf_to == e.j and np.allclose(lp.pose, e.measurement):
-                    _refuse(lp, "final", f"removing it cut the graph's excess chi2 from {j0:.1f} to {j1:.1f} "
-                            f"({len(bad)} front-end edges above {cfg.frontend_chi2}; its own chi2 {lerr[q]:.1f})")
-                    kept.remove(lp)
-                    break
+            _drop(kept, e, f"removing it cut the front-end excess chi2 from {j0:.1f} to {j1:.1f} ({len(bad)} "
+                  f"edges above {cfg.frontend_chi2}; its own chi2 {lerr[q]:.1f})")
         else:
             graph.edges.append(e)
             graph.set_poses(before)
