@@ -36,6 +36,7 @@ GRID: dict[str, dict] = {
     "trim0.8": {"icp": {"outliers_maxPerc": 0.8}, "min_inlier_ratio": 0.35},
     "fixed-search": {"loop_max_radius": 8.0, "loop_max_window": 3.0, "loop_max_angle_deg": 30.0,
                      "loop": {"min_inlier_ratio": 0.7, "min_score": 0.55}},
+    "adaptive-trim": {"icp": {"outliers_maxPerc": 0.9, "outliers_adaptive": 2.0}, "min_inlier_ratio": 0.4},
     "no-gates": {"min_cluster": 1, "final_check": False, "loop_odom_chi2": 1e12, "pair_chi2": 1e12},
 }
 

@@ -238,3 +238,24 @@ def test_cli_eval_slam_json_and_diagnose(tmp_path):
     bad = CliRunner().invoke(slam_app, ["eval", str(clf), str(relf), "--mode", "odometry", "--diagnose",
                                         str(tmp_path / "e")])
     assert bad.exit_code == 2
+
+
+def test_icp_adaptive_trimming_drops_clutter():
+    """``outliers_adaptive``: pairs above k x the median residual are dropped, whatever the fixed fraction."""
+    from lidarnav.errors import ConfigError
+    from lidarnav.slam.icp2d import IcpConfig, match_scans
+
+    rng = np.random.default_rng(1)
+    t = np.linspace(0, 2 * math.pi, 400, endpoint=False)
+    ref = np.stack([4 * np.cos(t), 2.5 * np.sin(t)], axis=1)  # an ellipse "room", in beam order
+    truth = np.array([0.05, -0.03, math.radians(1.0)])
+    c, s = math.cos(truth[2]), math.sin(truth[2])
+    cur = (ref - truth[:2]) @ np.array([[c, -s], [s, c]])  # the same room seen from the true pose
+    cur = cur + rng.normal(0, 0.003, cur.shape)
+    cur[::5] += rng.normal(0, 0.12, (80, 2))  # 20 % clutter within the correspondence gate
+    base = IcpConfig(max_correspondence_dist=0.3, outliers_maxPerc=0.95)
+    e_fixed = np.abs(match_scans(ref, cur, np.zeros(3), base).pose - truth)
+    e_adapt = np.abs(match_scans(ref, cur, np.zeros(3), base.replace(outliers_adaptive=2.0)).pose - truth)
+    assert e_adapt[:2].max() < 0.01 and e_adapt[:2].max() <= e_fixed[:2].max() + 1e-3
+    with pytest.raises(ConfigError):
+        IcpConfig(outliers_adaptive=-1.0)

@@ -7,8 +7,9 @@
   against other closures), the stage that refused it and why; plus the run's diagnosis (counts, edge chi²,
   warnings);
 - ``map.png`` — the occupancy map of the optimised poses with the trajectory (red), accepted closures (green,
-  between the two keyframes) and closures refused after passing the match scores (orange: consistency checks,
-  magenta: the final residual check).
+  a line between the two keyframes and a ring at the newer one; after optimisation a true closure's keyframes
+  lie close together) and closures refused after passing the match scores (orange: odometry or pairwise
+  consistency, yellow: unconfirmed, magenta: the final residual check).
 
 :func:`closures_summary` is the short form for the ``--json`` line of ``lidarnav slam eval|run``.
 """
@@ -73,6 +74,8 @@ def write_diagnosis(directory, log, result, resolution: float = 0.1) -> dict:
             continue
         (u0, u1), (v0, v1) = px(np.stack([kfp[c.kf_from], kfp[c.kf_to]]))
         draw.line([(float(u0), float(v0)), (float(u1), float(v1))], fill=col, width=2 if key == "accepted" else 1)
+        rad = 2 if key == "accepted" else 1
+        draw.ellipse([float(u1) - rad, float(v1) - rad, float(u1) + rad, float(v1) + rad], outline=col)
     buf = io.BytesIO()
     img.save(buf, format="PNG")
     ppath = atomic_write_bytes(d / "map.png", buf.getvalue())

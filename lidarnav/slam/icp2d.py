@@ -13,7 +13,8 @@ One iteration, as in Censi (2008), "An ICP variant using a point-to-line metric"
 2. **Correspondences**: every current point, moved by the current estimate, takes its nearest reference point
    (a numba uniform-grid search, cell = ``max_correspondence_dist``), rejected beyond ``max_correspondence_dist``.
 3. **Trimming**: the pairs are ranked by their point-to-line distance and only the best ``outliers_maxPerc``
-   fraction is kept.
+   fraction is kept (and, with ``outliers_adaptive`` = k > 0, none whose residual exceeds k x the median residual,
+   at least 1 cm: the fraction then adapts to the clutter of the scene - people, glass - instead of being fixed).
 4. **Closed-form step** (numba): the cost ``sum_i (R p_i + t - q_i)^T n_i n_i^T (R p_i + t - q_i)`` is a quadratic in
    ``x = (t_x, t_y, cos th, sin th)`` under the constraint ``cos^2 + sin^2 = 1``. We solve it exactly as Censi does,
    with a Lagrange multiplier: the translation is eliminated in closed form (Schur complement), which leaves
@@ -53,6 +54,7 @@ class IcpConfig:
     max_iterations: int = 40  # hard cap on ICP iterations
     max_correspondence_dist: float = 0.5  # m; pairs farther apart than this are not correspondences
     outliers_maxPerc: float = 0.90  # fraction of the (distance-gated) pairs kept, the best ones by residual
+    outliers_adaptive: float = 0.0  # > 0: also drop pairs whose residual exceeds this x the median one (>= 1 cm)
     epsilon_xy: float = 1e-4  # m; stop when the translation changes less than this ...
     epsilon_theta: float = 1e-4  # rad; ... and the rotation less than this
     use_point_to_line_distance: bool = True  # False: point-to-point ICP (SVD step)
@@ -72,6 +74,7 @@ class IcpConfig:
             ("max_iterations", self.max_iterations >= 1, "must be >= 1"),
             ("max_correspondence_dist", self.max_correspondence_dist > 0, "must be > 0"),
             ("outliers_maxPerc", 0 < self.outliers_maxPerc <= 1, "must be in (0, 1]"),
+            ("outliers_adaptive", self.outliers_adaptive >= 0, "must be >= 0"),
             ("epsilon_xy", self.epsilon_xy > 0, "must be > 0"),
             ("epsilon_theta", self.epsilon_theta > 0, "must be > 0"),
             ("max_angular_correction_deg", self.max_angular_correction_deg > 0, "must be > 0"),
@@ -467,7 +470,7 @@ def _kabsch(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _correspond_nb(cur, x, tp, nrm, start, order, gx, gy, nx, ny, cell, dmax, perc, p2l):
+def _correspond_nb(cur, x, tp, nrm, start, order, gx, gy, nx, ny, cell, dmax, perc, p2l, adapt):
     """Trimmed correspondences at estimate x: indices into cur and into tp, and their residuals."""
     moved = _transform(cur, x[0], x[1], x[2])
     j, d = _grid_nearest(tp, moved, start, order, gx, gy, nx, ny, cell, dmax)
@@ -489,6 +492,13 @@ def _correspond_nb(cur, x, tp, nrm, start, order, gx, gy, nx, ny, cell, dmax, pe
                 res[m] = d[k]
             m += 1
     keep = int(math.ceil(perc * n))
+    if adapt > 0.0 and n > 0:
+        thr = max(adapt * np.median(res), 0.01)
+        c = 0
+        for k in range(n):
+            if res[k] <= thr:
+                c += 1
+        keep = min(keep, max(c, 1))
     if 0 < keep < n:
         sel = np.argsort(res)[:keep]
         return ic[sel], jr[sel], res[sel]
@@ -497,13 +507,13 @@ def _correspond_nb(cur, x, tp, nrm, start, order, gx, gy, nx, ny, cell, dmax, pe
 
 @njit(cache=True)
 def _icp_loop(cur, x0, tp, nrm, start, order, gx, gy, nx, ny, cell, dmax, perc, p2l, max_it, eps_xy, eps_th,
-              min_corr):
+              min_corr, adapt):
     """The ICP iterations; returns (x, iterations, converged, status, n_corr): status 0 ok, 1 too few pairs,
     2 singular point-to-line system."""
     x = x0.copy()
     it = 0
     for it in range(1, max_it + 1):
-        ic, jr, _ = _correspond_nb(cur, x, tp, nrm, start, order, gx, gy, nx, ny, cell, dmax, perc, p2l)
+        ic, jr, _ = _correspond_nb(cur, x, tp, nrm, start, order, gx, gy, nx, ny, cell, dmax, perc, p2l, adapt)
         if ic.shape[0] < min_corr:
             return x, it, False, 1, ic.shape[0]
         p = cur[ic]
@@ -574,7 +584,7 @@ def _correspond(ref: ReferenceScan, cur: np.ndarray, x: np.ndarray, cfg: IcpConf
     start, order, gx, gy, nx, ny = ref.grid
     return _correspond_nb(cur, np.asarray(x, dtype=np.float64), ref.tree_points, ref.normals, start, order, gx, gy,
                           nx, ny, ref.cell, cfg.max_correspondence_dist, cfg.outliers_maxPerc,
-                          cfg.use_point_to_line_distance)
+                          cfg.use_point_to_line_distance, float(cfg.outliers_adaptive))
 
 
 def match_scans(ref, cur, init=None, config: IcpConfig | None = None) -> MatchResult:
@@ -607,7 +617,7 @@ def match_scans(ref, cur, init=None, config: IcpConfig | None = None) -> MatchRe
     x, it, converged, status, nc = _icp_loop(
         curp, x0, refs.tree_points, refs.normals, start, order, gx, gy, nx, ny, refs.cell,
         cfg.max_correspondence_dist, cfg.outliers_maxPerc, p2l, cfg.max_iterations, cfg.epsilon_xy,
-        cfg.epsilon_theta, cfg.min_correspondences,
+        cfg.epsilon_theta, cfg.min_correspondences, float(cfg.outliers_adaptive),
     )
     if status == 1:
         out.iterations = it
