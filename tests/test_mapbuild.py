@@ -73,15 +73,18 @@ def test_no_downsample_keeps_more_points_and_maps_as_well():
     assert off["map_iou"] > 0.3 and off["ate_m"] < 0.3
 
 
-def test_route_visits_every_aisle_and_closes_the_loop():
+@pytest.mark.parametrize("scene, seed", [("small", 0), ("medium", 1), ("large", 2)])
+def test_route_drives_every_aisle_end_to_end_and_closes_the_loop(scene, seed):
     robot = preset("crawler")
-    cfg = MapBuildConfig(scene="small")
-    scene = make_scene(cfg, robot)
-    route = mapping_route(scene, robot)
+    sc = make_scene(MapBuildConfig(scene=scene, seed=seed), robot)
+    route = mapping_route(sc, robot)
     assert np.hypot(*(route[0] - route[-1])) < 1.6  # back at the start
-    rows = sorted({(round(s.aabb()[1], 3), round(s.aabb()[3], 3)) for s in scene.solids if s.material == "shelf"})
-    for (_, a), (b, _) in zip(rows[:-1], rows[1:], strict=True):  # the aisles between shelf rows are driven
-        assert (np.abs(route[:, 1] - 0.5 * (a + b)) < 0.5 * (b - a)).sum() > 20
+    shelves = [s.aabb() for s in sc.solids if s.material == "shelf"]
+    rows = sorted({(round(b[1], 3), round(b[3], 3)) for b in shelves})
+    x0, x1 = min(b[0] for b in shelves), max(b[2] for b in shelves)
+    for (_, a), (b, _) in zip(rows[:-1], rows[1:], strict=True):  # every aisle between shelf rows, all along
+        inside = (route[:, 1] > a) & (route[:, 1] < b) & (route[:, 0] > x0) & (route[:, 0] < x1)
+        assert inside.any() and np.ptp(route[inside, 0]) > 0.95 * (x1 - x0)
 
 
 def test_scenes_differ_greatly():

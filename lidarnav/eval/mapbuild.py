@@ -162,9 +162,9 @@ def make_scene(cfg: MapBuildConfig, robot: RobotConfig):
 
 
 def mapping_route(scene, robot: RobotConfig, resolution: float = 0.1, spacing: float = 0.1) -> np.ndarray:
-    """A dense (K, 2) route through a generated warehouse: from the start, both ends of every aisle in a
-    serpentine, then back to the start; legs by cost-aware A* on the true map inflated by the circumscribed
-    radius (the route only steers the robot; the map is made from the sensors)."""
+    """A dense (K, 2) route through a generated warehouse: from the start, both ends of every aisle (and points
+    about 3 m apart along it) in a serpentine, then back to the start; legs by cost-aware A* on the true map
+    inflated by the circumscribed radius (the route only steers the robot; the map is made from the sensors)."""
     from lidarnav.planning.astar import GridPlanner
     from lidarnav.planning.costmap import Costmap
 
@@ -181,9 +181,11 @@ def mapping_route(scene, robot: RobotConfig, resolution: float = 0.1, spacing: f
     x_w, x_e = 0.5 * (x0b + t + xs0), 0.5 * (xs1 + x1b - t)
     start = np.asarray(scene.start.center if scene.start is not None else (x_w, aisles[0]), float)
     wps = [start]
+    n_mid = max(1, int((xs1 - xs0) // 3.0))
     for k, y in enumerate(aisles):
-        ends = [(x_w, y), (x_e, y)]
-        wps.extend(np.array(e) for e in (ends if k % 2 == 0 else ends[::-1]))
+        # both ends and points every ~3 m along the aisle: A* must go through it, not around a narrow lane
+        along = [(x_w, y)] + [(float(x), y) for x in np.linspace(xs0, xs1, n_mid + 1)] + [(x_e, y)]
+        wps.extend(np.array(e) for e in (along if k % 2 == 0 else along[::-1]))
     wps.append(start)
     costmap = Costmap.from_scene(scene, resolution, (scene.ground_z + 0.02, scene.ground_z + robot.height + 0.1),
                                  inscribed_radius=robot.bounding_radius + 0.05, inflation_radius=1.2,
