@@ -36,6 +36,19 @@ def _fail(e: Exception) -> None:
     raise typer.Exit(2)
 
 
+def parse_sets(items: list[str]) -> dict:
+    """``--set field=value`` items as a dict (values read as YAML)."""
+    import yaml
+
+    sets = {}
+    for it in items:
+        if "=" not in it:
+            raise typer.BadParameter(f"--set expects field=value, got {it!r}")
+        k, v = (s.strip() for s in it.split("=", 1))
+        sets[k] = yaml.safe_load(v)
+    return sets
+
+
 def split_params(items: list[str]) -> dict:
     """``key=value`` items (values read as YAML) as run_barn overrides: NavigatorConfig fields stay top
     level, ``controller.KEY`` and any other key go to ``controller_params``."""
@@ -197,14 +210,7 @@ def il_cmd(
                    f"({rec['reason']}), error {rec['goal_error_m']:.2f} m, {rec['time_s']:.1f} s", err=True)
 
     try:
-        import yaml
-
-        sets = {}
-        for it in set_:
-            if "=" not in it:
-                raise typer.BadParameter(f"--set expects field=value, got {it!r}")
-            k, v = (s.strip() for s in it.split("=", 1))
-            sets[k] = yaml.safe_load(v)
+        sets = parse_sets(set_)
         if more_worlds and not worlds:
             raise typer.BadParameter(f"unexpected arguments {more_worlds} (world files go after --worlds)")
         all_worlds = [*worlds, *(more_worlds or [])]
@@ -274,14 +280,7 @@ def faults_cmd(
                    f"collision {cell['collision']:.2f} ({cell['episodes']} episodes)", err=True)
 
     try:
-        import yaml
-
-        sets = {}
-        for it in set_:
-            if "=" not in it:
-                raise typer.BadParameter(f"--set expects field=value, got {it!r}")
-            k, v = (s.strip() for s in it.split("=", 1))
-            sets[k] = yaml.safe_load(v)
+        sets = parse_sets(set_)
         res = run_matrix(controller, faults, episodes, seed, kinds, safety, workers, out, sets,
                          progress=report if progress else None)
     except LidarnavError as e:
