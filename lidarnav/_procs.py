@@ -8,6 +8,7 @@ initialisers call :func:`exit_with_parent`, which ends the worker once its paren
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 import time
@@ -35,3 +36,25 @@ def exit_with_parent(poll_s: float = POLL_S) -> None:
 
 
 _WATCHING = 0  # the pid of the process whose watcher runs
+
+
+@contextlib.contextmanager
+def ray_session(workers: int, address: str | None, env_vars: dict):
+    """Ray for a batch of tasks: the caller's session when one is running, else one joined at ``address`` (a
+    cluster) or started locally with ``workers`` CPUs, shut down again on exit. ``env_vars`` go to the workers."""
+    import ray
+
+    started = False
+    if not ray.is_initialized():
+        env = {"env_vars": dict(env_vars)}
+        if address:
+            ray.init(address=address, runtime_env=env, log_to_driver=False)
+        else:
+            ray.init(num_cpus=max(1, int(workers)), include_dashboard=False, log_to_driver=False, runtime_env=env)
+        started = True
+    try:
+        yield ray
+    finally:
+        if started:
+            ray.shutdown()
+

@@ -56,9 +56,9 @@ def fault_controllers() -> dict[str, tuple[str, str | None]]:
     return out
 
 
-def applies(fault, controller: str) -> bool:
-    """Whether the fault hits anything in this controller's loop (LiDAR, odometry, realism, actuator, world).
-    No controller of today reads the camera or the IMU."""
+def applies(fault) -> bool:
+    """Whether the fault hits anything in a controller's loop (LiDAR, odometry, realism, actuator, world): every
+    controller of today has the same sensors, and none reads the camera or the IMU."""
     return bool(
         fault.lidar is not None
         or fault.odometry is not None
@@ -138,7 +138,7 @@ def run_matrix(
         flt = FAULTS[fname]
         for cname in ctrl_names:
             cell = {"controller": cname, "fault": fname, "safety": safety}
-            if not applies(flt, cname):
+            if not applies(flt):
                 cells.append({**cell, "applies": False, "episodes": 0, "success": None, "collision": None})
                 continue
             kind, model = table[cname]

@@ -403,14 +403,12 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
     def sweep_now():
         st = sim.state
         sw = lidar.read(sim.packed, 0, sim.state_at(st.t - delay) if delay > 0 else st)
-        if sw.t < st.t - delay - 1e-9:  # a frozen LiDAR repeats its old sweep: its points are where they were
-            return sw, None, ts_last[0]
+        if sw.t < st.t - delay - 1e-9:  # a frozen LiDAR repeats its old sweep (and stamp): nothing to match
+            return sw, None, float(sw.t)
         twist = (st.v, st.omega) if cfg.localization == "ground_truth" else tuple(float(v) for v in reading.twist)
         pts = _planar_points(sw, lidar, ring, twist=twist) if cfg.localization == "scan_matching" else None
-        ts_last[0] = st.t - delay
         return sw, pts, st.t - delay
 
-    ts_last = [0.0]
     sweep, pts, ts = sweep_now()
     oracle = cfg.localization == "ground_truth"  # only the oracle mode is handed the true pose
 

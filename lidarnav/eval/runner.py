@@ -174,23 +174,12 @@ def _run_pool(fn, todo, workers: int, finish) -> None:
 
 
 def _run_ray(fn, todo, workers: int, address: str | None, finish) -> None:
-    import ray
+    from lidarnav._procs import ray_session
 
-    started = False
-    if not ray.is_initialized():
-        env = {"env_vars": dict(_THREAD_ENV)}
-        if address:
-            ray.init(address=address, runtime_env=env, log_to_driver=False)
-        else:
-            ray.init(num_cpus=max(1, int(workers)), include_dashboard=False, log_to_driver=False, runtime_env=env)
-        started = True
-    try:
+    with ray_session(workers, address, _THREAD_ENV) as ray:
         remote = ray.remote(num_cpus=1, max_retries=1)(_call)
         refs = {remote.remote(fn, spec, k, sha): k for spec, k, sha in todo}
         pending = list(refs)
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             finish(ray.get(ready[0]))
-    finally:
-        if started:
-            ray.shutdown()

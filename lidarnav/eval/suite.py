@@ -337,7 +337,7 @@ def expand_tasks(suite: Suite) -> tuple[list[dict], list[dict]]:
     geometry = ILEvalConfig(**suite.config)  # start/goal sampling depends on the leg settings only
     tasks: list[dict] = []
     skipped = [{"controller": c.name, "fault": f} for c in suite.controllers for f in suite.faults
-               if not applies(FAULTS[f], c.il_controller)]
+               if not applies(FAULTS[f])]
     skip = {(s["controller"], s["fault"]) for s in skipped}
     for kind in suite.kinds:
         for ws in suite.seeds:

@@ -325,17 +325,10 @@ def _progress(enabled: bool, total: int):
 
 
 def _run_ray(todo, exp_d, compress, workers, address, finish, advance, dag_d=None) -> None:
-    import ray
+    from lidarnav._procs import ray_session
 
-    started = False
-    if not ray.is_initialized():
-        env = {"env_vars": {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}}
-        if address:
-            ray.init(address=address, runtime_env=env, log_to_driver=False)
-        else:
-            ray.init(num_cpus=max(1, int(workers)), include_dashboard=False, log_to_driver=False, runtime_env=env)
-        started = True
-    try:
+    env = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    with ray_session(workers, address, env) as ray:
         remote = ray.remote(num_cpus=1, max_retries=1)(collect_one)
         refs = {remote.remote(t, exp_d, compress, dag_d): t for t in todo}
         pending = list(refs)
@@ -345,6 +338,3 @@ def _run_ray(todo, exp_d, compress, workers, address, finish, advance, dag_d=Non
             data, info = ray.get(done[0])
             finish(t, data, info)
             advance(t, info)
-    finally:
-        if started:
-            ray.shutdown()
