@@ -47,11 +47,11 @@ def test_small_soak_leaks_nothing():
 def test_a_leak_is_reported(monkeypatch, capsys):
     kept: list = []
 
-    def leaky(first, n, cfg):  # a fake mission that keeps a descriptor, 40 MB and a thread alive
+    def leaky(first, n, cfg):  # a fake mission that keeps a descriptor, 100 MB and a thread alive
         import threading
 
         kept.append(open(os.devnull))
-        kept.append(np.ones(5_000_000))
+        kept.append(np.ones(12_500_000))
         ev = threading.Event()
         kept.append(ev)
         threading.Thread(target=ev.wait, daemon=True).start()
@@ -59,7 +59,9 @@ def test_a_leak_is_reported(monkeypatch, capsys):
 
     monkeypatch.setattr(soak, "_missions", leaky)
     try:
-        rc = soak.main(["--env-episodes", "3", "--missions", "3", "--rounds", "3", "--json"])
+        # a tight allowance: in a long pytest worker the warm-up RSS may be gigabytes, and 5 % of it would hide 200 MB
+        rc = soak.main(["--env-episodes", "3", "--missions", "3", "--rounds", "3", "--max-rss-growth", "0.001",
+                        "--json"])
         d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     finally:
         for k in kept:
@@ -70,7 +72,7 @@ def test_a_leak_is_reported(monkeypatch, capsys):
     assert rc == 1 and not d["ok"]
     assert not d["ok_fds"] and d["fds_end"] >= d["fds_warm"] + 1
     assert not d["ok_threads"] and d["threads_end"] >= d["threads_warm"] + 1
-    assert not d["ok_rss"] and d["rss_growth_mb"] > 70
+    assert not d["ok_rss"] and d["rss_growth_mb"] > 150, d
 
 
 def test_bad_config():
