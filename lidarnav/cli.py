@@ -55,6 +55,25 @@ def _register_subapps() -> None:
 
 _register_subapps()
 
+# Modules that add commands to the apps above themselves (``@app.command``, ``@bench_app.command``, or the sub-apps'
+# ``eval_app`` / ``train_app``): one line each, so a new stage does not grow this file. Imported lazily-light:
+# each keeps its heavy imports inside its commands.
+COMMAND_MODULES: tuple[str, ...] = ()
+
+
+def _register_command_modules() -> None:
+    import importlib
+
+    for module in COMMAND_MODULES:
+        try:
+            importlib.import_module(module)
+        except ModuleNotFoundError as e:  # pragma: no cover - a partial checkout
+            if not (e.name or "").startswith("lidarnav."):
+                raise
+
+
+_register_command_modules()
+
 
 def _fail(e: Exception) -> None:
     typer.secho(f"error: {e}", fg="red", err=True)
