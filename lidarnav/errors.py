@@ -74,3 +74,7 @@ class CheckpointError(LidarnavError, ValueError):
 
 class MatchError(LidarnavError, ValueError):
     """A scan matcher or registration was given input it cannot work with (too few points, NaN poses)."""
+
+
+class FitnessError(LidarnavError, ValueError):
+    """An optimiser's fitness function returned something that is not one finite number per candidate."""
