@@ -75,6 +75,7 @@ from lidarnav.world.generators.corridors import corridor
 from lidarnav.world.generators.fields import cluttered
 from lidarnav.world.generators.gas_stations import gas_station
 from lidarnav.world.generators.halls import hall
+from lidarnav.world.generators.loops import corridor_loop
 from lidarnav.world.generators.mazes import maze
 from lidarnav.world.generators.offices import office
 from lidarnav.world.generators.roads import narrow_road
@@ -108,6 +109,7 @@ GENERATORS: dict[str, Callable[..., Scene]] = {
     "maze": maze,
     "gas_station": gas_station,
     "narrow_road": narrow_road,
+    "corridor_loop": corridor_loop,  # paper 002: one closed corridor round a floor
 }
 
 
