@@ -1,0 +1,155 @@
+"""Training of the paper-002 fusion networks: Huber loss (δ = 1, PWM % units), Adagrad (lr 0.01), no biases.
+
+:func:`train_fusion` trains one network on a ``lidarnav dataset fusion`` directory: the normalisation statistics
+are fitted on that training set (per channel, zero mean / unit std, §5.2) and saved with the weights; each epoch
+visits every sample once in a seeded random order, in mini-batches (``batch``, 32).
+
+§5.2's **two-stage retraining** of NetGated: stage one is an ordinary run (clean data); stage two continues from
+its weights (``init``, the statistics kept) with ``corrupt_fraction`` = 0.6 of every epoch's samples corrupted,
+half of them with the camera off and half with the LiDAR off (:mod:`.corrupt`'s ``camera_off`` /
+``lidar_off``, applied to the raw frames exactly as in evaluation). NetGatedDropout needs no second stage.
+
+Threads: ``threads`` (1) calls ``torch.set_num_threads``. Everything is seeded (``seed``): order, corruption picks,
+initial weights; bit-identical reruns need the same torch build and thread count.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lidarnav.errors import ConfigError
+
+__all__ = ["FusionTrainConfig", "train_fusion"]
+
+
+@dataclass(frozen=True)
+class FusionTrainConfig:
+    data: str = "out/fusion/train"
+    arch: str = "gated_dropout"
+    size: str = "paper"
+    epochs: int = 5
+    batch: int = 32
+    lr: float = 0.01
+    huber_delta: float = 1.0
+    seed: int = 0
+    threads: int = 1
+    init: str | None = None  # weights to continue from (stage two of §5.2)
+    corrupt_fraction: float = 0.0  # of each epoch's samples: half camera_off, half lidar_off
+    limit: int | None = None  # use only the first N samples (smoke runs)
+
+    def __post_init__(self) -> None:
+        if self.epochs < 1 or self.batch < 1 or not self.lr > 0 or not self.huber_delta > 0:
+            raise ConfigError(f"FusionTrainConfig: epochs, batch >= 1 and lr, huber_delta > 0 needed: {self}")
+        if not 0.0 <= self.corrupt_fraction <= 1.0:
+            raise ConfigError(f"FusionTrainConfig.corrupt_fraction must be in [0, 1], got {self.corrupt_fraction}")
+
+
+def batch_tensors(stats, camera: np.ndarray, lidar: np.ndarray, idx: np.ndarray, corrupt_names=None, rngs=None):
+    """Normalised float tensors of samples ``idx`` (raw arrays), each corrupted first by its condition (or None)."""
+    import torch
+
+    from lidarnav.learning.fusion import corrupt
+
+    cam = camera[idx].astype(np.float32)
+    lid = lidar[idx].astype(np.float32)
+    if corrupt_names is not None:
+        for k, name in enumerate(corrupt_names):
+            if name is not None and name != "clean":
+                cam[k], lid[k] = corrupt.apply(name, cam[k], lid[k], rngs[k])
+    c, l_ = stats.apply(cam, lid)
+    return torch.from_numpy(c), torch.from_numpy(l_)
+
+
+def train_fusion(config: FusionTrainConfig, out, log=print) -> dict:
+    """Train, write ``out/model.pt`` + ``model.json`` (config, stats, per-epoch metrics, provenance); the summary."""
+    import torch
+
+    from lidarnav.learning.fusion.data import load_fusion_data
+    from lidarnav.learning.fusion.models import FusionConfig, FusionNet, Normalizer, load_fusion, save_fusion
+
+    cfg = config
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    data = load_fusion_data(cfg.data, cfg.limit)
+    cam, lid, y = data["camera"], data["lidar"], data["pwm"].astype(np.float32)
+    n = int(y.shape[0])
+    if n == 0:
+        raise ConfigError(f"{cfg.data}: no samples")
+    if cfg.init:
+        model, stats, init_meta = load_fusion(cfg.init)
+        if (model.config.arch, model.config.size) != (cfg.arch, cfg.size):
+            raise ConfigError(
+                f"init {cfg.init} holds {model.config.arch}/{model.config.size}, not {cfg.arch}/{cfg.size}"
+            )
+        epochs_before = int(init_meta.get("epochs_total", 0))
+    else:
+        model = FusionNet(FusionConfig(arch=cfg.arch, size=cfg.size))
+        stats = Normalizer.fit(cam, lid)
+        epochs_before = 0
+    model.train()
+    opt = torch.optim.Adagrad(model.parameters(), lr=cfg.lr)
+    loss_fn = torch.nn.HuberLoss(delta=cfg.huber_delta)
+    rng = np.random.default_rng(cfg.seed)
+    history = []
+    t_all = time.perf_counter()
+    for ep in range(cfg.epochs):
+        t0 = time.perf_counter()
+        order = rng.permutation(n)
+        names: list[str | None] = [None] * n
+        if cfg.corrupt_fraction > 0:
+            k = int(round(cfg.corrupt_fraction * n))
+            pick = rng.permutation(n)[:k]
+            for j, i in enumerate(pick):
+                names[i] = "camera_off" if j < k // 2 else "lidar_off"
+        tot, seen = 0.0, 0
+        for b in range(0, n, cfg.batch):
+            idx = order[b : b + cfg.batch]
+            c, l_ = batch_tensors(stats, cam, lid, idx, [names[i] for i in idx], [rng] * len(idx))
+            pred = model(c, l_)
+            loss = loss_fn(pred, torch.from_numpy(y[idx]))
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            if not math.isfinite(float(loss)):
+                raise ConfigError(f"training diverged at epoch {ep}, batch {b // cfg.batch} (loss {float(loss)})")
+            tot += float(loss) * len(idx)
+            seen += len(idx)
+        dt = time.perf_counter() - t0
+        history.append(
+            {
+                "epoch": epochs_before + ep + 1,
+                "loss": tot / seen,
+                "wall_s": round(dt, 1),
+                "samples_per_s": round(seen / dt, 1),
+            }
+        )
+        log(f"epoch {epochs_before + ep + 1}: huber {tot / seen:.3f}  {seen / dt:.1f} samples/s")
+    model.eval()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    meta = {
+        "train_config": asdict(cfg),
+        "command": " ".join(["lidarnav", *sys.argv[1:]]) if Path(sys.argv[0]).name == "lidarnav" else None,
+        "dataset_samples": n,
+        "dataset_manifest_sha256": str(data["manifest_sha256"]),
+        "epochs_total": epochs_before + cfg.epochs,
+        "history": history,
+        "parameters": sum(p.numel() for p in model.parameters()),
+        "wall_s": round(time.perf_counter() - t_all, 1),
+        "torch": torch.__version__,
+    }
+    if cfg.init:
+        meta["init"] = str(cfg.init)
+    save_fusion(out / "model.pt", model, stats, meta)
+    return {
+        "out": str(out / "model.pt"),
+        **{k: meta[k] for k in ("dataset_samples", "epochs_total", "wall_s")},
+        "final_loss": history[-1]["loss"],
+        "samples_per_s": history[-1]["samples_per_s"],
+    }
