@@ -169,10 +169,12 @@ class SensedMap:
         self._dirty = True
 
     def update_cloud(self, sensor_pose, sensor_z: float, range_image, elevations, azimuths, band,
-                     max_range: float = 10.0, column_step: int = 2) -> None:
+                     max_range: float = 10.0, column_step: int = 2, no_mark=None) -> None:
         """Integrate one organised 3D sweep (``range_image`` (rings, azimuths), slant ranges, inf = no return) of
         a LiDAR at ``sensor_pose`` (x, y, yaw in the map frame), ``sensor_z`` above the floor, into the
-        low-obstacle layer; ``band`` = (low, high) heights above the floor that block the robot."""
+        low-obstacle layer; ``band`` = (low, high) heights above the floor that block the robot. ``no_mark``: an
+        optional (rings, azimuths) bool mask of returns that clear but never mark (ground points of a ground
+        segmentation, :mod:`lidarnav.navigation.obstacles3d`)."""
         x, y, th = (float(v) for v in sensor_pose)
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th) and math.isfinite(sensor_z)):
             raise ConfigError(f"SensedMap.update_cloud: sensor pose must be finite, got {sensor_pose!r}")
@@ -184,14 +186,45 @@ class SensedMap:
         lo, hi = (float(v) for v in band)
         if not hi > lo:
             raise ConfigError(f"SensedMap.update_cloud: band must be (low, high) with high > low, got {band!r}")
+        if no_mark is None:
+            nm = np.zeros(rim.shape, np.bool_)
+        else:
+            nm = np.asarray(no_mark, dtype=np.bool_)
+            if nm.shape != rim.shape:
+                raise ConfigError(f"SensedMap.update_cloud: no_mark mask {nm.shape} != range image {rim.shape}")
         self.ensure(x - max_range, y - max_range, x + max_range, y + max_range)
         c = self.config
         g = self.grid
         _low_trace(self._low, float(g.origin[0]), float(g.origin[1]), c.resolution, x, y, th, float(sensor_z),
                    np.ascontiguousarray(rim[:, ::column_step]), el, np.ascontiguousarray(az[::column_step]), lo, hi,
                    float(max_range), np.float32(c.voxel_l_free), np.float32(c.l_occ), np.float32(c.l_min),
-                   np.float32(c.l_max))
+                   np.float32(c.l_max), np.ascontiguousarray(nm[:, ::column_step]))
         self._dirty = True
+
+    def mark_points(self, xyz_world, band) -> int:
+        """Mark 3D obstacle points (N, 3): x, y in the map frame, z above the floor (a depth camera's non-ground
+        points) into the voxel layer, one log-odds ``l_occ`` per point's voxel; points outside ``band`` are
+        ignored. No clearing (the LiDAR's rays clear). Returns the points marked."""
+        p = np.asarray(xyz_world, dtype=np.float64).reshape(-1, 3)
+        lo, hi = (float(v) for v in band)
+        p = p[np.isfinite(p).all(axis=1) & (p[:, 2] >= lo) & (p[:, 2] <= hi)]
+        if not len(p):
+            return 0
+        self.ensure(float(p[:, 0].min()), float(p[:, 1].min()), float(p[:, 0].max()), float(p[:, 1].max()))
+        c = self.config
+        g = self.grid
+        K, H, W = self._low.shape
+        ix = np.floor((p[:, 0] - g.origin[0]) / c.resolution).astype(np.int64)
+        iy = np.floor((p[:, 1] - g.origin[1]) / c.resolution).astype(np.int64)
+        k = np.clip(((p[:, 2] - lo) / ((hi - lo) / K)).astype(np.int64), 0, K - 1)
+        ok = (ix >= 0) & (ix < W) & (iy >= 0) & (iy < H)
+        k, iy, ix = k[ok], iy[ok], ix[ok]
+        # one increment per voxel per call, however many points fall in it
+        flat = np.unique(np.ravel_multi_index((k, iy, ix), self._low.shape))
+        v = self._low.reshape(-1)
+        v[flat] = np.minimum(v[flat] + np.float32(c.l_occ), np.float32(c.l_max))
+        self._dirty = True
+        return int(len(flat))
 
     def clear_footprint(self, x: float, y: float, radius: float | None = None) -> None:
         """Clear the cells whose centres lie under the robot's inscribed circle at (x, y)."""
@@ -265,10 +298,11 @@ class SensedMap:
 
 
 @nb.njit(cache=True)
-def _low_trace(low, ox, oy, res, x, y, th, z0, rim, el, az, zlo, zhi, max_range, l_free, l_occ, l_min, l_max):
+def _low_trace(low, ox, oy, res, x, y, th, z0, rim, el, az, zlo, zhi, max_range, l_free, l_occ, l_min, l_max,
+               no_mark):
     """The voxel layer's ray pass: for each ray (ring i, column j), clear the voxels (slice, cell) it crosses while
     its height is in [zlo, zhi] (sampled every res/2 of horizontal distance), mark the voxel of its return when
-    the return's height is in the band."""
+    the return's height is in the band and ``no_mark[i, j]`` is False."""
     K, H, W = low.shape
     dz = (zhi - zlo) / K
     step = 0.5 * res
@@ -298,7 +332,7 @@ def _low_trace(low, ox, oy, res, x, y, th, z0, rim, el, az, zlo, zhi, max_range,
             end_ix = int(math.floor((x + h * ca - ox) / res))
             end_iy = int(math.floor((y + h * sn - oy) / res))
             zh = z0 + h * t
-            mark = hit and zh >= zlo and zh <= zhi
+            mark = hit and zh >= zlo and zh <= zhi and not no_mark[i, j]
             s = sa
             last_ix = -1
             last_iy = -1

@@ -17,8 +17,14 @@ inflation zone is handled by planning from the nearest free cell (``start_tolera
 controller drive out of it, not by failing.
 
 Localisation (:mod:`lidarnav.navigation.localization`): "scan_matching" (default: the wheel odometry corrected
-by PL-ICP matches of each scan against the last keyframe scan), "odometry" (wheel odometry, drifting) or
-"ground_truth" (an oracle). The navigator decides on its estimate; the result is judged on the true pose:
+by PL-ICP matches of each scan against the last keyframe scan), "odometry" (wheel odometry, drifting),
+"map_matching" (scan-to-map matching on the given map's likelihood field, :mod:`lidarnav.navigation.map_localization`;
+needs ``map="given"``; a lost localisation — ``lost_scans`` scans in a row below ``lost_score`` — stops the robot
+and ends the run with reason "localisation lost ...") or "ground_truth" (an oracle).
+3D obstacles: ``lidar3d`` adds a VLP-16 sweep to the voxel layer and the controller's scan; ``ground_segmentation``
+removes the ground from it (and from the ``depth_camera``'s points) by the line fit
+(:mod:`lidarnav.navigation.obstacles3d`) instead of a height threshold alone.
+The navigator decides on its estimate; the result is judged on the true pose:
 ``success`` needs the true position within ``xy_goal_tolerance`` of the goal when the navigator stops, and a
 collision is the true footprint touching the true world. ``end_on_true_goal`` ends the run when the true pose
 enters the goal circle (the BARN rule, judged from outside the robot). ``realism`` runs the simulator with the
@@ -40,6 +46,7 @@ from lidarnav.errors import ConfigError
 from lidarnav.navigation.costmap_layers import SensedMap, SensedMapConfig
 from lidarnav.navigation.localization import MODES as LOCALIZATION_MODES
 from lidarnav.navigation.localization import Localizer
+from lidarnav.navigation.map_localization import MapLocalizer
 from lidarnav.perception.scan_filter import filter_scan
 from lidarnav.planning.astar import GridPlanner
 from lidarnav.planning.base import Goal, Observation, make_controller
@@ -54,6 +61,7 @@ from lidarnav.sim.simulator import Simulator
 from lidarnav.world.grid import OccupancyGrid
 
 MAP_SOURCES = ("sensed", "given", "true")
+NAV_LOCALIZATION_MODES = (*LOCALIZATION_MODES, "map_matching")
 
 
 @dataclass
@@ -61,7 +69,8 @@ class NavigatorConfig:
     planner: str = "astar"  # astar | improved_astar | dijkstra
     controller: str = "dwa"
     controller_params: dict = field(default_factory=dict)
-    localization: str = "scan_matching"  # scan_matching | odometry | ground_truth (an oracle)
+    localization: str = "scan_matching"  # scan_matching | odometry | map_matching (map="given") | ground_truth
+    map_match: dict = field(default_factory=dict)  # MapMatchConfig fields (map_matching)
     map: str = "sensed"  # sensed | given (static_map + sensed) | true (privileged: experts, oracles)
     realism: bool = False  # the simulator's realism layer (evaluations turn it on)
     realism_params: dict = field(default_factory=dict)  # RealismConfig fields over the robot's preset
@@ -103,6 +112,15 @@ class NavigatorConfig:
     # so obstacles lower than the planar scan (pallets) are seen
     lidar3d: bool = False
     obstacle_band_low: float = 0.05  # m above the floor
+    lidar3d_params: dict = field(default_factory=dict)  # Lidar3DConfig fields (n_azimuth, noise_std, ...)
+    # the line-fit ground segmentation on the 3D sweep (and depth points) before they mark obstacles
+    ground_segmentation: bool = False
+    ground_tolerance: float = 0.05  # m from the fitted ground plane that still counts as ground
+    # a RealSense D435i-like depth camera (the robot preset's extra["depth_camera"] mount) into the voxel layer
+    depth_camera: bool = False
+    depth_params: dict = field(default_factory=dict)  # DepthCameraConfig fields (width, height, ...)
+    depth_stride: int = 2
+    depth_max_range: float = 3.0
     sensed_map: dict = field(default_factory=dict)  # SensedMapConfig fields (obstacle_range, raytrace_range, ...)
     lidar_height: float = 0.2  # m: a planar scanner low enough to see furniture (the p3dx preset's 0.6 m is its VLP-16)
     # a registered fault (lidarnav.sim.faults) on the live sensors, actuators or world; faults of latency or slip
@@ -113,8 +131,12 @@ class NavigatorConfig:
     safety_params: dict = field(default_factory=dict)  # CollisionMonitorConfig fields
 
     def __post_init__(self) -> None:
-        if self.localization not in LOCALIZATION_MODES:
-            raise ConfigError(f"localization must be one of {LOCALIZATION_MODES}, got {self.localization!r}")
+        if self.localization not in NAV_LOCALIZATION_MODES:
+            raise ConfigError(f"localization must be one of {NAV_LOCALIZATION_MODES}, got {self.localization!r}")
+        if self.localization == "map_matching" and self.map != "given":
+            raise ConfigError('localization="map_matching" matches scans against a given map: set map="given"')
+        if self.depth_camera and not self.lidar3d:
+            raise ConfigError("depth_camera feeds the 3D obstacle pipeline: set lidar3d=True too")
         if self.map not in MAP_SOURCES:
             raise ConfigError(f"map must be one of {MAP_SOURCES}, got {self.map!r}")
         if not (self.keyframe_distance > 0 and self.keyframe_angle > 0):
@@ -209,12 +231,31 @@ class Navigator:
         if c.lidar3d:
             from lidarnav.sensors.lidar import Lidar3D, Lidar3DConfig
 
+            l3 = {"noise_std": 0.01, **c.lidar3d_params}
             self.lidar3d = Lidar3D(
-                Lidar3DConfig(mount=Mount(r.lidar_mount[0], r.lidar_mount[1], r.lidar_mount[2], 0.0), noise_std=0.01,
-                              seed=seed + 3),
+                Lidar3DConfig(mount=Mount(r.lidar_mount[0], r.lidar_mount[1], r.lidar_mount[2], 0.0), seed=seed + 3,
+                              **l3),
                 faults=f.lidar,
             )
             sensors["cloud"] = self.lidar3d
+        self.camera = None
+        if c.depth_camera:
+            from lidarnav.sensors.depth import DepthCamera, DepthCameraConfig
+
+            dc = dict(r.extra.get("depth_camera", {})) if isinstance(r.extra, dict) else {}
+            dp = {"pitch_deg": float(dc.get("pitch_deg", 20.0)), **c.depth_params}
+            self.camera = DepthCamera(DepthCameraConfig.d435i(
+                mount=Mount(float(dc.get("x", 0.3)), float(dc.get("y", 0.0)), float(dc.get("z", 0.35)), 0.0),
+                seed=seed + 4, **dp))
+            sensors["depth"] = self.camera
+        self.obstacles3d = None
+        if self.lidar3d is not None and (c.ground_segmentation or c.depth_camera):
+            from lidarnav.navigation.obstacles3d import Obstacles3D
+
+            self.obstacles3d = Obstacles3D(self.lidar3d.mount, (c.obstacle_band_low, r.height), camera=self.camera,
+                                           ground_tolerance=c.ground_tolerance, depth_stride=c.depth_stride,
+                                           depth_max_range=c.depth_max_range)
+        self._obstacle_points = None
         self.sim = Simulator(scene, r, sensors, dt=c.dt, goal_tolerance=0.0, realism=self.realism, actuator=f.actuator)
         self.monitor = None
         if c.safety:
@@ -244,7 +285,10 @@ class Navigator:
         self.planner = GridPlanner(c.planner, start_tolerance=c.start_tolerance, goal_tolerance=c.goal_tolerance_plan)
         self.controller = make_controller(c.controller, robot=r, **c.controller_params)
         self._band = band
-        self.localizer = Localizer(c.localization, c.keyframe_distance, c.keyframe_angle)
+        if c.localization == "map_matching":
+            self.localizer = MapLocalizer(static_map, c.map_match)
+        else:
+            self.localizer = Localizer(c.localization, c.keyframe_distance, c.keyframe_angle)
         self.match_stats: dict = {}
         self._last_scan = None
         self._limit = float(c.time_limit or 0.0)  # the run's time limit (route-based when time_limit is None)
@@ -267,9 +311,9 @@ class Navigator:
         m = self.lidar.mount
         return scan_points_base(scan, (m.x, m.y, m.yaw))
 
-    def sense(self, scan, reset: bool = False, cloud=None) -> None:
-        """Localise with this step's odometry and scan, then put the scan (and the 3D sweep ``cloud``) into the
-        robot's map at the pose estimated for the scan's time stamp."""
+    def sense(self, scan, reset: bool = False, cloud=None, depth=None) -> None:
+        """Localise with this step's odometry and scan, then put the scan (and the 3D sweep ``cloud``, the depth
+        frame ``depth``) into the robot's map at the pose estimated for the scan's time stamp."""
         st = self.sim.state
         if self.config.scan_median > 1:
             scan = filter_scan(scan, self.config.scan_median)
@@ -278,7 +322,8 @@ class Navigator:
         # a scan whose stamp has not advanced (a frozen driver repeats its last message) is not new information
         fresh = reset or ts > self._scan_t
         self._scan_t = ts if fresh else self._scan_t
-        pts = self._scan_base_points(scan) if self.config.localization == "scan_matching" and fresh else None
+        matching = self.config.localization in ("scan_matching", "map_matching")
+        pts = self._scan_base_points(scan) if matching and fresh else None
         # only the ground-truth oracle is handed the true pose; every other mode estimates it
         oracle = (st.x, st.y, st.theta) if self.config.localization == "ground_truth" else None
         if reset:
@@ -286,6 +331,10 @@ class Navigator:
         else:
             self.localizer.update(st.t, odom_pose, pts, ts, oracle_pose=oracle)
         self.match_stats = dict(self.localizer.stats)
+        self._obstacle_points = None
+        no_mark = None
+        if self.obstacles3d is not None and (cloud is not None or depth is not None):
+            no_mark, self._obstacle_points = self.obstacles3d.process(cloud, depth)
         self._last_scan = scan if cloud is None else self._merge_cloud(scan, cloud)
         if self.sensed is None or not fresh:
             return
@@ -299,7 +348,13 @@ class Navigator:
             x, y, _, yaw = m3.world_origin(sp)
             self.sensed.update_cloud((x, y, yaw), m3.z, cloud.range_image, cloud.elevations, cloud.azimuths,
                                      (self.config.obstacle_band_low, self.robot.height),
-                                     max_range=self.sensed.config.obstacle_range)
+                                     max_range=self.sensed.config.obstacle_range, no_mark=no_mark)
+        if depth is not None and self.camera is not None and self._obstacle_points is not None:
+            # the camera's obstacles (the 3D sweep's own are marked by its rays above)
+            p = self.obstacles3d.camera_points
+            c, s = math.cos(sp.theta), math.sin(sp.theta)
+            wxyz = np.stack([sp.x + c * p[:, 0] - s * p[:, 1], sp.y + s * p[:, 0] + c * p[:, 1], p[:, 2]], 1)
+            self.sensed.mark_points(wxyz, (self.config.obstacle_band_low, self.robot.height))
         pe = self.localizer.pose
         self.sensed.clear_footprint(pe[0], pe[1])
 
@@ -309,14 +364,21 @@ class Navigator:
         import dataclasses
 
         m3 = self.lidar3d.mount
-        xyz = cloud.cloud.xyz
-        z = xyz[:, 2] + m3.z
-        band = (z >= self.config.obstacle_band_low) & (z <= self.robot.height)
-        if not band.any():
-            return scan
         m2 = self.lidar.mount
-        px = xyz[band, 0] * math.cos(m3.yaw) - xyz[band, 1] * math.sin(m3.yaw) + m3.x - m2.x
-        py = xyz[band, 0] * math.sin(m3.yaw) + xyz[band, 1] * math.cos(m3.yaw) + m3.y - m2.y
+        if self._obstacle_points is not None:
+            # ground removed by the line fit (obstacles3d): base-frame non-ground points in the band
+            ob = self._obstacle_points
+            if not len(ob):
+                return scan
+            px, py = ob[:, 0] - m2.x, ob[:, 1] - m2.y
+        else:
+            xyz = cloud.cloud.xyz
+            z = xyz[:, 2] + m3.z
+            band = (z >= self.config.obstacle_band_low) & (z <= self.robot.height)
+            if not band.any():
+                return scan
+            px = xyz[band, 0] * math.cos(m3.yaw) - xyz[band, 1] * math.sin(m3.yaw) + m3.x - m2.x
+            py = xyz[band, 0] * math.sin(m3.yaw) + xyz[band, 1] * math.cos(m3.yaw) + m3.y - m2.y
         ang = np.asarray(scan.angles, dtype=np.float64)
         da = float(np.median(np.diff(ang))) if len(ang) > 1 else 2 * math.pi
         bear = (np.arctan2(py, px) - m2.yaw - ang[0] + 0.5 * da) % (2 * math.pi)
@@ -373,7 +435,7 @@ class Navigator:
         obs = self.sim.reset(start, (goal.x, goal.y))
         start_xy = (self.sim.state.x, self.sim.state.y)
         self._new_map(start_xy, goal)
-        self.sense(obs["scan"], reset=True, cloud=obs.get("cloud"))
+        self.sense(obs["scan"], reset=True, cloud=obs.get("cloud"), depth=obs.get("depth"))
         self.controller.reset()
         self._collision_speed = 0.0
         if self.monitor is not None:
@@ -412,6 +474,9 @@ class Navigator:
         )
         while self.sim.state.t < limit - 1e-9:
             pose = self.pose_estimate()
+            if getattr(self.localizer, "lost", False):
+                reason = self._stop_lost()
+                break
             st = self.sim.state
             t = st.t
             if self._motion_start is None and math.hypot(st.x - start_xy[0], st.y - start_xy[1]) >= (
@@ -476,7 +541,7 @@ class Navigator:
             v_before = self.sim.state.v
             step = self.sim.step(cmd)
             obs = step.observation
-            self.sense(obs["scan"], cloud=obs.get("cloud"))
+            self.sense(obs["scan"], cloud=obs.get("cloud"), depth=obs.get("depth"))
             min_clear = min(min_clear, self.clearance_now())
             if frames is not None and k % frame_every == 0:
                 from lidarnav.sim.render import render_episode_frame
@@ -488,6 +553,17 @@ class Navigator:
                 self._collision_speed = abs(v_before)
                 break
         return self._result(success, reason, goal, recoveries, replans, plan_ms, ctrl_ms, wall0, path, min_clear)
+
+    def _stop_lost(self) -> str:
+        """The localisation is lost: brake to rest (zero commands, at most 3 s) and say why."""
+        loc = self.localizer
+        for _ in range(int(math.ceil(3.0 / self.config.dt))):
+            if abs(self.sim.state.v) < 1e-3 and abs(self.sim.state.omega) < 1e-3:
+                break
+            if self.sim.step(Command(0.0, 0.0)).collided:
+                break
+        return (f"localisation lost: match score {loc.score:.2f} < {loc.cfg.lost_score:.2f} for "
+                f"{loc.cfg.lost_scans} scans; robot stopped")
 
     def _guard(self, t: float, cmd: Command, obs) -> Command:
         """The collision monitor's verdict on ``cmd`` from the raw scan (and 3D sweep) of this step."""
