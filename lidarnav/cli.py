@@ -58,7 +58,12 @@ _register_subapps()
 # Modules that add commands to the apps above themselves (``@app.command``, ``@bench_app.command``, or the sub-apps'
 # ``eval_app`` / ``train_app``): one line each, so a new stage does not grow this file. Imported lazily-light:
 # each keeps its heavy imports inside its commands.
-COMMAND_MODULES: tuple[str, ...] = ("lidarnav.eval.cli_patrol", "lidarnav.learning.rl.cli", "lidarnav.eval.cli_fusion")
+COMMAND_MODULES: tuple[str, ...] = (
+    "lidarnav.eval.cli_patrol",
+    "lidarnav.learning.rl.cli",
+    "lidarnav.eval.cli_fusion",
+    "lidarnav.eval.cli_optim",
+)
 
 
 def _register_command_modules() -> None:
