@@ -70,6 +70,8 @@ class Controller(Protocol):
 
 
 CONTROLLERS: dict[str, Callable[..., Controller]] = {}
+# controllers whose module is imported on first use of the name (they import torch)
+LAZY_CONTROLLERS: dict[str, str] = {"td3": "lidarnav.learning.rl.controller"}
 
 
 def register_controller(name: str):
@@ -90,6 +92,10 @@ def make_controller(name: str, **config) -> Controller:
             except ModuleNotFoundError as e:
                 if e.name != f"lidarnav.planning.{mod}":
                     raise
+    if name not in CONTROLLERS and name in LAZY_CONTROLLERS:
+        import importlib
+
+        importlib.import_module(LAZY_CONTROLLERS[name])
     if name not in CONTROLLERS:
         raise ConfigError(f"unknown controller {name!r}; known: {sorted(CONTROLLERS)}")
     return CONTROLLERS[name](**config)

@@ -1,8 +1,8 @@
 """Commands of the TD3 stage (registered through ``lidarnav.cli.COMMAND_MODULES``; heavy imports inside):
 
-    lidarnav train td3 --config configs/td3/fast.yaml [--resume]
-    lidarnav eval rl --model td3-nav --episodes 1000 --seed 7 --workers 2 --json
-    lidarnav eval explore --controller td3-idle --kinds maze,office,hall --episodes 200 --seed 7 --json
+lidarnav train td3 --config configs/td3/fast.yaml [--resume]
+lidarnav eval rl --model td3-nav --episodes 1000 --seed 7 --workers 2 --json
+lidarnav eval explore --controller td3-idle --kinds maze,office,hall --episodes 200 --seed 7 --json
 """
 
 from __future__ import annotations
@@ -48,3 +48,69 @@ def train_td3(
     except LidarnavError as e:
         _fail(e)
     typer.echo(json.dumps({"run_dir": cfg.run_dir, **row}))
+
+
+@eval_app.command("rl")
+def eval_rl(
+    model: str = typer.Option("td3-nav", "--model", help="shipped name (td3-nav) or a TD3 weights file / run dir"),
+    episodes: int = typer.Option(1000, "--episodes", min=1),
+    seed: int = typer.Option(0, "--seed", min=0, max=999, help="evaluation seed S: worlds 10^9 + S*10^6 + i"),
+    workers: int = typer.Option(1, "--workers", min=1, help="local processes"),
+    kinds: str | None = typer.Option(None, "--kinds", help="world kinds (default: the model's training kinds)"),
+    pool: int = typer.Option(100, "--pool", min=1, help="worlds in the evaluation pool"),
+    chunk: int = typer.Option(100, "--chunk", min=1, help="episodes per task (robots stepped together)"),
+    localization: str = typer.Option("odometry", "--localization", help="odometry (estimated pose) | ground_truth"),
+    ideal: bool = typer.Option(False, "--ideal", help="no realism layer"),
+    records: Path | None = typer.Option(None, "--records", help="resumable JSON-lines record file"),
+    json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
+) -> None:
+    """A TD3 model on random start/goal episodes in unseen worlds; the last line is
+    {"episodes", "success", "collision", "timeout", "mean_time_s"}."""
+    from lidarnav.learning.rl.evaluate import evaluate_rl
+
+    try:
+        ks = tuple(k.strip() for k in kinds.split(",") if k.strip()) if kinds else None
+        summary, _ = evaluate_rl(model, episodes, seed, workers, ks, pool, chunk, localization, not ideal, records,
+                                 progress=not json_only)  # fmt: skip
+    except LidarnavError as e:
+        _fail(e)
+    if not json_only:
+        typer.echo(f"{model}: {summary['episodes']} episodes, unseen worlds of seed {seed} ({pool} worlds), "
+                   f"localization {localization}, realism {'off' if ideal else 'on'}")  # fmt: skip
+    typer.echo(json.dumps(summary))
+
+
+@eval_app.command("explore")
+def eval_explore(
+    controller: str = typer.Option("td3-idle", "--controller", help="td3-idle | td3 | dwa-idle | classic"),
+    kinds: str = typer.Option("maze,office,hall", "--kinds", help="comma-separated world kinds"),
+    episodes: int = typer.Option(200, "--episodes", min=1),
+    seed: int = typer.Option(0, "--seed", min=0, max=999, help="evaluation seed S: worlds 10^9 + S*10^6 + i"),
+    workers: int = typer.Option(1, "--workers", min=1, help="local processes"),
+    model: str = typer.Option("td3-nav", "--model", help="TD3 weights for td3 / td3-idle"),
+    robot: str = typer.Option("p3dx", "--robot"),
+    localization: str = typer.Option("scan_matching", "--localization", help="scan_matching | odometry | ground_truth"),
+    ideal: bool = typer.Option(False, "--ideal", help="no realism layer"),
+    records: Path | None = typer.Option(None, "--records", help="resumable JSON-lines record file"),
+    json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
+) -> None:
+    """Far goals in unknown worlds (sensed map, estimated pose); the last line is
+    {"episodes", "success", "collision", "timeout", "mean_path_m"}."""
+    from lidarnav.learning.rl.explore import evaluate_explore, summarise_explore
+
+    try:
+        ks = tuple(k.strip() for k in kinds.split(",") if k.strip())
+        summary, recs = evaluate_explore(controller, ks, episodes, seed, workers, model, robot, not ideal,
+                                         localization, records, progress=not json_only)  # fmt: skip
+    except LidarnavError as e:
+        _fail(e)
+    if not json_only:
+        for k in ks:
+            rk = [r for r in recs if r["kind"] == k]
+            if rk:
+                s = summarise_explore(rk)
+                why = sorted({r["reason"] for r in rk if not r["success"]})
+                fails = ", ".join(why) or "-"
+                typer.echo(f"{controller} {k}: {s['episodes']} episodes, success {s['success']}, collision "
+                           f"{s['collision']}, mean path {s['mean_path_m']} m; failures: {fails}")  # fmt: skip
+    typer.echo(json.dumps(summary))

@@ -28,41 +28,14 @@ from stable_baselines3.common.noise import NormalActionNoise, VectorizedActionNo
 
 from lidarnav.errors import CheckpointError
 from lidarnav.learning.rl.config import TD3TrainConfig
+from lidarnav.learning.rl.evaluate import run_episodes, summarise_rl
 
-__all__ = ["CSV_FIELDS", "DecayingGaussianNoise", "run_episodes", "train"]
+__all__ = ["CSV_FIELDS", "DecayingGaussianNoise", "train"]
 
 CSV_FIELDS = (
     "env_steps", "wall_s", "episodes", "train_success", "train_collision", "train_timeout", "val_success",
     "val_collision", "val_timeout", "val_episodes", "sigma", "steps_per_s",
 )  # fmt: skip
-
-
-def run_episodes(policy_fn, sim, episodes: int, seed: int) -> dict:
-    """Each of ``episodes`` envs of ``sim`` (a VecSim with at least that many envs) runs one episode with
-    ``policy_fn(obs (N, d)) -> actions (N, 2)``; returns rates and per-episode outcomes and times."""
-    n = sim.num_envs
-    if episodes > n:
-        raise ValueError(f"run_episodes: {episodes} episodes need that many envs, the sim has {n}")
-    obs = sim.reset(seed)
-    running = np.zeros(n, bool)
-    running[:episodes] = True
-    outcome = np.full(n, "", dtype=object)
-    steps = np.zeros(n, np.int64)
-    while running.any():
-        a = policy_fn(obs)
-        obs, _, term, trunc, inf = sim.step(a)
-        steps[running] += 1
-        done = (term | trunc) & running
-        for i in np.flatnonzero(done):
-            outcome[i] = "goal" if inf["goal_reached"][i] else "collision" if inf["collision"][i] else "timeout"
-        running &= ~done
-    out = outcome[:episodes]
-    res = {k: float(np.mean(out == o)) for k, o in (("success", "goal"), ("collision", "collision"),
-                                                     ("timeout", "timeout"))}  # fmt: skip
-    res["episodes"] = int(episodes)
-    res["steps"] = steps[:episodes].tolist()
-    res["outcomes"] = out.tolist()
-    return res
 
 
 class DecayingGaussianNoise(VectorizedActionNoise):
@@ -216,7 +189,7 @@ def train(cfg: TD3TrainConfig, resume: bool = False, progress: bool = True, echo
                 with torch.inference_mode():
                     return actor(torch.as_tensor(o)).numpy().astype(np.float64)
 
-            r = run_episodes(act, val_sim, cfg.val_episodes, cfg.seed + 1)
+            r = summarise_rl([run_episodes(act, val_sim, cfg.val_episodes, cfg.seed + 1)])
             self.val = r
             rec = {"env_steps": n, "val_success": r["success"], "val_collision": r["collision"],
                    "config": cfg.to_dict()}  # fmt: skip

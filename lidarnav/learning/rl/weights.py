@@ -79,10 +79,9 @@ def load_actor(name_or_path, expect: dict | None = None):
         blob = torch.load(p, map_location="cpu", weights_only=True)
     except Exception as e:  # noqa: BLE001 - any unreadable file is the same error to the user
         raise CheckpointError(f"{p}: not a readable TD3 weights file ({type(e).__name__}: {e})") from None
-    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
-        raise CheckpointError(
-            f"{p}: not a TD3 actor file (format {blob.get('format') if isinstance(blob, dict) else None!r}, expected {FORMAT!r})"
-        )
+    fmt = blob.get("format") if isinstance(blob, dict) else None
+    if fmt != FORMAT:
+        raise CheckpointError(f"{p}: not a TD3 actor file (format {fmt!r}, expected {FORMAT!r})")
     meta = blob.get("meta") or {}
     sd = blob.get("state_dict") or {}
     missing = [k for k in (*LAYOUT_KEYS, "v_max", "omega_max", "hidden") if k not in meta]
