@@ -60,6 +60,7 @@ _register_subapps()
 # each keeps its heavy imports inside its commands.
 COMMAND_MODULES: tuple[str, ...] = (
     "lidarnav.eval.cli_patrol",
+    "lidarnav.eval.cli_obstacles",
     "lidarnav.learning.rl.cli",
     "lidarnav.eval.cli_fusion",
     "lidarnav.eval.cli_optim",

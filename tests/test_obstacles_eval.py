@@ -1,0 +1,80 @@
+"""Fig. 12's floor-level obstacles (eval/obstacles.py) and the scripted movers (sim/movers.py), issue 22."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from lidarnav.errors import ConfigError
+from lidarnav.robot import Command
+from lidarnav.sim.movers import Mover, Movers
+from lidarnav.world.scene import Scene, Solid
+
+
+def corridor() -> Scene:
+    sc = Scene(bounds=(-1.0, -3.0, 12.0, 3.0))
+    sc.add(Solid.rect(-1.0, -3.0, 12.0, -2.8))
+    sc.add(Solid.rect(-1.0, 2.8, 12.0, 3.0))
+    return sc
+
+
+def test_movers_walk_ping_pong_are_seen_and_yield_to_the_robot():
+    from lidarnav.sensors import Lidar2D, Mount
+    from lidarnav.sim.simulator import Simulator
+
+    sc = corridor()
+    tmpl = Solid.circle(6.0, -2.0, 0.25, 0.0, 1.75, "furniture", "person")
+    sc.add(tmpl)
+    m = Mover(len(sc.solids) - 1, tmpl, np.array([(6.0, -2.0), (6.0, 2.0)]), 1.0, radius=0.25)
+    assert m.position(1.0) == (6.0, -1.0) and m.position(5.0) == (6.0, 1.0)  # 4 m out, then back
+    lidar = Lidar2D(n_beams=360, max_range=10.0, mount=Mount(0, 0, 0.3, 0), seed=0)
+    sim = Simulator(sc, "crawler", {"scan": lidar}, dt=0.1)
+    Movers(sc, [m]).attach(sim)
+    sim.reset((0.0, 0.0, 0.0))
+    for _ in range(20):  # 2 s at 1 m/s: the person is at y = 0, 6 m ahead
+        obs = sim.step(Command(0.0, 0.0)).observation
+    assert math.isclose(sc.solids[-1].center[1], 0.0, abs_tol=1e-6)
+    ahead = obs["scan"].ranges[np.argmin(np.abs(obs["scan"].angles))]
+    assert abs(ahead - 5.75) < 0.05  # the scan sees it where it is now
+    # a robot standing in its way: the person stops short of it instead of walking into it
+    sim.reset((6.0, 1.0, 0.0))
+    for _ in range(60):
+        r = sim.step(Command(0.0, 0.0))
+        assert not r.collided
+    y = sc.solids[-1].center[1]
+    assert y < 1.0 - 0.25 - sim.robot.bounding_radius - 0.35
+    with pytest.raises(ConfigError):
+        Mover(0, tmpl, np.array([(1.0, 1.0), (1.0, 1.0)]), 1.0)
+
+
+@pytest.mark.slow
+def test_episodes_are_seeded_low_and_on_the_route():
+    from lidarnav.eval.obstacles import LIDAR_HEIGHT, make_episode
+
+    a = make_episode(1234, dynamic=True)
+    b = make_episode(1234, dynamic=True)
+    assert a[4] == b[4] and a[1] == b[1]
+    sc, start, goal, movers, info = a
+    low = [s for s in sc.solids if s.name.startswith("low")]
+    assert len(info["low"]) >= 2 and len(low) >= len(info["low"])
+    assert all(0.06 <= s.z_max <= 0.3 < LIDAR_HEIGHT for s in low)
+    # each one is away from the start and the goal
+    for s in low:
+        x0, y0, x1, y1 = s.aabb()
+        c = (0.5 * (x0 + x1), 0.5 * (y0 + y1))
+        assert math.hypot(c[0] - start[0], c[1] - start[1]) > 1.0 and math.hypot(c[0] - goal[0], c[1] - goal[1]) > 1.0
+    assert movers and all(sc.solids[m.index].name.startswith(m.kind) for m in movers)
+    static = make_episode(1234, dynamic=False)[0]
+    assert len(static.solids) == len(sc.solids) - len(movers)
+
+
+@pytest.mark.slow
+def test_a_2d_lidar_at_its_mounting_height_runs_into_a_floor_level_obstacle():
+    from lidarnav.eval.obstacles import run_episode
+
+    r2 = run_episode({"sensor": "2d", "world_seed": 900, "dynamic": False})
+    assert r2["outcome"] == "collision" and r2["hit"].startswith("low"), r2
+    with pytest.raises(ConfigError, match="sensor"):
+        run_episode({"sensor": "4d", "world_seed": 900})
