@@ -41,6 +41,11 @@ Kinds and their knobs (sizes in metres):
     Long walled road with right-angle bends (paper 004, Fig. 7): ``width`` (2.4-3.6), ``n_bends`` (2-4),
     ``segment_length`` ((8, 14) m per eastward leg), ``n_parked`` (cars, bikes, bins, pallets against the
     walls), ``wall_thickness`` (0.15), ``wall_height`` (2).
+``street``
+    Urban street standing in for Toronto-3D (paper 001): ``length`` (60-90), ``lane_width`` (3.2-3.6, two lanes),
+    ``parking_width`` (2.2), ``sidewalk_width`` (2.5-4.5), ``kerb_height`` (0.15), ``building_height`` (5-18),
+    ``parked_fraction`` (0.3-0.7), ``tree_spacing`` (8-14), ``pole_spacing`` (18-28), ``n_bins``, ``n_signs``,
+    ``glass_fraction`` (0.3: shop windows).
 
 Every kind also takes ``robot_radius`` (0.3). The connectivity guarantee: the solids that occupy some
 height in :data:`CONNECTIVITY_BAND` (so 0.15 m pallets count), rasterised at :data:`CONNECTIVITY_RESOLUTION`
@@ -79,6 +84,7 @@ from lidarnav.world.generators.loops import corridor_loop
 from lidarnav.world.generators.mazes import maze
 from lidarnav.world.generators.offices import office
 from lidarnav.world.generators.roads import narrow_road
+from lidarnav.world.generators.streets import street
 from lidarnav.world.generators.warehouses import warehouse
 from lidarnav.world.grid import rasterize
 from lidarnav.world.scene import Scene
@@ -96,6 +102,7 @@ __all__ = [
     "maze",
     "narrow_road",
     "office",
+    "street",
     "warehouse",
 ]
 
@@ -110,6 +117,7 @@ GENERATORS: dict[str, Callable[..., Scene]] = {
     "gas_station": gas_station,
     "narrow_road": narrow_road,
     "corridor_loop": corridor_loop,  # paper 002: one closed corridor round a floor
+    "street": street,  # paper 001: urban street, stands in for Toronto-3D
 }
 
 
