@@ -152,6 +152,8 @@ def test_bench_sim_json_last_line():
         ["record"],
         ["export"],
         ["map", "build"],
+        ["patrol"],
+        ["eval", "obstacles"],
         ["slam", "eval"],
         ["slam", "run"],
         ["slam", "g2o"],
