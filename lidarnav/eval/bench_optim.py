@@ -29,8 +29,8 @@ COLOURS = {"bd-goa": "tab:red", "goa": "tab:orange", "pso": "tab:blue", "boa": "
 def run(
     seeds: int = 10,
     population: int = 15,
-    iterations: int = 30,
-    kind: str = "warehouse",
+    iterations: int = 40,
+    kind: str = "street",
     scenario: int = 0,
     sweeps: int = 4,
     stride: int = 6,
@@ -190,8 +190,8 @@ def figure(res: dict) -> bytes:
 def main(
     seeds: int = 10,
     population: int = 15,
-    iterations: int = 30,
-    kind: str = "warehouse",
+    iterations: int = 40,
+    kind: str = "street",
     scenario: int = 0,
     sweeps: int = 4,
     out: Path | None = None,

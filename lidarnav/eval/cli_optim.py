@@ -14,8 +14,8 @@ from lidarnav.errors import LidarnavError
 def bench_optimizers(
     seeds: int = typer.Option(10, "--seeds", min=1, help="optimiser seeds per algorithm"),
     population: int = typer.Option(15, "--population", min=2),
-    iterations: int = typer.Option(30, "--iterations", min=1),
-    kind: str = typer.Option("warehouse", "--kind", help="world kind the sequence is recorded in"),
+    iterations: int = typer.Option(40, "--iterations", min=1),
+    kind: str = typer.Option("street", "--kind", help="world kind the sequence is recorded in"),
     scenario: int = typer.Option(0, "--scenario", help="world / sensor-error seed of the recorded sequence"),
     sweeps: int = typer.Option(4, "--sweeps", min=2, help="consecutive VLP-16 sweeps in the fitness"),
     out: Path | None = typer.Option(None, "--out", help="folder for fig6_fitness_vs_iteration.png and the JSON"),

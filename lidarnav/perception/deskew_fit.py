@@ -99,17 +99,15 @@ def relative_poses(seq: DeskewSequence, x, substeps: int = 20) -> np.ndarray:
     """(S − 1, 3) planar base motion [dx, dy, dθ] from sweep k−1 to sweep k, expressed in the base frame at k−1,
     pre-integrated from (v, ω̂) on a grid of ``substeps`` per interval (midpoint rule)."""
     st = seq.stamps
-    out = np.zeros((len(st) - 1, 3))
-    for i in range(len(st) - 1):
-        t = np.linspace(st[i], st[i + 1], substeps + 1)
-        tm = 0.5 * (t[1:] + t[:-1])
-        dt = np.diff(t)
-        w = yaw_rate(seq, x, tm)
-        v = np.interp(tm, seq.odo_times, seq.odo_v)
-        th = np.concatenate([[0.0], np.cumsum(w * dt)])
-        mid = 0.5 * (th[1:] + th[:-1])
-        out[i] = (np.sum(v * dt * np.cos(mid)), np.sum(v * dt * np.sin(mid)), th[-1])
-    return out
+    u = np.linspace(0.0, 1.0, substeps + 1)
+    t = st[:-1, None] + (st[1:] - st[:-1])[:, None] * u[None, :]  # (S - 1, substeps + 1)
+    tm = 0.5 * (t[:, 1:] + t[:, :-1])
+    dt = np.diff(t, axis=1)
+    w = yaw_rate(seq, x, tm.ravel()).reshape(tm.shape)
+    v = np.interp(tm.ravel(), seq.odo_times, seq.odo_v).reshape(tm.shape)
+    th = np.cumsum(w * dt, axis=1)
+    mid = th - 0.5 * w * dt
+    return np.column_stack([np.sum(v * dt * np.cos(mid), axis=1), np.sum(v * dt * np.sin(mid), axis=1), th[:, -1]])
 
 
 def _planar4(p) -> np.ndarray:
