@@ -12,6 +12,7 @@ from pathlib import Path
 
 import typer
 
+from lidarnav.cli import app
 from lidarnav.errors import LidarnavError
 from lidarnav.eval.cli_eval import eval_app
 from lidarnav.learning.cli_learning import train_app
@@ -114,3 +115,27 @@ def eval_explore(
                 typer.echo(f"{controller} {k}: {s['episodes']} episodes, success {s['success']}, collision "
                            f"{s['collision']}, mean path {s['mean_path_m']} m; failures: {fails}")  # fmt: skip
     typer.echo(json.dumps(summary))
+
+
+@app.command("export-rl")
+def export_rl(
+    model: str = typer.Option("td3-nav", "--model", help="shipped name (td3-nav) or a TD3 weights file"),
+    out: Path = typer.Option(..., "-o", "--out", help="TorchScript file (.ts)"),
+    inputs: int = typer.Option(200, "--inputs", min=1, help="recorded observations compared"),
+    seed: int = typer.Option(0, "--seed", min=0, max=999, help="held-out world seed S of the recording"),
+    tolerance: float = typer.Option(1e-5, "--tolerance"),
+    json_only: bool = typer.Option(False, "--json", help="print only the JSON record"),
+) -> None:
+    """Export a TD3 actor to TorchScript, compared with eager PyTorch; batch-1 step ms; last line JSON."""
+    from lidarnav.learning.rl.export import export_torchscript
+
+    try:
+        rec = export_torchscript(model, out, inputs, seed, tolerance)
+    except LidarnavError as e:
+        _fail(e)
+    if not json_only:
+        typer.echo(f"{model} -> {out}: max |ts - eager| {rec['max_abs_diff']:.2e} over {rec['inputs']} inputs, "
+                   f"controller step {rec['controller_step_ms_median']:.3f} ms (median, batch 1)")  # fmt: skip
+    typer.echo(json.dumps(rec))
+    if not rec["ok"]:
+        raise typer.Exit(1)
