@@ -1,5 +1,6 @@
 """Differential-drive (unicycle) kinematics with velocity and acceleration limits, wheel speeds,
-footprints and robot presets (Pioneer P3-DX, Clearpath Jackal, TurtleBot3-like, paper 004's tracked crawler).
+footprints and robot presets (Pioneer P3-DX, Clearpath Jackal, TurtleBot3-like, paper 004's tracked crawler,
+paper 001's omnidirectional mecanum base).
 
 Wheel speeds (rad/s) relate to the body twist by v = r/2 (w_r + w_l), ω = r/L (w_r − w_l).
 
@@ -16,6 +17,18 @@ slip (:data:`lidarnav.sim.realism.REALISM_PRESETS` ``"crawler"``: k_ω ~ N(1 −
 body's yaw rate, so the body turns at k_ω (v_r − v_l) / B = (v_r − v_l) / d_LR on average: the paper's eq. 6 with
 d_LR = B / 0.85; its spread is the floor-to-floor variation of d_LR. Longitudinal track slip is the realism layer's
 ``slip_v_std`` (4 % for the crawler).
+
+Mecanum base (paper 001's omnidirectional robot): four wheels with 45° rollers at (±l_x, ±l_y) in the X
+arrangement; with r the wheel radius and k = l_x + l_y, the wheel speeds (front-left, front-right, rear-left,
+rear-right) of a body twist (v_x, v_y, ω) are
+
+    w_fl = (v_x − v_y − k ω) / r,   w_fr = (v_x + v_y + k ω) / r,
+    w_rl = (v_x + v_y − k ω) / r,   w_rr = (v_x − v_y + k ω) / r
+
+(:class:`MecanumModel`), and :class:`OmniDrive` applies the limits and integrates the constant-twist SE(2) motion.
+With v_y = 0 the left and right wheel pairs turn like a differential drive's wheels with track 2k, which is the
+``wheel_base`` of the ``mecanum`` preset: the simulator, which integrates the unicycle model, drives the preset as
+a differential robot with the same wheel speeds.
 """
 
 from __future__ import annotations
@@ -198,6 +211,27 @@ PRESETS: dict[str, RobotConfig] = {
     # 1.5 rad/s); VLP-16 on top at 0.55 m. ``wheel_base`` is B; eq. 6's d_LR = B / (1 - 0.15) comes from the
     # realism layer's "crawler" yaw slip (module docstring). A D435i-like depth camera looks forward and down
     # from the front (``extra["depth_camera"]``, see lidarnav.sensors.depth.DepthCameraConfig.d435i).
+    # Paper 001's omnidirectional robot (its size is not given): a mecanum base of 0.60 x 0.50 m, 76 mm wheels at
+    # l_x = 0.25, l_y = 0.22 m; 1 m/s forward, 0.8 m/s sideways, 2 rad/s, wheels at most 14 rad/s (1.06 m/s at the
+    # rim); VLP-16 at 0.6 m. ``wheel_base`` = 2 (l_x + l_y): the differential equivalent for v_y = 0 (docstring).
+    "mecanum": RobotConfig(
+        "mecanum",
+        wheel_radius=0.076,
+        wheel_base=0.94,
+        max_v=1.0,
+        min_v=-1.0,
+        max_omega=2.0,
+        max_acc=1.5,
+        max_alpha=3.0,
+        max_wheel_speed=14.0,
+        footprint="rect",
+        radius=0.39,
+        length=0.60,
+        width=0.50,
+        height=0.45,
+        lidar_mount=(0.0, 0.0, 0.6),
+        extra={"drive": "mecanum", "mecanum": {"half_length": 0.25, "half_width": 0.22, "max_vy": 0.8}},
+    ),
     "crawler": RobotConfig(
         "crawler",
         wheel_radius=0.08,
@@ -257,6 +291,7 @@ class RobotState:
     # these, so slip (sim/realism.py) is drift the robot cannot see in its wheels.
     wheel_v: float = math.nan
     wheel_omega: float = math.nan
+    vy: float = 0.0  # lateral body velocity (m/s): omnidirectional bases only (OmniDrive); the unicycle keeps 0
 
     def wheel_twist(self) -> tuple[float, float]:
         if math.isnan(self.wheel_v):
@@ -298,3 +333,113 @@ class DiffDrive:
         v_n, w_n = self.limit(cmd.v, cmd.omega, state.v, state.omega, dt)
         x, y, th = integrate_arc(state.x, state.y, state.theta, v_n, w_n, dt)
         return RobotState(x, y, th, v_n, w_n, (v_n - state.v) / dt, (w_n - state.omega) / dt, state.t + dt)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# omnidirectional (mecanum) base
+# ---------------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class OmniCommand:
+    """A body velocity command of an omnidirectional base: vx (forward), vy (left) m/s, omega rad/s."""
+
+    vx: float
+    vy: float
+    omega: float
+
+    def __post_init__(self) -> None:
+        if not all(math.isfinite(v) for v in (self.vx, self.vy, self.omega)):
+            raise InvalidCommandError(
+                f"command must be finite, got vx={self.vx!r}, vy={self.vy!r}, omega={self.omega!r}"
+            )
+
+
+@dataclass(frozen=True)
+class MecanumModel:
+    """Kinematics of four mecanum wheels in the X arrangement at (±half_length, ±half_width) (module docstring).
+    Wheel order: front-left, front-right, rear-left, rear-right; rad/s."""
+
+    wheel_radius: float
+    half_length: float
+    half_width: float
+
+    def __post_init__(self) -> None:
+        for f in ("wheel_radius", "half_length", "half_width"):
+            v = getattr(self, f)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"MecanumModel.{f} must be > 0, got {v!r}")
+
+    @property
+    def k(self) -> float:
+        return self.half_length + self.half_width
+
+    def wheel_speeds(self, vx: float, vy: float, omega: float) -> np.ndarray:
+        r, k = self.wheel_radius, self.k
+        return np.array([vx - vy - k * omega, vx + vy + k * omega, vx + vy - k * omega, vx - vy + k * omega]) / r
+
+    def twist(self, wheels) -> tuple[float, float, float]:
+        """(vx, vy, omega) from the four wheel speeds (the least-squares inverse: exact for consistent wheels)."""
+        fl, fr, rl, rr = (float(w) for w in np.asarray(wheels, dtype=float).ravel())
+        r = self.wheel_radius
+        return (r / 4 * (fl + fr + rl + rr), r / 4 * (-fl + fr + rl - rr), r / (4 * self.k) * (-fl + fr - rl + rr))
+
+
+def mecanum_model(config: RobotConfig) -> MecanumModel:
+    """The :class:`MecanumModel` of an omnidirectional preset (``extra["mecanum"]``); ConfigError otherwise."""
+    m = config.extra.get("mecanum") if isinstance(config.extra, dict) else None
+    if not isinstance(m, dict):
+        raise ConfigError(f"robot {config.name!r} has no mecanum model (extra['mecanum'])")
+    return MecanumModel(config.wheel_radius, float(m["half_length"]), float(m["half_width"]))
+
+
+def integrate_twist(
+    x: float, y: float, th: float, vx: float, vy: float, w: float, dt: float
+) -> tuple[float, float, float]:
+    """Exact planar motion for a constant body twist (vx, vy, ω) over dt (the SE(2) exponential)."""
+    a = w * dt
+    if abs(a) < 1e-9:
+        dx, dy = vx * dt, vy * dt
+    else:
+        s, c = math.sin(a) / w, (1.0 - math.cos(a)) / w
+        dx, dy = s * vx - c * vy, c * vx + s * vy
+    ct, st = math.cos(th), math.sin(th)
+    return (x + ct * dx - st * dy, y + st * dx + ct * dy, (th + a + math.pi) % (2 * math.pi) - math.pi)
+
+
+class OmniDrive:
+    """Limits and motion of an omnidirectional (mecanum) base: per-axis speed limits (``max_v`` / ``min_v`` forward,
+    ``extra["mecanum"]["max_vy"]`` sideways, ``max_omega``), acceleration limits (``max_acc`` on the planar
+    velocity vector, ``max_alpha``) and the wheel limit ``max_wheel_speed`` (the twist is scaled down as a whole
+    so the fastest wheel turns at the limit, keeping the direction of travel)."""
+
+    def __init__(self, config: RobotConfig | str = "mecanum") -> None:
+        self.config = preset(config) if isinstance(config, str) else config
+        self.model = mecanum_model(self.config)
+        self.max_vy = float(self.config.extra["mecanum"].get("max_vy", self.config.max_v))
+
+    def limit(self, cmd: OmniCommand, vx: float, vy: float, w: float, dt: float) -> tuple[float, float, float]:
+        c = self.config
+        tx = min(max(cmd.vx, c.min_v), c.max_v)
+        ty = min(max(cmd.vy, -self.max_vy), self.max_vy)
+        tw = min(max(cmd.omega, -c.max_omega), c.max_omega)
+        dvx, dvy = tx - vx, ty - vy
+        dv = math.hypot(dvx, dvy)
+        if dv > c.max_acc * dt:
+            s = c.max_acc * dt / dv
+            dvx, dvy = dvx * s, dvy * s
+        dw = min(max(tw - w, -c.max_alpha * dt), c.max_alpha * dt)
+        nx, ny, nw = vx + dvx, vy + dvy, w + dw
+        if c.max_wheel_speed is not None:
+            m = float(np.abs(self.model.wheel_speeds(nx, ny, nw)).max())
+            if m > c.max_wheel_speed:
+                k = c.max_wheel_speed / m
+                nx, ny, nw = nx * k, ny * k, nw * k
+        return nx, ny, nw
+
+    def step(self, state: RobotState, cmd: OmniCommand, dt: float) -> RobotState:
+        if not dt > 0:
+            raise ConfigError(f"dt must be > 0, got {dt}")
+        if not isinstance(cmd, OmniCommand):
+            raise InvalidCommandError(f"OmniDrive.step needs an OmniCommand, got {cmd!r}")
+        vx, vy, w = self.limit(cmd, state.v, state.vy, state.omega, dt)
+        x, y, th = integrate_twist(state.x, state.y, state.theta, vx, vy, w, dt)
+        return RobotState(x, y, th, vx, w, (vx - state.v) / dt, (w - state.omega) / dt, state.t + dt, vy=vy)

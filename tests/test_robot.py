@@ -147,7 +147,11 @@ def _drive(dd: DiffDrive, cmd: Command, seconds: float, dt: float = 0.05, state:
     return out
 
 
-@pytest.mark.parametrize("name", sorted(PRESETS))
+# presets whose speed limits are all reachable at once (the mecanum base's wheel limit is tested in test_omni.py)
+UNCOUPLED = [n for n in sorted(PRESETS) if PRESETS[n].max_wheel_speed is None]
+
+
+@pytest.mark.parametrize("name", UNCOUPLED)
 def test_velocity_clamps(name):
     cfg = PRESETS[name]
     dd = DiffDrive(cfg)
@@ -160,7 +164,7 @@ def test_velocity_clamps(name):
     assert ok.v == pytest.approx(0.5 * cfg.max_v) and ok.omega == pytest.approx(-0.5 * cfg.max_omega)
 
 
-@pytest.mark.parametrize("name", sorted(PRESETS))
+@pytest.mark.parametrize("name", UNCOUPLED)
 def test_acceleration_limits_reached_over_time(name):
     cfg = PRESETS[name]
     dd = DiffDrive(cfg)
@@ -218,7 +222,7 @@ def test_step_integrates_the_limited_twist():
 # presets and validation
 # ---------------------------------------------------------------------------------------------
 def test_presets_are_valid_and_distinct():
-    assert set(PRESETS) == {"p3dx", "jackal", "turtlebot3", "crawler"}
+    assert set(PRESETS) == {"p3dx", "jackal", "turtlebot3", "crawler", "mecanum"}
     dicts = []
     for name, cfg in PRESETS.items():
         assert isinstance(cfg, RobotConfig) and cfg.name == name
