@@ -190,3 +190,51 @@ def eval_fusion_laps_cmd(
             }
         )
     )
+
+
+@eval_app.command("fusion-saliency")
+def eval_fusion_saliency_cmd(
+    model: str = typer.Option("fusion-gated-dropout", "--model", help="shipped name or a model.pt"),
+    data: Path = typer.Option(..., "--data", help="a `dataset fusion` directory (usually the test split)"),
+    out: Path = typer.Option(Path("out/fusion/saliency"), "--out", help="directory for the PNGs"),
+    count: int = typer.Option(3, "--count", help="samples: a left turn, a straight and a right turn, repeated"),
+    seed: int = typer.Option(0, "--seed", help="which samples of each class"),
+) -> None:
+    """Figs. 9-10: guided-backprop saliency of the camera and the range image, PNG overlays."""
+    import numpy as np
+    import torch
+
+    from lidarnav.eval.fusion_eval import discretise
+    from lidarnav.learning.fusion.controller import resolve_fusion_weights
+    from lidarnav.learning.fusion.data import load_fusion_data
+    from lidarnav.learning.fusion.models import load_fusion
+    from lidarnav.learning.fusion.saliency import guided_saliency, saliency_png
+
+    torch.set_num_threads(1)
+    try:
+        net, stats, _ = load_fusion(resolve_fusion_weights(model))
+        ds = load_fusion_data(data)
+    except LidarnavError as e:
+        _fail(e)
+    lab = discretise(ds["pwm"])
+    rng = np.random.default_rng(seed)
+    written = []
+    for k in range(count):
+        cls = (-1, 0, 1)[k % 3]
+        pool = np.flatnonzero(lab == cls)
+        if pool.size == 0:
+            continue
+        i = int(rng.choice(pool))
+        cam, lid = ds["camera"][i].astype(np.float32), ds["lidar"][i].astype(np.float32)
+        cm, lm, y = guided_saliency(net, stats, cam, lid)
+        name = {-1: "left", 0: "straight", 1: "right"}[cls]
+        p = saliency_png(
+            out / f"saliency_{k:02d}_{name}.png",
+            cam,
+            lid,
+            cm,
+            lm,
+            f"{model}: sample {i} ({name}), label {ds['pwm'][i]:+.1f} %, predicted {y:+.1f} %",
+        )
+        written.append(str(p))
+    typer.echo(json.dumps({"model": model, "png": written}))

@@ -116,9 +116,10 @@ def train_fusion(config: FusionTrainConfig, out, log=print) -> dict:
             opt.zero_grad()
             loss.backward()
             opt.step()
-            if not math.isfinite(float(loss)):
-                raise ConfigError(f"training diverged at epoch {ep}, batch {b // cfg.batch} (loss {float(loss)})")
-            tot += float(loss) * len(idx)
+            lv = float(loss.detach())
+            if not math.isfinite(lv):
+                raise ConfigError(f"training diverged at epoch {ep}, batch {b // cfg.batch} (loss {lv})")
+            tot += lv * len(idx)
             seen += len(idx)
         dt = time.perf_counter() - t0
         history.append(
