@@ -14,6 +14,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -47,6 +48,7 @@ def run(
     if unknown:
         raise ConfigError(f"bench optimizers: unknown algorithm(s) {unknown}; choose from {sorted(ALGORITHMS)}")
     t0 = time.perf_counter()
+    load_before = [round(v, 2) for v in os.getloadavg()]
     seq, truth = record_sequence(kind, scenario, n_sweeps=sweeps)
     fit = DistortionFitness(seq, stride=stride)
     f_true, f_zero = fit(truth.params), fit(np.zeros(3))
@@ -104,6 +106,11 @@ def run(
         "reference": ref,
         "algorithms": per,
         "wall_s": round(time.perf_counter() - t0, 1),
+        "machine": {
+            "cpus": os.cpu_count(),
+            "load_avg_1_5_15_before": load_before,
+            "load_avg_1_5_15_after": [round(v, 2) for v in os.getloadavg()],
+        },
     }
 
 
@@ -151,6 +158,12 @@ def table(res: dict) -> str:
             f"| {a} | {1e3 * p['mean']:.3f} ± {1e3 * p['std']:.3f} | {1e3 * p['distortion_m']:.2f} ± "
             f"{1e3 * p['distortion_std_m']:.2f} | {p['within_5pct_of_truth']}/{n} | "
             f"{'–' if it is None else f'{it:.0f}'} | {p['seconds_per_run']:.1f} |"
+        )
+    m = res.get("machine")
+    if m:
+        lines.append(
+            f"\n{m['cpus']} CPUs, load average (1, 5, 15 min) {m['load_avg_1_5_15_before']} before, "
+            f"{m['load_avg_1_5_15_after']} after; wall {res['wall_s']} s"
         )
     return "\n".join(lines)
 
