@@ -161,6 +161,23 @@ def test_fault_matrix_runner_outputs_and_resume(tmp_path):
     again = run_matrix("classic-dwa", "none,camera_off,weak_wheel", 1, 5, "corridor", False, 1, tmp_path, cfg)
     assert again["cells"] == res["cells"]
     assert again["wall_s"] < 0.5 * max(res["wall_s"], 1.0)
+    # a run stopped after its first cell: that cell's episodes are in the sidecar (one runner run for the whole
+    # matrix), and the rerun runs only the rest, to the same cells
+    fresh = tmp_path / "stopped"
+
+    class Stop(Exception):
+        pass
+
+    def stop(cell, wall):
+        raise Stop(cell["fault"])
+
+    with pytest.raises(Stop, match="none"):
+        run_matrix("classic-dwa", "none,camera_off,weak_wheel", 1, 5, "corridor", False, 1, fresh, cfg, progress=stop)
+    side = fresh / "cells" / "matrix.partial.jsonl"
+    assert side.exists() and (fresh / "cells" / "classic-dwa__none.json").exists()
+    assert not (fresh / "cells" / "classic-dwa__weak_wheel.json").exists()
+    resumed = run_matrix("classic-dwa", "none,camera_off,weak_wheel", 1, 5, "corridor", False, 1, fresh, cfg)
+    assert resumed["cells"] == res["cells"] and not side.exists()
     with pytest.raises(ConfigError, match="unknown faults"):
         run_matrix("classic-dwa", "bogus", 1, 5, "corridor")
 

@@ -94,13 +94,31 @@ def test_ray_gives_the_same_records():
     pytest.importorskip("ray")
     import ray
 
+    from lidarnav.data import data_path
+    from lidarnav.eval.barn import run_barn
+    from lidarnav.eval.il_eval import ILEvalConfig, evaluate, make_episodes
     from lidarnav.eval.suite import run_suite_task
 
     tasks = _suite_tasks(2)
     local = run_tasks(tasks, run_suite_task, progress=False)
+    # the evaluations that go through the runner: paper-000 episodes (here the classic navigator, short legs) and
+    # BARN trials, when the data is there
+    cfg = ILEvalConfig(max_leg=5.0)
+    eps = make_episodes(["corridor"], 2, 5, cfg)
+    il_local = evaluate(eps, "classic", None, cfg)
+    barn_dir = data_path("barn")
+    barn = (barn_dir / "worlds" / "world_1.world.gz").exists()
+    barn_local = run_barn(barn_dir, trials=2, worlds="1")["records"] if barn else []
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         remote = run_tasks(tasks, run_suite_task, backend="ray", progress=False)
+        il_ray = evaluate(eps, "classic", None, cfg, workers=2, backend="ray")
+        barn_ray = run_barn(barn_dir, trials=2, worlds="1", backend="ray", workers=2) if barn else None
     finally:
         ray.shutdown()
     assert [strip_wall(r) for r in local] == [strip_wall(r) for r in remote]
+    assert [strip_wall(r) for r in il_local] == [strip_wall(r) for r in il_ray]
+    assert [r["task"] for r in il_ray] == ["0", "1"] and all(r["outcome"] == "success" for r in il_ray)
+    if barn:
+        assert barn_ray["backend"] == "ray (local)" and [r["task"] for r in barn_ray["records"]] == ["1/0", "1/1"]
+        assert [strip_wall(r) for r in barn_local] == [strip_wall(r) for r in barn_ray["records"]]

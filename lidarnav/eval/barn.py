@@ -57,7 +57,6 @@ import os
 import re
 import time
 from collections.abc import Iterable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import fields
 from pathlib import Path
 
@@ -310,9 +309,12 @@ def run_barn_trial(
     }
 
 
-def _run_job(job: tuple) -> dict:
-    world, wf, pf, controller, trial, seed, privileged_map, ideal, overrides = job
-    return run_barn_trial(world, wf, pf, controller, trial, seed, privileged_map, ideal, **overrides)
+def run_barn_task(spec: dict) -> dict:
+    """One trial as a task of :mod:`lidarnav.eval.runner` (local processes or Ray): the spec names the world and
+    path files, the controller, the trial, the seed, the conditions and the navigator overrides."""
+    return run_barn_trial(int(spec["world"]), spec["world_file"], spec["path_file"], spec["controller"],
+                          int(spec["trial"]), int(spec["seed"]), bool(spec["privileged_map"]), bool(spec["ideal"]),
+                          **dict(spec["overrides"]))
 
 
 def summarize(records: list[dict]) -> dict:
@@ -352,6 +354,9 @@ def run_barn(
     progress=None,
     privileged_map: bool = False,
     ideal: bool = False,
+    backend: str = "local",
+    ray_address: str | None = None,
+    bar: bool = False,
     **nav_overrides,
 ) -> dict:
     """Run ``trials`` trials of every BARN world in ``barn_dir/worlds`` (restricted to ``worlds``, e.g.
@@ -362,7 +367,10 @@ def run_barn(
     atomically; while the trials run, each finished record goes to ``out.partial.jsonl``
     (:mod:`lidarnav.eval.records`), so a killed run rerun with the same arguments does only the trials not
     recorded there (a sidecar of other arguments is refused); it is removed once ``out`` is written.
-    ``progress(record, done, total)`` is called after each trial."""
+    ``progress(record, done, total)`` is called after each trial. Each trial is one task of
+    :func:`lidarnav.eval.runner.run_tasks`: ``backend`` "local" (``workers`` spawned processes) or "ray"
+    (``ray_address`` a cluster, else a local Ray of ``workers`` CPUs), the same records either way; ``bar``: the
+    runner's progress bar with ETA on stderr."""
     if not (isinstance(trials, int) and trials >= 1):
         raise ConfigError(f"trials must be an integer >= 1, got {trials!r}")
     if not (isinstance(workers, int) and workers >= 1):
@@ -372,15 +380,19 @@ def run_barn(
     cfg = barn_config(controller, privileged_map, ideal, **dict(nav_overrides))  # refuse bad settings first
     make_controller(controller, robot=ROBOT, **cfg.controller_params)
     found = find_barn_worlds(barn_dir, worlds)
-    jobs = [
-        (n, str(wf), str(pf), controller, k, seed, privileged_map, ideal, dict(nav_overrides))
+    from lidarnav.eval.runner import run_tasks
+
+    tasks = [
+        {"key": f"{n}/{k}", "world": n, "world_file": str(wf), "path_file": str(pf), "controller": controller,
+         "trial": k, "seed": seed, "privileged_map": privileged_map, "ideal": ideal,
+         "overrides": dict(nav_overrides)}
         for n, wf, pf in found
         for k in range(trials)
     ]
     t0 = time.perf_counter()
-    store = None
+    record_file = header = None
     if out is not None:
-        from lidarnav.eval.records import RecordStore, partial_path
+        from lidarnav.eval.records import partial_path
 
         header = {
             "evaluation": "barn",
@@ -392,33 +404,12 @@ def run_barn(
             "ideal": ideal,
             "navigator": dict(cfg.__dict__),
         }
-        store = RecordStore(partial_path(out), header, ("world", "trial"))
-    records: list[dict] = [] if store is None else store.records()
-    todo = [j for j in jobs if store is None or (j[0], j[4]) not in store]
-
-    def done(rec: dict) -> None:
-        records.append(rec if store is None else store.append(rec))
-        if progress is not None:
-            progress(rec, len(records), len(jobs))
-
-    try:
-        if workers == 1 or len(todo) <= 1:
-            for job in todo:
-                done(_run_job(job))
-        else:
-            import multiprocessing as mp
-
-            # fork where there is one: no re-import, and scripts need no ``__main__`` guard
-            ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-            from lidarnav._procs import exit_with_parent  # a killed run leaves no worker behind
-
-            n = min(workers, len(todo), os.cpu_count() or 1)
-            with ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=exit_with_parent) as ex:
-                for rec in ex.map(_run_job, todo, chunksize=1):
-                    done(rec)
-    finally:
-        if store is not None:
-            store.close()
+        record_file = partial_path(out)
+    workers = min(workers, os.cpu_count() or 1) if backend == "local" else workers
+    recs = run_tasks(tasks, run_barn_task, backend=backend, workers=workers, ray_address=ray_address,
+                     record_file=record_file, header=header, progress=bar, desc="BARN trials",
+                     on_record=progress)
+    records = list(recs)  # each with the runner's ``task`` (its key) and ``task_sha256``
     records.sort(key=lambda r: (r["world"], r["trial"]))
     result = {
         **summarize(records),
@@ -427,6 +418,7 @@ def run_barn(
         "map": cfg.map,
         "localization": cfg.localization,
         "realism": bool(cfg.realism),
+        "backend": backend if backend == "local" else f"ray ({ray_address or 'local'})",
         "simulator": "lidarnav kinematic 2.5D simulator (not Gazebo: not directly comparable to Gazebo results)",
         "wall_s": round(time.perf_counter() - t0, 2),
         "settings": {

@@ -106,6 +106,15 @@ def summary_table(res: dict) -> str:
     return "\n".join(lines)
 
 
+def _bar(bar: bool | None, progress: bool) -> bool:
+    """The runner's progress bar: as asked, else on when stderr is a terminal and no --progress lines are printed."""
+    import sys
+
+    if bar is not None:
+        return bar
+    return (not progress) and sys.stderr.isatty()
+
+
 @eval_app.command("barn")
 def barn_cmd(
     barn_dir: Path | None = typer.Argument(None, help="BARN folder with worlds/ and path_files/ (default <data>/barn)"),
@@ -127,6 +136,11 @@ def barn_cmd(
     ideal: bool = typer.Option(
         False, "--ideal", help="no realism layer, ground-truth pose, ideal scanner (the old conditions; comparison)"
     ),
+    ray: bool = typer.Option(False, "--ray", help="run the episodes as Ray tasks on a local Ray of --workers CPUs"),
+    ray_address: str | None = typer.Option(
+        None, "--ray-address", help="run them on this Ray cluster (auto, ray://host:10001); same records as local"
+    ),
+    bar: bool | None = typer.Option(None, "--bar/--no-bar", help="progress bar with ETA on stderr (default: a tty)"),
 ) -> None:
     """Run the BARN benchmark under the official rules; prints a table, then one JSON summary line.
 
@@ -160,6 +174,9 @@ def barn_cmd(
             progress=report if progress else None,
             privileged_map=privileged_map,
             ideal=ideal,
+            backend="ray" if (ray or ray_address) else "local",
+            ray_address=ray_address,
+            bar=_bar(bar, progress),
             **overrides,
         )
     except LidarnavError as e:
@@ -169,7 +186,7 @@ def barn_cmd(
         if out is not None:
             typer.echo(f"records -> {out}")
     summary = {k: res[k] for k in SUMMARY_KEYS}
-    summary.update(controller=controller, seed=seed, workers=workers, wall_s=res["wall_s"])
+    summary.update(controller=controller, seed=seed, workers=workers, backend=res["backend"], wall_s=res["wall_s"])
     typer.echo(json.dumps(summary))
 
 
@@ -197,6 +214,11 @@ def il_cmd(
         [], "--worlds", help="given world files instead of --kinds (scene YAML/JSON, ROS map YAML, BARN .world, "
         "MovingAI .map; a folder = its world files); more paths may follow the first"),
     more_worlds: list[str] = typer.Argument(None, hidden=True),
+    ray: bool = typer.Option(False, "--ray", help="run the episodes as Ray tasks on a local Ray of --workers CPUs"),
+    ray_address: str | None = typer.Option(
+        None, "--ray-address", help="run them on this Ray cluster (auto, ray://host:10001); same records as local"
+    ),
+    bar: bool | None = typer.Option(None, "--bar/--no-bar", help="progress bar with ETA on stderr (default: a tty)"),
 ) -> None:
     """Learned controllers (paper 000) and the classic navigator in closed loop on unseen worlds.
 
@@ -216,7 +238,8 @@ def il_cmd(
         all_worlds = [*worlds, *(more_worlds or [])]
         text, summary = run_cli(model, kinds, episodes, seed, controller, workers, localization, paper_protocol,
                                 out, report if progress else None, sets, ideal=ideal, privileged_map=privileged_map,
-                                worlds=all_worlds or None)
+                                worlds=all_worlds or None, ray=ray, ray_address=ray_address,
+                                bar=_bar(bar, progress))
     except LidarnavError as e:
         _fail(e)
     if not json_only:
@@ -260,6 +283,11 @@ def faults_cmd(
     json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
     progress: bool = typer.Option(False, "--progress", help="one line per finished cell on stderr"),
     set_: list[str] = typer.Option([], "--set", help="ILEvalConfig field=value (repeatable), e.g. max_leg=8"),
+    ray: bool = typer.Option(False, "--ray", help="run the episodes as Ray tasks on a local Ray of --workers CPUs"),
+    ray_address: str | None = typer.Option(
+        None, "--ray-address", help="run them on this Ray cluster (auto, ray://host:10001); same records as local"
+    ),
+    bar: bool | None = typer.Option(None, "--bar/--no-bar", help="progress bar with ETA on stderr (default: a tty)"),
 ) -> None:
     """Every registered controller under every registered fault, on the same episodes (realism on).
 
@@ -282,7 +310,8 @@ def faults_cmd(
     try:
         sets = parse_sets(set_)
         res = run_matrix(controller, faults, episodes, seed, kinds, safety, workers, out, sets,
-                         progress=report if progress else None)
+                         progress=report if progress else None, backend="ray" if (ray or ray_address) else "local",
+                         ray_address=ray_address, bar=_bar(bar, progress))
     except LidarnavError as e:
         _fail(e)
     if not json_only:

@@ -110,10 +110,19 @@ def run_matrix(
     out: Path | None = None,
     config: dict | None = None,
     progress=None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    bar: bool = False,
 ) -> dict:
-    """Run the matrix; returns ``{"cells": [...], "settings": {...}}``. ``config``: ILEvalConfig fields."""
-    from lidarnav.eval.il_eval import ILEvalConfig, evaluate, make_episodes
-    from lidarnav.eval.records import partial_path
+    """Run the matrix; returns ``{"cells": [...], "settings": {...}}``. ``config``: ILEvalConfig fields.
+
+    Every episode of every cell is one task of :func:`lidarnav.eval.runner.run_tasks` (``backend`` "local" or
+    "ray", ``ray_address``; the same records either way), all in one run so the workers stay busy across cells;
+    ``bar`` shows its progress bar with ETA. With ``out``, a finished cell is saved as ``cells/C__F.json`` and
+    the episodes of unfinished cells go to ``cells/matrix.partial.jsonl`` as they finish: a rerun skips both.
+    ``progress(cell, wall_s)`` is called as each cell completes."""
+    from lidarnav.eval.il_eval import ILEvalConfig, build_controller, make_episodes, resolve_controller, run_il_task
+    from lidarnav.eval.runner import run_tasks
     from lidarnav.sim.faults import FAULTS
 
     table = fault_controllers()
@@ -134,6 +143,9 @@ def run_matrix(
     cells: list[dict] = []
     cell_dir = Path(out) / "cells" if out is not None else None
     t0 = time.perf_counter()
+    pending: dict[int, dict] = {}  # cell index -> what its episodes need once they are done
+    tasks: list[dict] = []
+    built: set = set()
     for fname in fault_list:
         flt = FAULTS[fname]
         for cname in ctrl_names:
@@ -149,29 +161,58 @@ def run_matrix(
             else:
                 ctl, mdl = "auto", model
             done = cell_dir / f"{cname}__{fname}.json" if cell_dir is not None else None
-            recs = None
             if done is not None and done.exists():
                 saved = json.loads(done.read_text())
                 if saved.get("settings") == _cell_settings(cfg, eps, seed, kinds):
-                    recs = saved["records"]
-            if recs is None:
-                from lidarnav.eval.il_eval import resolve_controller
+                    cells.append({**cell, "applies": True, **_summary(saved["records"])})
+                    continue
+            ctl = resolve_controller(ctl, mdl)
+            c = asdict(ILEvalConfig(**cfg))
+            if (ctl, mdl, c["robot"]) not in built:  # a bad model fails before any episode runs
+                build_controller(ctl, mdl, c["robot"])
+                built.add((ctl, mdl, c["robot"]))
+            pending[len(cells)] = {"cell": cell, "cfg": cfg, "done": done, "records": {}}
+            cells.append(cell)
+            tasks += [{"key": f"{cname}/{fname}/{ep.index}", "cell": len(cells) - 1, "episode": asdict(ep),
+                       "controller": ctl, "model": mdl, "params": {}, "config": c} for ep in eps]
 
-                ctl = resolve_controller(ctl, mdl)
-                side = partial_path(done) if done is not None else None
-                if side is not None:
-                    side.parent.mkdir(parents=True, exist_ok=True)
-                recs = evaluate(eps, ctl, mdl, ILEvalConfig(**cfg), workers=workers, record_file=side)
-                if done is not None:
-                    atomic_write_text(done, json.dumps(
-                        {"settings": _cell_settings(cfg, eps, seed, kinds), "records": recs}))
-                    from lidarnav.eval.records import discard
+    by_key = {t["key"]: t["cell"] for t in tasks}
 
-                    discard(side)
-            s = _summary(recs)
-            cells.append({**cell, "applies": True, **s})
-            if progress is not None:
-                progress(cells[-1], time.perf_counter() - t0)
+    def collect(rec: dict) -> None:
+        i = by_key[rec["task"]]
+        p = pending[i]
+        p["records"][rec["task"]] = rec
+        if len(p["records"]) < len(eps):
+            return
+        recs = sorted(p["records"].values(), key=lambda r: r["episode"])
+        if p["done"] is not None:
+            atomic_write_text(p["done"], json.dumps({"settings": _cell_settings(p["cfg"], eps, seed, kinds),
+                                                     "records": recs}))
+        cells[i] = {**p["cell"], "applies": True, **_summary(recs)}
+        if progress is not None:
+            progress(cells[i], time.perf_counter() - t0)
+
+    side = None
+    if cell_dir is not None and tasks:
+        cell_dir.mkdir(parents=True, exist_ok=True)
+        side = cell_dir / "matrix.partial.jsonl"
+    seen: set = set()
+
+    def on_record(rec: dict, n_done: int, total: int) -> None:
+        seen.add(rec["task"])
+        collect(rec)
+
+    if tasks:
+        recs = run_tasks(tasks, run_il_task, backend=backend, workers=int(workers), ray_address=ray_address,
+                         record_file=side, header={"evaluation": "faults"}, progress=bar, desc="fault episodes",
+                         on_record=on_record)
+        for rec in recs:  # the ones resumed from the sidecar
+            if rec["task"] not in seen:
+                collect(rec)
+        if side is not None:
+            from lidarnav.eval.records import discard
+
+            discard(side)
     res = {
         "cells": cells,
         "settings": {

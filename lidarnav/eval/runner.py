@@ -157,14 +157,16 @@ def _bar(total: int, initial: int, desc: str, enabled: bool):
 
 def _run_pool(fn, todo, workers: int, finish) -> None:
     import multiprocessing as mp
-    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=mp.get_context("spawn"),
                              initializer=_pool_init) as pool:
         futs = {pool.submit(_call, fn, spec, k, sha): k for spec, k, sha in todo}
         pending = set(futs)
         while pending:
-            fin, pending = wait(pending, return_when=FIRST_EXCEPTION)
+            # FIRST_COMPLETED, not FIRST_EXCEPTION (which waits for all when none fails): each record is kept
+            # (and appended to the sidecar) as soon as its task ends, so a killed run loses only the running ones
+            fin, pending = wait(pending, return_when=FIRST_COMPLETED)
             for f in sorted(fin, key=lambda f: futs[f]):
                 if f.exception() is not None:
                     for p in pending:
