@@ -71,8 +71,8 @@ class _Hook:
             self.rec.step(float(self.nav.sim.state.t), path=r.path)
         return r
 
-    def sense(self, scan, reset: bool = False, cloud=None):
-        out = self._sense(scan, reset=reset, cloud=cloud)
+    def sense(self, scan, reset: bool = False, cloud=None, **more):  # more: what the navigator adds (depth, ...)
+        out = self._sense(scan, reset=reset, cloud=cloud, **more)
         nav, c = self.nav, self.cfg
         sim = nav.sim
         st = sim.state
