@@ -39,7 +39,16 @@ import numpy as np
 from lidarnav.errors import CheckpointError, ConfigError
 from lidarnav.fileio import atomic_write_bytes, atomic_write_text
 
-__all__ = ["ExpertLoopConfig", "LoopFollower", "collect_fusion", "drive_laps", "load_fusion_data", "world_seed"]
+__all__ = [
+    "ExpertLoopConfig",
+    "LoopFollower",
+    "collect_fusion",
+    "drive_laps",
+    "load_fusion_data",
+    "test_world_seed",
+    "world_params",
+    "world_seed",
+]
 
 TRAIN_PARAMS = {"width_range": (1.6, 2.4), "tiles_range": (5, 8)}
 TEST_PARAMS = {"width_range": (1.8, 2.6), "tiles_range": (4, 9)}
