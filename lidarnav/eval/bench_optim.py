@@ -24,6 +24,7 @@ from lidarnav.errors import ConfigError
 from lidarnav.fileio import atomic_write_bytes, atomic_write_text
 
 PAPER = ("bd-goa", "goa", "pso", "boa", "aco")
+REACH = 0.005  # "converged": within 0.5 % of the best fitness found by any run
 COLOURS = {"bd-goa": "tab:red", "goa": "tab:orange", "pso": "tab:blue", "boa": "tab:green", "aco": "tab:purple"}
 
 
@@ -64,7 +65,7 @@ def run(
     }
     per = {}
     for alg in algorithms:
-        hist, final, dist, xs, secs, reach = [], [], [], [], [], []
+        hist, final, dist, xs, secs = [], [], [], [], []
         for s in range(seeds):
             t1 = time.perf_counter()
             r = minimize(alg, fit, DEFAULT_BOUNDS, population, iterations, seed=s)
@@ -73,8 +74,6 @@ def run(
             final.append(r.best_f)
             xs.append(r.best_x)
             dist.append(distortion_error(seq, r.best_x, truth.twists))
-            hit = np.flatnonzero(r.history <= 1.05 * f_true)
-            reach.append(int(hit[0]) if hit.size else None)
             if progress is not None:
                 progress(alg, s, r.best_f, secs[-1])
         h = np.array(hist)
@@ -85,12 +84,21 @@ def run(
             "distortion_m": float(np.mean(dist)),
             "distortion_std_m": float(np.std(dist)),
             "params_mean": [float(v) for v in np.mean(xs, axis=0)],
-            "within_5pct_of_truth": sum(v is not None for v in reach),
-            "median_iterations_to_5pct": _median_or_none(reach),
+            "histories": h.tolist(),
             "history_mean": h.mean(axis=0).tolist(),
             "history_std": h.std(axis=0).tolist(),
             "seconds_per_run": float(np.mean(secs)),
         }
+    # convergence: the first iteration each run comes within 0.5 % of the best fitness any run found (f*)
+    f_star = min(min(p["final"]) for p in per.values())
+    ref["best_found"] = f_star
+    for p in per.values():
+        reach = []
+        for h in p["histories"]:
+            hit = np.flatnonzero(np.asarray(h) <= f_star * (1 + REACH))
+            reach.append(int(hit[0]) if hit.size else None)
+        p["runs_within_reach"] = sum(v is not None for v in reach)
+        p["median_iterations_to_reach"] = _median_or_none(reach)
     return {
         "settings": {
             "seeds": seeds,
@@ -145,18 +153,19 @@ def table(res: dict) -> str:
         f"fitness at the true parameters {1e3 * ref['fitness_at_truth']:.3f} mm, uncalibrated "
         f"{1e3 * ref['fitness_uncalibrated']:.3f} mm; distortion vs ground truth: raw "
         f"{1e3 * ref['distortion_raw_m']:.1f} mm, uncalibrated {1e3 * ref['distortion_uncalibrated_m']:.2f} mm, "
-        f"true parameters {1e3 * ref['distortion_true_params_m']:.2f} mm",
+        f"true parameters {1e3 * ref['distortion_true_params_m']:.2f} mm; best fitness found f* "
+        f"{1e3 * ref['best_found']:.3f} mm",
         "",
-        "| algorithm | final fitness mm (mean ± std) | distortion left mm (mean ± std) | runs within 5 % of truth "
-        "| median iterations to 5 % | s / run |",
+        "| algorithm | final fitness mm (mean ± std) | distortion left mm (mean ± std) | runs within 0.5 % of f* "
+        "| median iterations to 0.5 % of f* | s / run |",
         "|---|---|---|---:|---:|---:|",
     ]
     n = res["settings"]["seeds"]
     for a, p in res["algorithms"].items():
-        it = p["median_iterations_to_5pct"]
+        it = p["median_iterations_to_reach"]
         lines.append(
             f"| {a} | {1e3 * p['mean']:.3f} ± {1e3 * p['std']:.3f} | {1e3 * p['distortion_m']:.2f} ± "
-            f"{1e3 * p['distortion_std_m']:.2f} | {p['within_5pct_of_truth']}/{n} | "
+            f"{1e3 * p['distortion_std_m']:.2f} | {p['runs_within_reach']}/{n} | "
             f"{'–' if it is None else f'{it:.0f}'} | {p['seconds_per_run']:.1f} |"
         )
     m = res.get("machine")
@@ -175,24 +184,34 @@ def figure(res: dict) -> bytes:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig, (ax, lx) = plt.subplots(1, 2, figsize=(11.0, 4.2))
+    f_star = 1e3 * res["reference"]["best_found"]
     for a, p in res["algorithms"].items():
         m = 1e3 * np.array(p["history_mean"])
         s = 1e3 * np.array(p["history_std"])
+        h = 1e3 * np.array(p["histories"]) - f_star
         it = np.arange(m.shape[0])
         c = COLOURS.get(a)
         ax.plot(it, m, color=c, label=a.upper(), lw=1.6)
         ax.fill_between(it, m - s, m + s, color=c, alpha=0.15, lw=0)
+        floor = 1e-4  # mm: runs that reached f* exactly
+        lx.plot(it, np.maximum(h.mean(axis=0), floor), color=c, label=a.upper(), lw=1.6)
+        lx.fill_between(it, np.maximum(h.min(axis=0), floor), np.maximum(h.max(axis=0), floor), color=c, alpha=0.12)
     ax.axhline(1e3 * res["reference"]["fitness_at_truth"], color="k", ls="--", lw=0.8, label="true parameters")
     st = res["settings"]
     ax.set_xlabel("iteration")
     ax.set_ylabel("distortion fitness Ds (mm, point-to-plane)")
     ax.set_title(
-        f"Fitness vs iteration (paper 001 Fig. 6): mean ± std over {st['seeds']} seeds, population {st['population']}",
+        f"Fitness vs iteration (paper 001 Fig. 6): mean ± std, {st['seeds']} seeds, population {st['population']}",
         fontsize=9,
     )
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
+    lx.set_yscale("log")
+    lx.set_xlabel("iteration")
+    lx.set_ylabel("Ds − f* (mm), f* the best any run found")
+    lx.set_title("gap to the best found: mean, min–max over the seeds", fontsize=9)
+    lx.grid(alpha=0.3, which="both")
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
