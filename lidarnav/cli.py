@@ -452,7 +452,7 @@ def record_cmd(
                                         help="also stream live to Foxglove on 127.0.0.1:PORT (paced to real time)"),
     json_only: bool = typer.Option(False, "--json", help="print only the JSON record"),
 ) -> None:
-    """Record a mission (as `navigate` runs it) or a log replay as a ROS 2 bag (docs/ROS2.md); last line JSON."""
+    """Record a mission (as `navigate` runs it) or a log replay as a ROS 2 bag (docs/ECOSYSTEM.md); last line JSON."""
     from lidarnav.io.ros2record import RecordConfig, record_mission
 
     try:
