@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.noise import NormalActionNoise, VectorizedActionNoise
 
-from lidarnav.errors import CheckpointError
+from lidarnav.errors import CheckpointError, ConfigError
 from lidarnav.learning.rl.config import TD3TrainConfig
 from lidarnav.learning.rl.evaluate import run_episodes, summarise_rl
 
@@ -107,6 +107,13 @@ def train(cfg: TD3TrainConfig, resume: bool = False, progress: bool = True, echo
         )
     task = cfg.task_config()
     tb = str(run / "tb") if cfg.tensorboard else None
+    if tb is not None:
+        import importlib.util
+
+        if importlib.util.find_spec("tensorboard") is None:
+            raise ConfigError(
+                "tensorboard: true needs the tensorboard package (pip install tensorboard); log.csv is written either way"
+            )
     if resume:
         model = TD3.load(ckpt, env=env, device="cpu", tensorboard_log=tb)
         if rbuf.is_file():
