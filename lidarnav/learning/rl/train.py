@@ -112,7 +112,7 @@ def train(cfg: TD3TrainConfig, resume: bool = False, progress: bool = True, echo
 
         if importlib.util.find_spec("tensorboard") is None:
             raise ConfigError(
-                "tensorboard: true needs the tensorboard package (pip install tensorboard); log.csv is written either way"
+                "tensorboard: true needs the tensorboard package (pip install tensorboard); log.csv is written anyway"
             )
     if resume:
         model = TD3.load(ckpt, env=env, device="cpu", tensorboard_log=tb)
