@@ -115,7 +115,10 @@ def train(cfg: TD3TrainConfig, resume: bool = False, progress: bool = True, echo
                 "tensorboard: true needs the tensorboard package (pip install tensorboard); log.csv is written anyway"
             )
     if resume:
-        model = TD3.load(ckpt, env=env, device="cpu", tensorboard_log=tb)
+        try:
+            model = TD3.load(ckpt, env=env, device="cpu", tensorboard_log=tb)
+        except (ValueError, KeyError) as e:  # SB3: "Observation spaces do not match", a foreign zip
+            raise CheckpointError(f"{ckpt}: cannot continue this run with the config's task: {e}") from None
         if rbuf.is_file():
             model.load_replay_buffer(rbuf)
         done0 = int(model.num_timesteps)
