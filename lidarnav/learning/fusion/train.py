@@ -71,7 +71,7 @@ def train_fusion(config: FusionTrainConfig, out, log=print) -> dict:
     import torch
 
     from lidarnav.learning.fusion.data import load_fusion_data
-    from lidarnav.learning.fusion.models import FusionConfig, FusionNet, Normalizer, load_fusion, save_fusion
+    from lidarnav.learning.fusion.models import FusionConfig, FusionNet, Normalizer, load_fusion
 
     cfg = config
     torch.set_num_threads(cfg.threads)
@@ -131,7 +131,37 @@ def train_fusion(config: FusionTrainConfig, out, log=print) -> dict:
             }
         )
         log(f"epoch {epochs_before + ep + 1}: huber {tot / seen:.3f}  {seen / dt:.1f} samples/s")
+        # the weights after every epoch: a run cut short leaves its last finished epoch ("finished": false)
+        model.eval()
+        _save(model, stats, cfg, data, n, epochs_before + ep + 1, history, t_all, out, ep + 1 == cfg.epochs)
+        model.train()
     model.eval()
+    return {
+        "out": str(Path(out) / "model.pt"),
+        "dataset_samples": n,
+        "epochs_total": epochs_before + cfg.epochs,
+        "wall_s": round(time.perf_counter() - t_all, 1),
+        "final_loss": history[-1]["loss"],
+        "samples_per_s": history[-1]["samples_per_s"],
+    }
+
+
+def _save(
+    model,
+    stats,
+    cfg: FusionTrainConfig,
+    data,
+    n: int,
+    epochs_total: int,
+    history: list,
+    t_all: float,
+    out,
+    finished: bool,
+) -> None:
+    import torch
+
+    from lidarnav.learning.fusion.models import save_fusion
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     meta = {
@@ -139,8 +169,9 @@ def train_fusion(config: FusionTrainConfig, out, log=print) -> dict:
         "command": " ".join(["lidarnav", *sys.argv[1:]]) if Path(sys.argv[0]).name == "lidarnav" else None,
         "dataset_samples": n,
         "dataset_manifest_sha256": str(data["manifest_sha256"]),
-        "epochs_total": epochs_before + cfg.epochs,
-        "history": history,
+        "epochs_total": epochs_total,
+        "finished": finished,
+        "history": list(history),
         "parameters": sum(p.numel() for p in model.parameters()),
         "wall_s": round(time.perf_counter() - t_all, 1),
         "torch": torch.__version__,
@@ -148,9 +179,3 @@ def train_fusion(config: FusionTrainConfig, out, log=print) -> dict:
     if cfg.init:
         meta["init"] = str(cfg.init)
     save_fusion(out / "model.pt", model, stats, meta)
-    return {
-        "out": str(out / "model.pt"),
-        **{k: meta[k] for k in ("dataset_samples", "epochs_total", "wall_s")},
-        "final_loss": history[-1]["loss"],
-        "samples_per_s": history[-1]["samples_per_s"],
-    }
