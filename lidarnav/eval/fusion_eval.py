@@ -15,9 +15,10 @@ camera and VLP-16 frames alone, both corrupted live by the same :func:`~lidarnav
 (latency, scan delay, motor lag, slip; the p3dx preset). Map: none (the network is mapless); localisation: none
 (the network uses no pose). The judge (true world) measures progress along the centre line, collisions, and
 the minimum distances to the walls on the left and the right at every step (Tables 5-6: their std per lap,
-averaged over laps). A lap fails on a collision or when it takes longer than ``time_factor`` x the expert's
-nominal time (lap length / v). ``model="expert"`` drives the same laps with the demonstrator (the row of the
-paper's human driver). Laps run through :func:`lidarnav.eval.runner.run_tasks` (local processes or Ray).
+averaged over laps). A lap fails on a collision, when it takes longer than ``time_factor`` x the nominal time
+(lap length / v) or when it makes no 0.25 m of progress for 30 s (``stalled``: turned round or stuck).
+``model="expert"`` drives the same laps with the demonstrator (the row of the paper's human driver). Laps run
+through :func:`lidarnav.eval.runner.run_tasks` (local processes or Ray).
 """
 
 from __future__ import annotations
@@ -186,12 +187,18 @@ def lap_task(spec: dict) -> dict:
     cond = corrupt.condition(spec["condition"])
     t_max = spec["time_factor"] * judge.length / cfg.v
     walls, ms, pwms, fallbacks = [], [], [], 0
-    collided = False
+    collided = stalled = False
     step = 0
+    best_s, best_t = 0.0, 0.0
     while sim.state.t < t_max:
         st = sim.state
         judge.project(st.x, st.y, window=1.5)
         if judge.s >= judge.length:
+            break
+        if judge.s > best_s + 0.25:
+            best_s, best_t = judge.s, st.t
+        elif st.t - best_t > spec.get("stall_s", 30.0):
+            stalled = True  # no progress along the centre line for stall_s: the lap has failed
             break
         walls.append(side_walls(sim, st.x, st.y, st.theta))
         cam, lid = sensors.read(sim)
@@ -212,6 +219,7 @@ def lap_task(spec: dict) -> dict:
         **base,
         "completed": bool(judge.s >= judge.length and not collided),
         "collided": collided,
+        "stalled": stalled,
         "progress": round(min(1.0, judge.s / judge.length), 4),
         "wall_std_left_m": float(w[:, 0].std()) if len(w) else math.nan,
         "wall_std_right_m": float(w[:, 1].std()) if len(w) else math.nan,
