@@ -180,3 +180,25 @@ def test_voxel_layer_no_mark_and_camera_points():
             (0.05, 0.5),
             no_mark=np.zeros((2, 2), bool),
         )
+
+
+def test_camera_rays_clear_a_voxel_trail_and_the_local_memory_lists_voxel_obstacles():
+    from lidarnav.navigation.costmap_layers import SensedMap
+
+    m = SensedMap(bounds=(-1, -2, 6, 2))
+    band = (0.05, 0.5)
+    for _ in range(3):
+        m.mark_points(np.array([[2.0, 0.0, 0.1], [3.0, 1.0, 0.2]]), band)  # a person's legs, then they walk on
+    near = m.voxel_obstacles_near(0.0, 0.0, 2.5)
+    assert len(near) == 1 and abs(near[0, 0] - 2.0) < 0.05  # (3, 1) is 3.2 m away
+    # a camera ray from 0.35 m high to the floor at x = 2.9 passes (2.0, 0.0) at 0.12 m: the trail is cleared
+    ends = np.array([[2.9, 0.0, 0.0]])
+    for _ in range(30):
+        m.clear_rays((0.3, 0.0, 0.35), ends, band)
+    m2 = SensedMap(bounds=(-1, -2, 6, 2))
+    m2.mark_points(np.array([[2.0, 0.0, 0.1]]), band)
+    for _ in range(30):  # a ray to x = 3.5 passes 0.16 m high there: above the mark, which stays
+        m2.clear_rays((0.3, 0.0, 0.35), np.array([[3.5, 0.0, 0.0]]), band)
+    assert len(m2.voxel_obstacles_near(0.0, 0.0, 2.5)) == 1
+    assert len(m.voxel_obstacles_near(0.0, 0.0, 2.5)) == 0
+    assert len(m.voxel_obstacles_near(3.0, 1.0, 0.5)) == 1  # a voxel no ray crossed stays

@@ -201,6 +201,22 @@ class SensedMap:
                    np.float32(c.l_max), np.ascontiguousarray(nm[:, ::column_step]))
         self._dirty = True
 
+    def clear_rays(self, origin, ends, band) -> None:
+        """Clear the voxels crossed by straight rays from ``origin`` (x, y, z above the floor, map frame) to each of
+        ``ends`` (N, 3) — a depth camera's returns — where the ray is inside ``band``; the end voxel is not
+        touched (the camera's marks are :meth:`mark_points`'). Moving people leave no trail this way."""
+        e = np.asarray(ends, dtype=np.float64).reshape(-1, 3)
+        o = np.asarray(origin, dtype=np.float64).reshape(3)
+        if not len(e) or not np.isfinite(o).all():
+            return
+        e = e[np.isfinite(e).all(axis=1)]
+        lo, hi = (float(v) for v in band)
+        c = self.config
+        g = self.grid
+        _ray_clear(self._low, float(g.origin[0]), float(g.origin[1]), c.resolution, o, e, lo, hi,
+                   np.float32(c.voxel_l_free), np.float32(c.l_min))
+        self._dirty = True
+
     def mark_points(self, xyz_world, band) -> int:
         """Mark 3D obstacle points (N, 3): x, y in the map frame, z above the floor (a depth camera's non-ground
         points) into the voxel layer, one log-odds ``l_occ`` per point's voxel; points outside ``band`` are
@@ -225,6 +241,25 @@ class SensedMap:
         v[flat] = np.minimum(v[flat] + np.float32(c.l_occ), np.float32(c.l_max))
         self._dirty = True
         return int(len(flat))
+
+    def voxel_obstacles_near(self, x: float, y: float, radius: float) -> np.ndarray:
+        """(N, 2) map-frame centres of the voxel layer's obstacle cells within ``radius`` of (x, y): what the 3D
+        sensors saw below the planar scan, remembered for the local planner (Nav2's rolling local costmap)."""
+        g = self.grid
+        res = self.config.resolution
+        K, h, w = self._low.shape
+        i0 = max(0, int(math.floor((x - radius - g.origin[0]) / res)))
+        i1 = min(w, int(math.ceil((x + radius - g.origin[0]) / res)) + 1)
+        j0 = max(0, int(math.floor((y - radius - g.origin[1]) / res)))
+        j1 = min(h, int(math.ceil((y + radius - g.origin[1]) / res)) + 1)
+        if i0 >= i1 or j0 >= j1:
+            return np.zeros((0, 2))
+        occ = (self._low[:, j0:j1, i0:i1] > self._l_thresh).any(axis=0)
+        jj, ii = np.nonzero(occ)
+        cx = g.origin[0] + (ii + i0 + 0.5) * res
+        cy = g.origin[1] + (jj + j0 + 0.5) * res
+        near = (cx - x) ** 2 + (cy - y) ** 2 <= radius * radius
+        return np.stack([cx[near], cy[near]], 1)
 
     def clear_footprint(self, x: float, y: float, radius: float | None = None) -> None:
         """Clear the cells whose centres lie under the robot's inscribed circle at (x, y)."""
@@ -356,6 +391,42 @@ def _low_trace(low, ox, oy, res, x, y, th, z0, rim, el, az, zlo, zhi, max_range,
                 for kk in range(max(k - 1, 0), k + 1):
                     v = low[kk, end_iy, end_ix] + l_occ
                     low[kk, end_iy, end_ix] = l_max if v > l_max else v
+
+
+@nb.njit(cache=True)
+def _ray_clear(low, ox, oy, res, o, ends, zlo, zhi, l_free, l_min):
+    """Clear voxels along straight 3D rays o → ends[k] (sampled every res/2), inside [zlo, zhi], not the end cell."""
+    K, H, W = low.shape
+    dz = (zhi - zlo) / K
+    step = 0.5 * res
+    for k in range(ends.shape[0]):
+        ex, ey, ez = ends[k, 0], ends[k, 1], ends[k, 2]
+        dx, dy, dzr = ex - o[0], ey - o[1], ez - o[2]
+        L = math.sqrt(dx * dx + dy * dy + dzr * dzr)
+        if L < 1e-9:
+            continue
+        end_ix = int(math.floor((ex - ox) / res))
+        end_iy = int(math.floor((ey - oy) / res))
+        n = int(L / step)
+        last_ix = -1
+        last_iy = -1
+        last_k = -1
+        for i in range(n):
+            f = i * step / L
+            z = o[2] + f * dzr
+            if z < zlo or z > zhi:
+                continue
+            ix = int(math.floor((o[0] + f * dx - ox) / res))
+            iy = int(math.floor((o[1] + f * dy - oy) / res))
+            if ix == end_ix and iy == end_iy:
+                continue
+            kk = min(max(int((z - zlo) / dz), 0), K - 1)
+            if (ix != last_ix or iy != last_iy or kk != last_k) and 0 <= ix < W and 0 <= iy < H:
+                v = low[kk, iy, ix] + l_free
+                low[kk, iy, ix] = l_min if v < l_min else v
+            last_ix = ix
+            last_iy = iy
+            last_k = kk
 
 
 def given_map(scene, resolution: float, z_band: tuple[float, float]) -> tuple[OccupancyGrid, np.ndarray]:

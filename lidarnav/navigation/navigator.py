@@ -121,6 +121,10 @@ class NavigatorConfig:
     depth_params: dict = field(default_factory=dict)  # DepthCameraConfig fields (width, height, ...)
     depth_stride: int = 2
     depth_max_range: float = 3.0
+    # with ground_segmentation / depth_camera: the voxel layer's obstacles within this radius (m) join the controller's
+    # scan (a rolling local costmap of the 3D obstacles; 0 = only this step's points)
+    voxel_memory: float = 2.5
+    depth_clear_every: int = 4  # every n-th camera return clears the voxels its ray crossed (the cost is per ray)
     sensed_map: dict = field(default_factory=dict)  # SensedMapConfig fields (obstacle_range, raytrace_range, ...)
     lidar_height: float = 0.2  # m: a planar scanner low enough to see furniture (the p3dx preset's 0.6 m is its VLP-16)
     # a registered fault (lidarnav.sim.faults) on the live sensors, actuators or world; faults of latency or slip
@@ -350,9 +354,17 @@ class Navigator:
                                      (self.config.obstacle_band_low, self.robot.height),
                                      max_range=self.sensed.config.obstacle_range, no_mark=no_mark)
         if depth is not None and self.camera is not None and self._obstacle_points is not None:
-            # the camera's obstacles (the 3D sweep's own are marked by its rays above)
-            p = self.obstacles3d.camera_points
+            # the camera's rays clear what they pass through, then its obstacles are marked (the 3D sweep's own are
+            # marked by its rays above)
             c, s = math.cos(sp.theta), math.sin(sp.theta)
+            band = (self.config.obstacle_band_low, self.robot.height)
+            r = self.obstacles3d.camera_returns[:: self.config.depth_clear_every]
+            if len(r):
+                cm = self.camera.mount
+                origin = (sp.x + c * cm.x - s * cm.y, sp.y + s * cm.x + c * cm.y, cm.z)
+                ends = np.stack([sp.x + c * r[:, 0] - s * r[:, 1], sp.y + s * r[:, 0] + c * r[:, 1], r[:, 2]], 1)
+                self.sensed.clear_rays(origin, ends, band)
+            p = self.obstacles3d.camera_points
             wxyz = np.stack([sp.x + c * p[:, 0] - s * p[:, 1], sp.y + s * p[:, 0] + c * p[:, 1], p[:, 2]], 1)
             self.sensed.mark_points(wxyz, (self.config.obstacle_band_low, self.robot.height))
         pe = self.localizer.pose
@@ -366,8 +378,18 @@ class Navigator:
         m3 = self.lidar3d.mount
         m2 = self.lidar.mount
         if self._obstacle_points is not None:
-            # ground removed by the line fit (obstacles3d): base-frame non-ground points in the band
-            ob = self._obstacle_points
+            # ground removed by the line fit (obstacles3d): base-frame non-ground points in the band, and the voxel
+            # layer's obstacles around the robot (what the 3D sensors saw there before: a pallet now in the VLP-16's
+            # blind zone and out of the camera's view stays in the local planner's picture)
+            ob = self._obstacle_points[:, :2]
+            mem = self.config.voxel_memory
+            if mem > 0 and self.sensed is not None:
+                x, y, th = self.localizer.pose
+                wv = self.sensed.voxel_obstacles_near(x, y, mem)
+                if len(wv):
+                    c, s = math.cos(th), math.sin(th)
+                    dx, dy = wv[:, 0] - x, wv[:, 1] - y
+                    ob = np.concatenate([ob, np.stack([c * dx + s * dy, -s * dx + c * dy], 1)])
             if not len(ob):
                 return scan
             px, py = ob[:, 0] - m2.x, ob[:, 1] - m2.y

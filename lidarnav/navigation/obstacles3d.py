@@ -57,6 +57,7 @@ class Obstacles3D:
         )
         self.last_info: dict = {}
         self.camera_points = np.zeros((0, 3))  # the camera's share of the last ``points``
+        self.camera_returns = np.zeros((0, 3))  # every camera return of the last frame (base frame), for clearing
 
     def _to_lidar(self, pb: np.ndarray) -> np.ndarray:
         m = self.mount
@@ -74,6 +75,7 @@ class Obstacles3D:
         image or None (a frame of the wrong size raises :class:`~lidarnav.errors.SensorError`)."""
         parts = []
         ring = az = None
+        self.camera_returns = np.zeros((0, 3))
         if sweep is not None:
             cl = sweep.cloud
             xyz = np.asarray(cl.xyz, np.float64)
@@ -93,6 +95,7 @@ class Obstacles3D:
             pb = self.camera.points(img, stride=self.depth_stride)
             cm = self.camera.mount
             pb = pb[np.hypot(pb[:, 0] - cm.x, pb[:, 1] - cm.y) <= self.depth_max_range]
+            self.camera_returns = pb
             parts.append(self._to_lidar(pb))
         xyz = np.concatenate(parts) if parts else np.zeros((0, 3))
         if xyz.shape[0]:
