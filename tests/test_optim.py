@@ -48,7 +48,8 @@ def test_bd_goa_adapts_its_step_lengths_and_beats_plain_goa_on_the_shifted_spher
     r = minimize("bd-goa", fn, BOUNDS, 20, 40, seed=0, vectorized=True)
     p = np.array(r.info["step_probabilities"])
     assert p.shape == (7,) and math.isclose(p.sum(), 1.0, abs_tol=1e-3)
-    assert p.max() > 1.5 / 7  # the posterior moved away from the uniform prior
+    assert p.max() > 1.2 / 7 > 0.8 / 7 > p.min()  # the posterior moved away from the uniform prior
+    assert p[0] > p[-1]  # near the optimum the short Brownian steps succeed more often than the long ones
 
 
 def test_step_posterior_is_bayes_rule_over_success_counts():
@@ -138,3 +139,12 @@ def test_bad_settings():
         minimize("pso", lambda x: 0.0, BOUNDS, psrs=0.3)
     with pytest.raises(ConfigError, match="fitness must be callable"):
         minimize("pso", 3.0, BOUNDS)
+
+
+def test_chase_as_printed_in_paper_001_is_an_option():
+    fn = lambda x: sphere(x, SHIFT)  # noqa: E731
+    a = minimize("goa", fn, BOUNDS, 8, 6, seed=1, vectorized=True)
+    b = minimize("goa", fn, BOUNDS, 8, 6, seed=1, vectorized=True, chase="paper001")
+    assert a.history[0] == b.history[0] and not np.array_equal(a.history, b.history)
+    with pytest.raises(ConfigError, match=r"chase must be one of \('reference', 'paper001'\), got 'eq8'"):
+        minimize("goa", fn, BOUNDS, 8, 6, chase="eq8")
