@@ -37,16 +37,19 @@ def main() -> None:
     a = ap.parse_args()
     out: dict = {}
     t0 = time.perf_counter()
-    algs = ["bd-goa", "goa", "pso", "boa", "aco", "random"]
-    assert set(algs) <= set(ALGORITHMS)
+    variants = {a: (a, {}) for a in ("bd-goa", "goa", "pso", "boa", "aco", "random")}
+    variants["goa (eq. 8 as printed)"] = ("goa", {"chase": "paper001"})
+    algs = list(variants)
+    assert all(v[0] in ALGORITHMS for v in variants.values())
     print(f"D = {a.dim}, population {a.population}, {a.iterations} iterations, {a.seeds} seeds (final best fitness)\n")
     print("| function | " + " | ".join(algs) + " |")
     print("|---|" + "---:|" * len(algs))
     for name, (fn, b) in problems(a.dim).items():
         row = {}
         for alg in algs:
+            name_, kw = variants[alg]
             f = [
-                minimize(alg, fn, [(-b, b)] * a.dim, a.population, a.iterations, seed=s, vectorized=True).best_f
+                minimize(name_, fn, [(-b, b)] * a.dim, a.population, a.iterations, seed=s, vectorized=True, **kw).best_f
                 for s in range(a.seeds)
             ]
             row[alg] = {"median": float(np.median(f)), "mean": float(np.mean(f)), "std": float(np.std(f))}
