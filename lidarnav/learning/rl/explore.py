@@ -16,7 +16,8 @@ Controllers (``--controller``):
 
 IDLE and the straight ``td3`` take the navigator's place of the global planner: the "plan" handed to the
 controller is the segment from the pose estimate to the waypoint (or the goal), so progress checks, recoveries,
-sensing, localisation and judging are the navigator's, the same for all four. Time limit: 60 s + 3 x the length of
+sensing, localisation and judging are the navigator's, the same for all four (``PROGRESS_TIMEOUT`` 30 s for all
+four, not the navigator's 8 s: see there). Time limit: 60 s + 3 x the length of
 the A* route on the true map at 0.5 m/s (the judge's yardstick, not the robot's knowledge).
 
 Episodes: world ``i`` of kind ``kinds[i % len(kinds)]`` has seed ``eval_world_seed(S, i)`` (>= 10⁹: never a
@@ -34,6 +35,11 @@ from lidarnav.errors import ConfigError
 __all__ = ["EXPLORE_CONTROLLERS", "IdleNavigator", "evaluate_explore", "explore_task", "summarise_explore"]
 
 EXPLORE_CONTROLLERS = ("td3-idle", "td3", "dwa-idle", "classic")
+# s without progress before a recovery, for all four. The navigator measures progress as the decrease of the distance
+# left along its plan since the best so far; with IDLE the plan ends at the current waypoint, so a switch to a farther
+# waypoint counts as no progress until the robot is closer to it than it ever was to the last one. The navigator's
+# 8 s then fired recoveries (and "no progress after all recoveries") on IDLE runs that were moving on.
+PROGRESS_TIMEOUT = 30.0
 
 
 def _idle_navigator_class():
@@ -108,7 +114,8 @@ def explore_task(spec: dict) -> dict:
     route = _route_length(scene, robot)
     limit = 60.0 + 3.0 * route / 0.5
     ctl = spec["controller"]
-    common = {"realism": spec["realism"], "time_limit": limit, "localization": spec["localization"]}
+    common = {"realism": spec["realism"], "time_limit": limit, "localization": spec["localization"],
+              "progress_timeout": spec["progress_timeout"]}  # fmt: skip
     if ctl == "classic":
         nav = Navigator(scene, robot, NavigatorConfig(controller="dwa", map="true", **common), spec["seed"])
     else:
@@ -121,7 +128,7 @@ def explore_task(spec: dict) -> dict:
     start = (*scene.start.center, scene.start_yaw or 0.0)
     res = nav.run(start, Goal(*scene.goal.center))
     tr = res.trajectory
-    end = tr[-1, :2].round(3).tolist() if len(tr) else list(start[:2])
+    end = tr[-1, 1:3].round(3).tolist() if len(tr) else list(start[:2])  # rows [t, x, y, θ, v, ω]
     out = {k: v for k, v in res.to_dict().items() if k in (
         "success", "reason", "time_s", "path_length_m", "goal_error_m", "min_clearance_m", "collided", "recoveries",
         "estimate_error_m", "control_ms_mean")}  # fmt: skip
@@ -178,7 +185,8 @@ def evaluate_explore(controller: str, kinds: tuple[str, ...], episodes: int, see
         kind = kinds[i % len(kinds)]
         ws = eval_world_seed(seed, i)
         spec = {"key": f"explore/{controller}/{kind}/{ws}", "controller": controller, "kind": kind, "world_seed": ws}
-        spec.update(seed=int(seed) * 1000 + i, robot=robot, realism=bool(realism), localization=localization)
+        spec.update(seed=int(seed) * 1000 + i, robot=robot, realism=bool(realism), localization=localization,
+                    progress_timeout=PROGRESS_TIMEOUT)  # fmt: skip
         specs.append({**spec, "model": model if sha else None, "weights_sha256": sha})
     recs = run_tasks(specs, explore_task, workers=workers, record_file=record_file, progress=progress,
                      desc=f"explore {controller}", header={"eval": "explore"})  # fmt: skip
