@@ -98,3 +98,27 @@ def test_the_simulators_differential_drive_keeps_the_mecanum_wheel_limit():
         st = dd.step(st, Command(5.0, 5.0), 0.05)
     wl, wr = CFG.wheel_speeds(st.v, st.omega)
     assert max(abs(wl), abs(wr)) == pytest.approx(CFG.max_wheel_speed)
+
+
+def test_wheel_pid_loop_drives_the_four_wheels_to_the_target_twist():
+    from lidarnav.planning.pid import FirstOrderMotors
+    from lidarnav.planning.pid_mecanum import MecanumWheelPID
+
+    target = (0.4, -0.2, 0.4)  # fastest wheel 10.4 rad/s: the weak motors need 13 of the 14 allowed
+    for loop, tol in ((True, 0.01), (False, None)):
+        ctl = MecanumWheelPID("mecanum", kp=1.0, ki=4.0)
+        motors = FirstOrderMotors(tau=0.15, gain=0.8)  # weak motors: 80 % of the command
+        motors.reset(np.zeros(4))
+        meas = np.zeros(4)
+        for _ in range(300):
+            cmd = ctl.update(target, meas, 0.01) if loop else ctl.target_wheels(target)
+            meas = motors.step(cmd, 0.01)
+        got = np.array(MODEL.twist(meas))
+        if tol:
+            assert np.allclose(got, target, atol=tol)  # the integral term makes up the weak motors
+        else:
+            assert np.allclose(got, 0.8 * np.array(target), atol=1e-3)  # feed-forward alone falls short
+    fast = MecanumWheelPID().target_wheels((2.0, 1.0, 3.0))
+    assert np.abs(fast).max() == pytest.approx(CFG.max_wheel_speed)
+    with pytest.raises(ConfigError, match="four measured wheel speeds"):
+        MecanumWheelPID().update(target, (0.0, 0.0), 0.01)
