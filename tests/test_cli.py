@@ -149,6 +149,7 @@ def test_bench_sim_json_last_line():
         ["eval", "faults"],
         ["eval", "compare"],
         ["bench", "suite"],
+        ["bench", "optimizers"],
         ["record"],
         ["export"],
         ["map", "build"],
