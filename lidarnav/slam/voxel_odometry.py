@@ -46,8 +46,9 @@ class VoxelOdometryConfig:
 
     voxel_size: map voxel edge; the sweep is downsampled at 0.5× and 1.5× of it. ``"auto"``: from the first
       sweep, ``auto_voxel_factor`` × the median range of its points in range, clipped to
-      ``[auto_voxel_min, auto_voxel_max]`` (small in rooms, coarse outdoors); None: ``max_range / 100``
-      (KISS-ICP's rule).
+      ``[auto_voxel_min, auto_voxel_max]``: 0.5 m in the simulated rooms, warehouses and roads (median ranges
+      2.5–4 m), 0.75 m on KITTI (10 m); chosen on the six tuning simulations and the KITTI frames together
+      (docs/BENCHMARKS.md), then frozen. None: ``max_range / 100`` (KISS-ICP's rule, 1 m).
     max_points_per_voxel: map points kept per voxel.
     min_range, max_range: points outside are dropped; map voxels beyond ``max_range`` from the sensor too.
     initial_threshold: σ before any deviation has been kept; min_motion: smaller deviations from the prediction
@@ -59,8 +60,8 @@ class VoxelOdometryConfig:
     """
 
     voxel_size: float | str | None = "auto"
-    auto_voxel_factor: float = 0.1
-    auto_voxel_min: float = 0.25
+    auto_voxel_factor: float = 0.075
+    auto_voxel_min: float = 0.5
     auto_voxel_max: float = 1.0
     max_points_per_voxel: int = 20
     min_range: float = 0.0

@@ -13,8 +13,10 @@ Layout (all plain arrays, so every kernel is a serial ``@njit`` function):
 
 :func:`nearest_in_map` looks at the query's own voxel first and skips every neighbour voxel whose box is farther
 than the best distance so far (or the search radius): with radii below the voxel size most queries touch one
-to four voxels, not 27. Bad input raises :class:`~lidarnav.errors.MatchError` (non-finite points are dropped by
-the callers in :mod:`lidarnav.slam.voxel_odometry`; ``VoxelHashMap.add`` refuses them).
+to four voxels, not 27. The answer is the exact nearest neighbour within ``min(radius, voxel_size)``; beyond
+one voxel size it is the nearest among the 27 voxels (as in KISS-ICP), which the odometry's ``3 σ`` radius
+seldom reaches after the first sweeps. Bad input raises :class:`~lidarnav.errors.MatchError` (non-finite
+points are dropped by the callers in :mod:`lidarnav.slam.voxel_odometry`; ``VoxelHashMap.add`` refuses them).
 """
 
 from __future__ import annotations
