@@ -40,7 +40,8 @@ def main() -> None:
         rows = _rows(run)
         cfg = cfg or yaml.safe_load((run / "config.yaml").read_text())
         c = yaml.safe_load((run / "config.yaml").read_text())
-        label = f"{run.name} ({c['n_envs']} envs, net {c['net_arch']}, batch {c['batch_size']})"
+        rg = c["task"].get("r_goal", 100.0)
+        label = f"{run.name} ({c['n_envs']} envs, net {c['net_arch']}, batch {c['batch_size']}, r_g {rg:g})"
         for ax, key, scale in ((axes[0], "env_steps", 1e3), (axes[1], "wall_s", 60.0)):
             tr = [(float(r[key]) / scale, float(r["train_success"])) for r in rows if r["train_success"] != ""]
             va = [(float(r[key]) / scale, float(r["val_success"])) for r in rows if r["val_success"] != ""]
