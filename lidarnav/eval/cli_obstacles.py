@@ -30,6 +30,7 @@ def obstacles(
     dynamic: bool = typer.Option(False, "--dynamic", help="add walking people and moving forklifts"),
     workers: int = typer.Option(1, "--workers", help="worker processes"),
     records: Path = typer.Option(None, "--records", help="resumable JSON-lines record file"),
+    safety: bool = typer.Option(False, "--safety", help="the collision monitor before the motors (recoveries too)"),
     json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
 ) -> None:
     """Floor-level obstacles (pallets, forks, boxes 0.1-0.3 m) in generated warehouses; the last line is a JSON
@@ -37,7 +38,9 @@ def obstacles(
     from lidarnav.eval.obstacles import evaluate
 
     try:
-        summary, recs = evaluate(sensor, episodes, seed, dynamic, workers, records, progress=not json_only)
+        summary, recs = evaluate(
+            sensor, episodes, seed, dynamic, workers, records, progress=not json_only, safety=safety
+        )
     except LidarnavError as e:
         typer.secho(f"error: {e}", fg="red", err=True)
         raise typer.Exit(2) from None

@@ -195,7 +195,7 @@ def _place_mover(scene, robot, rng, route, cum, start_xy, j: int, person: bool):
     return None
 
 
-def navigator_config(sensor: str):
+def navigator_config(sensor: str, safety: bool = False):
     from lidarnav.navigation.navigator import NavigatorConfig
 
     if sensor not in SENSORS:
@@ -215,6 +215,7 @@ def navigator_config(sensor: str):
         lidar_height=LIDAR_HEIGHT,
         time_limit=None,
         controller_params={"max_vel_x": 0.8, "max_vel_theta": 1.5},
+        safety=safety,
     )
 
 
@@ -227,7 +228,8 @@ def run_episode(spec: dict) -> dict:
 
     t0 = time.perf_counter()
     scene, start, goal, movers, info = make_episode(int(spec["world_seed"]), bool(spec.get("dynamic", False)))
-    nav = Navigator(scene, preset("crawler"), navigator_config(spec["sensor"]), seed=int(spec["world_seed"]))
+    cfg = navigator_config(spec["sensor"], bool(spec.get("safety", False)))
+    nav = Navigator(scene, preset("crawler"), cfg, seed=int(spec["world_seed"]))
     if movers:
         Movers(scene, movers).attach(nav.sim)
     res = nav.run(start, Goal(*goal))
@@ -249,6 +251,7 @@ def run_episode(spec: dict) -> dict:
         **info,
         "sensor": spec["sensor"],
         "dynamic": bool(spec.get("dynamic", False)),
+        "safety": bool(cfg.safety),
         "wall_s": round(time.perf_counter() - t0, 2),
     }
 
@@ -261,8 +264,10 @@ def evaluate(
     workers: int = 1,
     record_file=None,
     progress: bool = True,
+    safety: bool = False,
 ) -> tuple[dict, list[dict]]:
-    """Episodes ``seed .. seed + episodes - 1`` (world seeds); (summary, records)."""
+    """Episodes ``seed .. seed + episodes - 1`` (world seeds); (summary, records). ``safety``: the collision
+    monitor (:mod:`lidarnav.navigation.safety`) between every command, recoveries included, and the motors."""
     from lidarnav.eval.runner import run_tasks
 
     if sensor not in SENSORS:
@@ -271,10 +276,11 @@ def evaluate(
         raise ConfigError(f"eval obstacles: episodes must be >= 1, got {episodes!r}")
     tasks = [
         {
-            "key": f"{sensor}/{'dynamic' if dynamic else 'static'}/{seed + i}",
+            "key": f"{sensor}/{'dynamic' if dynamic else 'static'}/{seed + i}{'/safety' if safety else ''}",
             "sensor": sensor,
             "world_seed": seed + i,
             "dynamic": bool(dynamic),
+            **({"safety": True} if safety else {}),
         }
         for i in range(episodes)
     ]
@@ -296,6 +302,7 @@ def evaluate(
         **{f"n_{k}": v for k, v in counts.items()},
         "sensor": sensor,
         "dynamic": bool(dynamic),
+        "safety": bool(safety),
         "seeds": [seed, seed + episodes - 1],
     }
     return summary, recs
