@@ -99,3 +99,10 @@ def test_bad_input(rec):
         DistortionFitness(seq, column_step=7)
     with pytest.raises(ConfigError, match="cap <= gate"):
         DistortionFitness(seq, cap=2.0, gate=1.0)
+
+
+def test_recorder_rejects_bad_settings():
+    with pytest.raises(ConfigError, match="n_sweeps >= 2 and imu_rate > 0, got 1, 200.0"):
+        record_sequence("street", 0, n_sweeps=1)
+    with pytest.raises(ConfigError, match="imu_rate > 0"):
+        record_sequence("street", 0, imu_rate=-5.0)
