@@ -9,7 +9,8 @@ correction parameters are ``x = (b, k, δ)`` — gyro z bias (rad/s), gyro scale
 
 **Fitness** ``Ds(x)`` (what BD-GOA minimises): over consecutive sweep pairs (k−1, k),
 
-1. deskew both sweeps with ``(v, ω̂)`` at their stamps (:func:`lidarnav.perception.deskew.deskew`'s kernel);
+1. deskew both sweeps with ``(v, ω̂)`` at their stamps (the planar case of :func:`lidarnav.perception.deskew.deskew`,
+   one rigid transform per LiDAR column; ``column_step`` thins the columns, 2 by default);
 2. move sweep k into the sensor frame of sweep k−1 with the pose pre-integrated from ``(v, ω̂)`` between the stamps;
 3. project its points on steep surfaces (every ``stride``-th) into the organised grid of the corrected sweep k−1 (ring ×
    azimuth column, the point closest to the sensor kept per cell, normals from the grid neighbours' cross
