@@ -64,6 +64,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "lidarnav.learning.rl.cli",
     "lidarnav.eval.cli_fusion",
     "lidarnav.eval.cli_optim",
+    "lidarnav.eval.cli_registration",
 )
 
 
