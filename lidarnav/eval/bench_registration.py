@@ -356,6 +356,7 @@ def main(argv=None) -> dict:
         metavar="PATH",
         help="print only the JSON line (and write it to PATH when given)",
     )
+    ap.add_argument("--out", type=Path, default=None, help="also write the JSON (indented) here")
     ap.add_argument("--frames", type=int, default=10, help="KITTI frames (2..10; 0 = none)")
     ap.add_argument("--sims", default=",".join(HELD_OUT), help="simulated sequences KIND-SEED,... ('' = none)")
     ap.add_argument("--tuning", action="store_true", help="the six sequences the defaults were chosen on")
@@ -410,7 +411,8 @@ def main(argv=None) -> dict:
         res["scan_pair"] = scan_pair()
     res = _finite(res)
     line = json.dumps(res)
-    if isinstance(a.json, str):
-        atomic_write_text(Path(a.json), json.dumps(res, indent=2))
+    for path in (a.json if isinstance(a.json, str) else None, a.out):
+        if path is not None:
+            atomic_write_text(Path(path), json.dumps(res, indent=2))
     print(line)
     return res
