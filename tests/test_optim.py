@@ -137,6 +137,8 @@ def test_bad_settings():
         minimize("goa", lambda x: 0.0, BOUNDS, psrs=1.5)
     with pytest.raises(ConfigError, match="unexpected keyword"):
         minimize("pso", lambda x: 0.0, BOUNDS, psrs=0.3)
+    with pytest.raises(ConfigError, match="multiple values for keyword argument 'bayes'"):
+        minimize("bd-goa", lambda x: 0.0, BOUNDS, bayes=False)
     with pytest.raises(ConfigError, match="fitness must be callable"):
         minimize("pso", 3.0, BOUNDS)
 

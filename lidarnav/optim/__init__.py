@@ -59,7 +59,7 @@ def minimize(
     try:
         tracker = ALGORITHMS[algorithm](problem, population, iterations, rng, **params)
     except TypeError as e:
-        if "unexpected keyword" in str(e):
+        if "unexpected keyword" in str(e) or "multiple values for keyword" in str(e):
             raise ConfigError(f"optimiser {algorithm!r}: {e}") from None
         raise
     info = {"population": population, "iterations": iterations, "seed": seed}
