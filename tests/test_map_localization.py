@@ -202,3 +202,17 @@ def test_camera_rays_clear_a_voxel_trail_and_the_local_memory_lists_voxel_obstac
     assert len(m2.voxel_obstacles_near(0.0, 0.0, 2.5)) == 1
     assert len(m.voxel_obstacles_near(0.0, 0.0, 2.5)) == 0
     assert len(m.voxel_obstacles_near(3.0, 1.0, 0.5)) == 1  # a voxel no ray crossed stays
+
+
+def test_recovery_clearing_can_keep_the_voxel_layer():
+    from lidarnav.navigation.costmap_layers import SensedMap
+
+    m = SensedMap(bounds=(-2, -2, 2, 2))
+    for _ in range(2):
+        m.mark_points(np.array([[0.6, 0.0, 0.1]]), (0.05, 0.5))
+    m.update((0.0, 0.0, 0.0), np.array([1.0]), np.array([math.pi / 2]))  # a planar return at (0, 1)
+    assert m.obstacles.sum() == 2
+    m.clear_around(0.0, 0.0, 1.5, keep_voxels=True)
+    assert len(m.voxel_obstacles_near(0.0, 0.0, 1.0)) == 1 and m.obstacles.sum() == 1
+    m.clear_around(0.0, 0.0, 1.5)
+    assert not m.obstacles.any()

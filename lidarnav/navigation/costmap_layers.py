@@ -270,10 +270,13 @@ class SensedMap:
         self._clear_disc(x, y, rad, value=self.config.l_min)
         self._clear_disc(x, y, rad, value=self.config.l_min, data=self._low)
 
-    def clear_around(self, x: float, y: float, r: float) -> int:
-        """Forget what was sensed within ``r`` m of (x, y) (back to unknown); a recovery. Returns cells reset."""
+    def clear_around(self, x: float, y: float, r: float, keep_voxels: bool = False) -> int:
+        """Forget what was sensed within ``r`` m of (x, y) (back to unknown); a recovery. Returns cells reset.
+        ``keep_voxels``: leave the voxel layer alone (3D obstacles next to the robot lie in the VLP-16's blind zone
+        and may be out of the camera's view: once forgotten they are not seen again before the robot touches them)."""
         n = self._clear_disc(x, y, r, value=0.0)
-        self._clear_disc(x, y, r, value=0.0, data=self._low)
+        if not keep_voxels:
+            self._clear_disc(x, y, r, value=0.0, data=self._low)
         return n
 
     def _clear_disc(self, x: float, y: float, r: float, value: float, data: np.ndarray | None = None) -> int:

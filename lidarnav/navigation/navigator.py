@@ -615,7 +615,8 @@ class Navigator:
 
     def _clear_costmap(self, pose) -> None:
         if self.sensed is not None:
-            self.sensed.clear_around(pose[0], pose[1], 1.5)
+            # with the 3D obstacle pipeline the voxel layer is kept: what lies in the blind zone would be forgotten
+            self.sensed.clear_around(pose[0], pose[1], 1.5, keep_voxels=self.obstacles3d is not None)
         else:
             c = self.config
             self.costmap = Costmap.from_scene(
