@@ -305,3 +305,38 @@ def test_cli_bench_registration_is_registered():
 
     res = CliRunner().invoke(app, ["bench", "registration", "--help"])
     assert res.exit_code == 0 and "--tuning" in res.output
+
+
+@pytest.mark.parametrize("planarity", [0.0, 0.1])  # point to point; point to plane where the voxel is planar
+def test_icp_kernel_recovers_a_known_offset(planarity):
+    from lidarnav.slam.voxel_odometry import icp_voxel
+
+    rng = np.random.default_rng(5)
+    a, b = rng.uniform(1.0, 3.0, (2, 3000))  # random, not a grid: a grid aliases point-to-point pairs
+    c = np.full_like(a, 0.25)
+    # three walls that share no voxel (so every voxel is planar), each 2 x 2 m
+    corner = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, b]), np.column_stack([c, a, b])])
+    m = VoxelHashMap(0.5, max_points=200, min_spacing=0.0)  # every point kept: exact pairs exist at the solution
+    m.add(corner)
+    T_true = make_transform(exp_so3([0.01, -0.02, 0.015]), [0.04, -0.03, 0.05])
+    src = (corner[::4] - T_true[:3, 3]) @ T_true[:3, :3]  # T_true maps src onto the map
+    T, it, n = icp_voxel(src, np.eye(4), *m.kernel_args(), *m.plane_args(), 0.5, 0.3, 0.3, 100, 1e-7, planarity, 5)
+    assert n > 0.9 * len(src) and it < 100
+    tol = 2e-3 if planarity else 2e-2  # point to point on a 8 cm grid is biased by the sampling
+    np.testing.assert_allclose(T[:3, 3], T_true[:3, 3], atol=tol)
+    assert np.degrees(np.arccos(min(1.0, (np.trace(T[:3, :3].T @ T_true[:3, :3]) - 1) / 2))) < (
+        0.1 if planarity else 1.0
+    )
+    if planarity:
+        planar = m.nstate[: len(m)] == 1
+        assert planar.mean() > 0.9  # the wall voxels were fitted
+        n_ = m.nrm[: len(m)][planar]
+        assert np.allclose(np.sort(np.abs(n_), axis=1)[:, :2], 0, atol=1e-6)  # normals along an axis
+
+
+def test_point_to_plane_odometry(office_run):
+    est = VoxelOdometry(residual="point_to_plane").run(office_run.clouds)
+    tr, rot = relative_pose_errors(est, office_run.gt)
+    assert tr.mean() < 0.03 and rot.mean() < 0.4, (tr.mean(), rot.mean())
+    with pytest.raises(ConfigError):
+        VoxelOdometryConfig(residual="plane")

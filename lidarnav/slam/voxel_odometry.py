@@ -1,6 +1,7 @@
-"""Fast 3D LiDAR odometry: point-to-point ICP of each sweep against a voxel-hash map, with a constant-velocity
-prediction and an adaptive correspondence threshold (the recipe of KISS-ICP, Vizzo et al., RA-L 2023,
-written here in numba; see docs/BENCHMARKS.md for how it compares with KISS-ICP and small_gicp).
+"""Fast 3D LiDAR odometry: ICP of each sweep against a voxel-hash map, with a constant-velocity prediction and
+an adaptive correspondence threshold (the recipe of KISS-ICP, Vizzo et al., RA-L 2023, written here in numba,
+plus point-to-plane residuals on planar voxels; see docs/BENCHMARKS.md for how it compares with KISS-ICP and
+small_gicp).
 
 One sweep, :meth:`VoxelOdometry.step`:
 
@@ -8,8 +9,10 @@ One sweep, :meth:`VoxelOdometry.step`:
    keeping the first point of each voxel, at ``0.5 · voxel_size`` (the points that join the map) and from those
    at ``1.5 · voxel_size`` (the points that are registered);
 2. prediction ``T_pred = T_{k-1} · (T_{k-2}⁻¹ T_{k-1})`` (constant velocity);
-3. Gauss–Newton ICP, point to point, of the registration points against the map: nearest map point within
-   ``3 σ`` (:func:`lidarnav.slam.voxelhash.nearest_in_map`'s pruned 27-voxel search), Geman–McClure weights
+3. Gauss–Newton ICP of the registration points against the map: nearest map point within ``3 σ``
+   (:func:`lidarnav.slam.voxelhash.nearest_in_map`'s pruned 27-voxel search); the residual is the distance to
+   the plane of that point's voxel where the voxel is planar (``residual="point_to_plane"``, the default; the
+   plane is fitted lazily and cached until the voxel changes), else to the point; Geman–McClure weights
    ``σ² / (σ + r²)²`` (r²: squared residual, as KISS-ICP writes it), left updates ``T ← [Exp(ω) | v] T``, until
    the update is below ``convergence`` or after ``max_iterations``; the whole loop is one numba kernel;
 4. σ adapts: the deviation of the result from the prediction (its translation plus the largest displacement
@@ -50,6 +53,11 @@ class VoxelOdometryConfig:
       2.5–4 m), 0.75 m on KITTI (10 m); chosen on the six tuning simulations and the KITTI frames together
       (docs/BENCHMARKS.md), then frozen. None: ``max_range / 100`` (KISS-ICP's rule, 1 m).
     max_points_per_voxel: map points kept per voxel.
+    residual: "point_to_plane" (default) or "point_to_point" (KISS-ICP's): where the matched map point's voxel
+      holds at least ``plane_min_points`` points whose smallest covariance eigenvalue is below ``planarity`` ×
+      the middle one, the residual is the distance to that plane (fitted once per voxel change), else to the
+      point. Point to plane does not pull a sweep back along walls the way sparse VLP-16 rings pull point-to-point
+      pairs; chosen with ``planarity`` 0.1 (of 0.03 / 0.1 / 0.3) on the tuning sequences (docs/BENCHMARKS.md).
     min_range, max_range: points outside are dropped; map voxels beyond ``max_range`` from the sensor too.
     initial_threshold: σ before any deviation has been kept; min_motion: smaller deviations from the prediction
       do not update σ.
@@ -64,6 +72,9 @@ class VoxelOdometryConfig:
     auto_voxel_min: float = 0.5
     auto_voxel_max: float = 1.0
     max_points_per_voxel: int = 20
+    residual: str = "point_to_plane"
+    planarity: float = 0.1
+    plane_min_points: int = 5
     min_range: float = 0.0
     max_range: float = 100.0
     initial_threshold: float = 2.0
@@ -100,7 +111,17 @@ class VoxelOdometryConfig:
         num("min_motion", strict=False)
         if self.min_range >= self.max_range:
             raise ConfigError(f"VoxelOdometryConfig: min_range {self.min_range} must be < max_range {self.max_range}")
-        for name, lo in (("max_points_per_voxel", 1), ("max_iterations", 1), ("min_points", 3)):
+        if self.residual not in ("point_to_point", "point_to_plane"):
+            raise ConfigError(
+                f"VoxelOdometryConfig.residual must be 'point_to_point' or 'point_to_plane', got {self.residual!r}"
+            )
+        num("planarity")
+        for name, lo in (
+            ("plane_min_points", 3),
+            ("max_points_per_voxel", 1),
+            ("max_iterations", 1),
+            ("min_points", 3),
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
                 raise ConfigError(f"VoxelOdometryConfig.{name} must be an integer >= {lo}, got {v!r}")
@@ -142,13 +163,62 @@ def _exp_rot(wx, wy, wz):  # pragma: no cover - numba
 
 
 @nb.njit(cache=True)
-def icp_point_to_point(src, T0, table_keys, table_vals, pts, cnt, voxel_size, max_dist, kernel, max_iter, tol):
-    """Gauss–Newton point-to-point ICP of ``src`` (N, 3) against the map from ``T0`` (4×4).
+def _fit_plane(pts, c, v, nrm, min_points, planarity):  # pragma: no cover - numba
+    """Fit the plane of voxel ``v`` (its ``c`` points): 1 and its unit normal in ``nrm[v]`` when the smallest
+    covariance eigenvalue is below ``planarity`` × the middle one, else 2."""
+    if c < min_points:
+        return 2
+    mx = my = mz = 0.0
+    for a in range(c):
+        mx += pts[v, a, 0]
+        my += pts[v, a, 1]
+        mz += pts[v, a, 2]
+    mx /= c
+    my /= c
+    mz /= c
+    C = np.zeros((3, 3))
+    for a in range(c):
+        dx, dy, dz = pts[v, a, 0] - mx, pts[v, a, 1] - my, pts[v, a, 2] - mz
+        C[0, 0] += dx * dx
+        C[0, 1] += dx * dy
+        C[0, 2] += dx * dz
+        C[1, 1] += dy * dy
+        C[1, 2] += dy * dz
+        C[2, 2] += dz * dz
+    C[1, 0], C[2, 0], C[2, 1] = C[0, 1], C[0, 2], C[1, 2]
+    ev, V = np.linalg.eigh(C)
+    if not ev[0] < planarity * ev[1]:
+        return 2
+    nrm[v, 0], nrm[v, 1], nrm[v, 2] = V[0, 0], V[1, 0], V[2, 0]
+    return 1
 
-    Returns (T, iterations, correspondences in the last iteration). Residual ``r = T p − q`` with ``q`` the
-    nearest map point within ``max_dist``; weight ``kernel² / (kernel + |r|²)²``; Jacobian w.r.t. the left
-    update ``(v, ω)``: ``[I, −[Tp]ₓ]``.
-    """  # pragma: no cover - numba
+
+@nb.njit(cache=True)
+def icp_voxel(
+    src,
+    T0,
+    table_keys,
+    table_vals,
+    pts,
+    cnt,
+    nstate,
+    nrm,
+    voxel_size,
+    max_dist,
+    kernel,
+    max_iter,
+    tol,
+    planarity,
+    plane_min_points,
+):  # pragma: no cover - numba
+    """Gauss–Newton ICP of ``src`` (N, 3) against the voxel map from ``T0`` (4×4).
+
+    Returns (T, iterations, correspondences in the last iteration). Each source point's nearest map point ``q``
+    within ``max_dist``; with ``planarity > 0`` and a planar voxel (fitted lazily, cached in ``nstate`` /
+    ``nrm``) the residual is point to plane, ``r = nᵀ(T p − q)``, Jacobian ``[nᵀ, (Tp × n)ᵀ]``; otherwise point
+    to point, ``r = T p − q``, Jacobian ``[I, −[Tp]ₓ]`` (left update ``(v, ω)``). Weight
+    ``kernel² / (kernel + |r|²)²``.
+    """
     R = T0[:3, :3].copy()
     t = T0[:3, 3].copy()
     inv = 1.0 / voxel_size
@@ -175,10 +245,27 @@ def icp_point_to_point(src, T0, table_keys, table_vals, pts, cnt, voxel_size, ma
             rx = x - pts[v, a, 0]
             ry = y - pts[v, a, 1]
             rz = z - pts[v, a, 2]
+            if planarity > 0.0:
+                if nstate[v] == 0:
+                    nstate[v] = _fit_plane(pts, cnt[v], v, nrm, plane_min_points, planarity)
+                if nstate[v] == 1:
+                    nx, ny, nz = nrm[v, 0], nrm[v, 1], nrm[v, 2]
+                    r = nx * rx + ny * ry + nz * rz
+                    den = kernel + r * r
+                    w = k2 / (den * den)
+                    J0, J1, J2 = nx, ny, nz
+                    J3 = y * nz - z * ny
+                    J4 = z * nx - x * nz
+                    J5 = x * ny - y * nx
+                    J = (J0, J1, J2, J3, J4, J5)
+                    for i in range(6):
+                        g[i] += w * J[i] * r
+                        for j in range(i, 6):
+                            H[i, j] += w * J[i] * J[j]
+                    continue
             den = kernel + d2
             w = k2 / (den * den)
-            # J rows: [1 0 0 | 0 z -y], [0 1 0 | -z 0 x], [0 0 1 | y -x 0]
-            # H = Σ w JᵀJ, g = Σ w Jᵀ r
+            # J rows: [1 0 0 | 0 z -y], [0 1 0 | -z 0 x], [0 0 1 | y -x 0]; H = Σ w JᵀJ, g = Σ w Jᵀ r
             H[0, 0] += w
             H[1, 1] += w
             H[2, 2] += w
@@ -209,15 +296,38 @@ def icp_point_to_point(src, T0, table_keys, table_vals, pts, cnt, voxel_size, ma
         dR = _exp_rot(dx[3], dx[4], dx[5])
         R = dR @ R
         t = dR @ t + dx[:3]
-        nrm = 0.0
+        nrm2 = 0.0
         for a in range(6):
-            nrm += dx[a] * dx[a]
-        if math.sqrt(nrm) < tol:
+            nrm2 += dx[a] * dx[a]
+        if math.sqrt(nrm2) < tol:
             break
     T = np.eye(4)
     T[:3, :3] = R
     T[:3, 3] = t
     return T, it, n_in
+
+
+def icp_point_to_point(src, T0, table_keys, table_vals, pts, cnt, voxel_size, max_dist, kernel, max_iter, tol):
+    """:func:`icp_voxel` with point-to-point residuals only (KISS-ICP's): (T, iterations, correspondences)."""
+    dummy_state = np.zeros(1, np.int8)
+    dummy_nrm = np.zeros((1, 3))
+    return icp_voxel(
+        src,
+        T0,
+        table_keys,
+        table_vals,
+        pts,
+        cnt,
+        dummy_state,
+        dummy_nrm,
+        voxel_size,
+        max_dist,
+        kernel,
+        max_iter,
+        tol,
+        0.0,
+        5,
+    )
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -296,15 +406,18 @@ class VoxelOdometry:
         if self.map is None:
             self.map = VoxelHashMap(self.voxel_size, c.max_points_per_voxel)
         if self.poses:
-            T, it, n_in = icp_point_to_point(
+            T, it, n_in = icp_voxel(
                 src,
                 guess,
                 *self.map.kernel_args(),
+                *self.map.plane_args(),
                 self.map.voxel_size,
                 3.0 * sigma,
                 sigma,
                 c.max_iterations,
                 c.convergence,
+                c.planarity if c.residual == "point_to_plane" else 0.0,
+                c.plane_min_points,
             )
             if n_in < c.min_points:
                 raise MatchError(

@@ -178,7 +178,9 @@ def preprocess_sweep(points, min_range, max_range, map_voxel, source_voxel):  # 
 # map kernels
 # ---------------------------------------------------------------------------------------------------------
 @nb.njit(cache=True)
-def _add_points(table_keys, table_vals, vkeys, pts, cnt, n_vox, world, voxel_size, min_spacing2):  # pragma: no cover
+def _add_points(
+    table_keys, table_vals, vkeys, pts, cnt, nstate, n_vox, world, voxel_size, min_spacing2
+):  # pragma: no cover
     """Insert ``world`` (N, 3) points; returns the new voxel count. The caller guarantees room for N voxels."""
     inv = 1.0 / voxel_size
     cap = pts.shape[1]
@@ -206,11 +208,12 @@ def _add_points(table_keys, table_vals, vkeys, pts, cnt, n_vox, world, voxel_siz
             pts[v, c, 1] = y
             pts[v, c, 2] = z
             cnt[v] = c + 1
+            nstate[v] = 0  # the voxel's plane must be fitted again
     return n_vox
 
 
 @nb.njit(cache=True)
-def _remove_far(vkeys, pts, cnt, n_vox, cx, cy, cz, max_dist2):  # pragma: no cover - numba
+def _remove_far(vkeys, pts, cnt, nstate, nrm, n_vox, cx, cy, cz, max_dist2):  # pragma: no cover - numba
     """Compact away voxels whose first point is farther than sqrt(max_dist2) from (cx, cy, cz); new count."""
     m = 0
     for v in range(n_vox):
@@ -221,6 +224,8 @@ def _remove_far(vkeys, pts, cnt, n_vox, cx, cy, cz, max_dist2):  # pragma: no co
             if m != v:
                 vkeys[m] = vkeys[v]
                 cnt[m] = cnt[v]
+                nstate[m] = nstate[v]
+                nrm[m] = nrm[v]
                 for a in range(cnt[v]):
                     pts[m, a, 0] = pts[v, a, 0]
                     pts[m, a, 1] = pts[v, a, 1]
@@ -321,6 +326,8 @@ class VoxelHashMap:
         self.vkeys = np.empty(cap, np.int64)
         self.pts = np.zeros((cap, self.max_points, 3))
         self.cnt = np.zeros(cap, np.int32)
+        self.nstate = np.zeros(cap, np.int8)  # plane of the voxel: 0 not fitted yet, 1 planar (nrm), 2 not planar
+        self.nrm = np.zeros((cap, 3))
         self.table_keys = np.full(_table_size(cap), EMPTY, np.int64)
         self.table_vals = np.empty(self.table_keys.shape[0], np.int64)
 
@@ -330,9 +337,9 @@ class VoxelHashMap:
             return
         cap = max(need, 2 * self.vkeys.shape[0])
         n = self.n_voxels
-        vk, pts, cnt = self.vkeys[:n], self.pts[:n], self.cnt[:n]
+        old = (self.vkeys[:n], self.pts[:n], self.cnt[:n], self.nstate[:n], self.nrm[:n])
         self._alloc(cap)
-        self.vkeys[:n], self.pts[:n], self.cnt[:n] = vk, pts, cnt
+        self.vkeys[:n], self.pts[:n], self.cnt[:n], self.nstate[:n], self.nrm[:n] = old
         _rebuild_table(self.table_keys, self.table_vals, self.vkeys, n)
 
     def __len__(self) -> int:
@@ -360,6 +367,7 @@ class VoxelHashMap:
             self.vkeys,
             self.pts,
             self.cnt,
+            self.nstate,
             self.n_voxels,
             w,
             self.voxel_size,
@@ -369,7 +377,18 @@ class VoxelHashMap:
     def remove_far(self, center, max_distance: float) -> None:
         """Drop voxels whose first point is farther than ``max_distance`` from ``center``."""
         c = np.asarray(center, dtype=np.float64)
-        m = _remove_far(self.vkeys, self.pts, self.cnt, self.n_voxels, c[0], c[1], c[2], float(max_distance) ** 2)
+        m = _remove_far(
+            self.vkeys,
+            self.pts,
+            self.cnt,
+            self.nstate,
+            self.nrm,
+            self.n_voxels,
+            c[0],
+            c[1],
+            c[2],
+            float(max_distance) ** 2,
+        )
         if m != self.n_voxels:
             self.n_voxels = m
             _rebuild_table(self.table_keys, self.table_vals, self.vkeys, m)
@@ -391,3 +410,7 @@ class VoxelHashMap:
     def kernel_args(self) -> tuple:
         """(table keys, table values, points, counts) for the registration kernel."""
         return self.table_keys, self.table_vals, self.pts, self.cnt
+
+    def plane_args(self) -> tuple:
+        """(plane state, normals) per voxel, filled lazily by the point-to-plane kernel."""
+        return self.nstate, self.nrm
