@@ -52,6 +52,7 @@ def test_train_two_stages_and_refusals(tmp_path):
     train_fusion(cfg2, tmp_path / "s2", log=lambda s: None)
     _, stats2, meta2 = load_fusion(tmp_path / "s2" / "model.pt")
     assert stats2 == stats and meta2["epochs_total"] == 5 and meta2["init"] == rep["out"]
+    assert meta2["optimizer_state"].endswith("optim.pt")  # Adagrad continues with its accumulators
     with pytest.raises(ConfigError, match="holds gated/compact"):
         train_fusion(FusionTrainConfig(str(d), "gated_dropout", "compact", init=rep["out"]), tmp_path / "x")
     (d / "s.npz").write_bytes(b"broken")

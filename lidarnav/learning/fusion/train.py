@@ -5,7 +5,8 @@ are fitted on that training set (per channel, zero mean / unit std, §5.2) and s
 visits every sample once in a seeded random order, in mini-batches (``batch``, 32).
 
 §5.2's **two-stage retraining** of NetGated: stage one is an ordinary run (clean data); stage two continues from
-its weights (``init``, the statistics kept) with ``corrupt_fraction`` = 0.6 of every epoch's samples corrupted,
+its weights and its Adagrad state (``init``; ``optim.pt`` beside it; the statistics kept) with
+``corrupt_fraction`` = 0.6 of every epoch's samples corrupted,
 half of them with the camera off and half with the LiDAR off (:mod:`.corrupt`'s ``camera_off`` /
 ``lidar_off``, applied to the raw frames exactly as in evaluation). NetGatedDropout needs no second stage.
 
@@ -94,6 +95,16 @@ def train_fusion(config: FusionTrainConfig, out, log=print) -> dict:
         epochs_before = 0
     model.train()
     opt = torch.optim.Adagrad(model.parameters(), lr=cfg.lr)
+    optim_state = "fresh"
+    if cfg.init:
+        # continue the optimiser too: a fresh Adagrad restarts at the full lr 0.01 with empty squared-gradient
+        # sums and wrecks the weights it continues from (measured: docs/BENCHMARKS.md, paper 002)
+        op = Path(cfg.init).with_name("optim.pt")
+        if op.is_file():
+            opt.load_state_dict(torch.load(op, map_location="cpu", weights_only=True))
+            optim_state = str(op)
+        else:
+            log(f"warning: {op} not found: Adagrad restarts from empty accumulators")
     loss_fn = torch.nn.HuberLoss(delta=cfg.huber_delta)
     rng = np.random.default_rng(cfg.seed)
     history = []
@@ -133,7 +144,10 @@ def train_fusion(config: FusionTrainConfig, out, log=print) -> dict:
         log(f"epoch {epochs_before + ep + 1}: huber {tot / seen:.3f}  {seen / dt:.1f} samples/s")
         # the weights after every epoch: a run cut short leaves its last finished epoch ("finished": false)
         model.eval()
-        _save(model, stats, cfg, data, n, epochs_before + ep + 1, history, t_all, out, ep + 1 == cfg.epochs)
+        _save(
+            model, stats, cfg, data, n, epochs_before + ep + 1, history, t_all, out, ep + 1 == cfg.epochs, optim_state
+        )
+        _save_optim(opt, out)
         model.train()
     model.eval()
     return {
@@ -144,6 +158,18 @@ def train_fusion(config: FusionTrainConfig, out, log=print) -> dict:
         "final_loss": history[-1]["loss"],
         "samples_per_s": history[-1]["samples_per_s"],
     }
+
+
+def _save_optim(opt, out) -> None:
+    import io
+
+    import torch
+
+    from lidarnav.fileio import atomic_write_bytes
+
+    buf = io.BytesIO()
+    torch.save(opt.state_dict(), buf)
+    atomic_write_bytes(Path(out) / "optim.pt", buf.getvalue())
 
 
 def _save(
@@ -157,6 +183,7 @@ def _save(
     t_all: float,
     out,
     finished: bool,
+    optim_state: str = "fresh",
 ) -> None:
     import torch
 
@@ -178,4 +205,5 @@ def _save(
     }
     if cfg.init:
         meta["init"] = str(cfg.init)
+        meta["optimizer_state"] = optim_state
     save_fusion(out / "model.pt", model, stats, meta)
