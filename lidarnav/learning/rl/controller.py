@@ -14,8 +14,9 @@ Each step:
   are left out; a bin with no valid beam at all (a scanner narrower than the training one, a blinded sector)
   stops the robot.
 - **waypoint**: the goal, or with ``observation.path`` (the navigator's global plan) the point of the path
-  ``lookahead`` metres ahead of the path point nearest the robot; polar (distance / ``goal_norm`` clipped to 1,
-  bearing / π) from the *pose estimate*.
+  ``lookahead`` metres ahead of the path point nearest the robot; one farther than ``max_waypoint_distance`` (5 m)
+  is pulled in to that distance along the same bearing (the actor was trained on goals 1–8 m away); polar
+  (distance / ``goal_norm`` clipped to 1, bearing / π) from the *pose estimate*.
 - one batch-1 forward pass (TorchScript by default), eq. 3 scaling, clamped to the robot's limits.
 
 Safe reactions (``Command(0, 0)`` and ``last_info["stopped"]`` saying why): non-finite pose, missing / stale
@@ -54,12 +55,17 @@ class TD3ControllerConfig:
     stop_at_goal: bool = True
     lookahead: float = 1.5  # m along observation.path (when it has one)
     use_path: bool = True  # False: always drive to the goal itself (mapless)
+    # a waypoint farther than this is replaced by the point this far towards it: the actor was trained on goals
+    # 1-8 m away (NavTaskConfig.min/max_goal_dist), a far goal or a 10 m IDLE waypoint lies outside that (None: off)
+    max_waypoint_distance: float | None = 5.0
 
     def __post_init__(self) -> None:
         if self.threads is not None and self.threads < 1:
             raise ConfigError(f"TD3ControllerConfig.threads must be >= 1 or None, got {self.threads}")
         if not (self.max_input_age > 0 and self.lookahead > 0):
             raise ConfigError("TD3ControllerConfig: max_input_age and lookahead must be > 0")
+        if self.max_waypoint_distance is not None and not self.max_waypoint_distance > 0:
+            raise ConfigError("TD3ControllerConfig: max_waypoint_distance must be > 0 or None")
 
 
 def scan_to_bins(ranges, angles, meta: dict, mount_yaw: float = 0.0) -> tuple[np.ndarray | None, str | None]:
@@ -152,6 +158,10 @@ class TD3Controller:
         obs = np.empty(self.obs_dim, np.float32)
         obs[:-2] = bins
         dx, dy = wx - pose[0], wy - pose[1]
+        dmax = self.config.max_waypoint_distance
+        d = math.hypot(dx, dy)
+        if dmax is not None and d > dmax:
+            dx, dy = dx * dmax / d, dy * dmax / d
         obs[-2] = min(math.hypot(dx, dy) / float(self.meta["goal_norm"]), 1.0)
         obs[-1] = ((math.atan2(dy, dx) - pose[2] + math.pi) % (2 * math.pi) - math.pi) / math.pi
         cmd = self._drive(obs, t0)

@@ -40,6 +40,7 @@ EXPLORE_CONTROLLERS = ("td3-idle", "td3", "dwa-idle", "classic")
 # waypoint counts as no progress until the robot is closer to it than it ever was to the last one. The navigator's
 # 8 s then fired recoveries (and "no progress after all recoveries") on IDLE runs that were moving on.
 PROGRESS_TIMEOUT = 30.0
+MAX_WAYPOINT = 5.0  # m: td3 drives to a point at most this far along the bearing of its waypoint (controller.py)
 
 
 def _idle_navigator_class():
@@ -122,7 +123,8 @@ def explore_task(spec: dict) -> dict:
         if ctl == "dwa-idle":
             cfg = NavigatorConfig(controller="dwa", **common)
         else:  # td3 drives to the end of the handed segment: the IDLE waypoint, or the far goal
-            params = {"model": spec["model"], "use_path": True, "lookahead": 1e6}
+            params = {"model": spec["model"], "use_path": True, "lookahead": 1e6,
+                      "max_waypoint_distance": spec["max_waypoint_distance"]}  # fmt: skip
             cfg = NavigatorConfig(controller="td3", controller_params=params, **common)
         nav = IdleNavigator(scene, robot, cfg, spec["seed"], waypoints="goal" if ctl == "td3" else "idle")
     start = (*scene.start.center, scene.start_yaw or 0.0)
@@ -187,7 +189,8 @@ def evaluate_explore(controller: str, kinds: tuple[str, ...], episodes: int, see
         spec = {"key": f"explore/{controller}/{kind}/{ws}", "controller": controller, "kind": kind, "world_seed": ws}
         spec.update(seed=int(seed) * 1000 + i, robot=robot, realism=bool(realism), localization=localization,
                     progress_timeout=PROGRESS_TIMEOUT)  # fmt: skip
-        specs.append({**spec, "model": model if sha else None, "weights_sha256": sha})
+        specs.append({**spec, "model": model if sha else None, "weights_sha256": sha,
+                      "max_waypoint_distance": MAX_WAYPOINT if sha else None})  # fmt: skip
     recs = run_tasks(specs, explore_task, workers=workers, record_file=record_file, progress=progress,
                      desc=f"explore {controller}", header={"eval": "explore"})  # fmt: skip
     for s, r in zip(specs, recs, strict=True):
