@@ -136,6 +136,8 @@ def test_td3_controller_safety_and_layout(actor_file):
     with torch.no_grad():
         a = net(torch.from_numpy(obs)[None])[0].numpy()
     assert cmd.v == pytest.approx(0.25 * (a[0] + 1)) and cmd.omega == pytest.approx(float(a[1]))
+    far = ctl.act(Observation(t=0.0, pose=(0.0, 0.0, 0.0), scan=scan), Goal(20.0, 0.0))  # pulled in to 5 m
+    assert (far.v, far.omega) == (cmd.v, cmd.omega)
     stop = ctl.act(Observation(t=0.0, pose=(math.nan, 0.0, 0.0), scan=scan), goal)
     assert (stop.v, stop.omega) == (0.0, 0.0) and "non-finite pose" in ctl.last_info["stopped"]
     ctl.act(Observation(t=0.0, pose=(0.0, 0.0, 0.0), scan=None), goal)
