@@ -1,8 +1,8 @@
 """3D odometry benchmark (one command): ``python benchmarks/bench_registration.py [--json [PATH]] [--tuning]``.
 
-Ours (numba voxel-hash point-to-point odometry) against KISS-ICP and small_gicp on the KITTI frames and on
-simulated VLP-16 sequences with ground truth, in one process, every method single-threaded. Prints a table,
-then one JSON object as the last line. See lidarnav/eval/bench_registration.py.
+Ours (numba voxel-hash odometry, point to plane on planar voxels) against KISS-ICP and small_gicp on the KITTI
+frames and on simulated VLP-16 sequences with ground truth, in one process, every method single-threaded. Prints
+a table, then one JSON object as the last line. See lidarnav/eval/bench_registration.py.
 """
 
 import os
