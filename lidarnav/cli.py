@@ -71,6 +71,9 @@ COMMAND_MODULES: tuple[str, ...] = (
 def _register_command_modules() -> None:
     import importlib
 
+    if __name__ == "__main__":  # ``python -m lidarnav.cli``: the modules below must find these apps, not a 2nd copy
+        sys.modules.setdefault("lidarnav.cli", sys.modules[__name__])
+
     for module in COMMAND_MODULES:
         try:
             importlib.import_module(module)
