@@ -95,3 +95,25 @@ def test_fusion_controller_inputs_and_fallback(tmp_path):
 
 def test_discretise_band():
     assert list(discretise([-10.5, -10.0, 0.0, 10.0, 10.5])) == [-1, 0, 0, 0, 1]
+
+
+def test_shipped_weights_and_cli_commands():
+    from typer.testing import CliRunner
+
+    import lidarnav.learning.fusion.controller as fc
+    from lidarnav.cli import app
+
+    ctl = make_controller("fusion-gated-dropout")
+    assert ctl.net.config.arch == "gated_dropout" and ctl.weights.name == "fusion-gated-dropout.pt"
+    if not (fc.WEIGHTS_DIR / "fusion-conemb.pt").is_file():
+        with pytest.raises(CheckpointError, match="fusion-conemb.*not installed"):
+            make_controller("fusion-conemb")
+    runner = CliRunner()
+    for cmd in (
+        ["eval", "fusion"],
+        ["eval", "fusion-laps"],
+        ["eval", "fusion-saliency"],
+        ["train", "fusion"],
+        ["dataset", "fusion"],
+    ):
+        assert runner.invoke(app, [*cmd, "--help"]).exit_code == 0, cmd
