@@ -168,6 +168,20 @@ class WheelPIDConfig(ControllerConfig):
         )
 
 
+def wheel_gains(cfg: WheelPIDConfig, lim: float) -> PIDConfig:
+    """The per-wheel PID of eq. 17 from a wheel-loop config: its output bounded by the wheel limit ``lim`` (twice
+    that with feed-forward, which the PID then corrects)."""
+    return PIDConfig(
+        kp=cfg.kp,
+        ki=cfg.ki,
+        kd=cfg.kd,
+        integral_limit=cfg.integral_limit,
+        derivative_filter_tau=cfg.derivative_filter_tau,
+        output_min=-2 * lim if cfg.feedforward else -lim,
+        output_max=2 * lim if cfg.feedforward else lim,
+    )
+
+
 @register_controller("pid-wheel")
 class WheelPIDController:
     """Tracks a body twist through the wheel speeds (paper 001 eq. 17, one PID per wheel).
@@ -186,16 +200,7 @@ class WheelPIDController:
             cfg = cfg.replace(max_wheel_speed=float(top))
         self.config = cfg
         self.inner = make_controller(inner, robot=self.robot) if isinstance(inner, str) else inner
-        lim = cfg.max_wheel_speed
-        gains = PIDConfig(
-            kp=cfg.kp,
-            ki=cfg.ki,
-            kd=cfg.kd,
-            integral_limit=cfg.integral_limit,
-            derivative_filter_tau=cfg.derivative_filter_tau,
-            output_min=-2 * lim if cfg.feedforward else -lim,
-            output_max=2 * lim if cfg.feedforward else lim,
-        )
+        gains = wheel_gains(cfg, cfg.max_wheel_speed)
         self.pids = (PID(gains), PID(gains))
         self.reset()
 

@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from lidarnav.errors import ConfigError
-from lidarnav.planning.pid import PID, PIDConfig, WheelPIDConfig
+from lidarnav.planning.pid import PID, WheelPIDConfig, wheel_gains
 from lidarnav.robot import RobotConfig, mecanum_model, preset
 
 
@@ -32,15 +32,7 @@ class MecanumWheelPID:
         if lim is None:
             raise ConfigError(f"robot {self.robot.name!r} needs max_wheel_speed for the mecanum wheel loop")
         self.config = cfg.replace(max_wheel_speed=float(lim))
-        gains = PIDConfig(
-            kp=cfg.kp,
-            ki=cfg.ki,
-            kd=cfg.kd,
-            integral_limit=cfg.integral_limit,
-            derivative_filter_tau=cfg.derivative_filter_tau,
-            output_min=-2 * lim if cfg.feedforward else -lim,
-            output_max=2 * lim if cfg.feedforward else lim,
-        )
+        gains = wheel_gains(cfg, lim)
         self.pids = tuple(PID(gains) for _ in range(4))
         self.wheel_commands = np.zeros(4)
 
