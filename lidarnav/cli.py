@@ -65,6 +65,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "lidarnav.eval.cli_fusion",
     "lidarnav.eval.cli_optim",
     "lidarnav.eval.cli_registration",
+    "lidarnav.learning.cli_lko",
 )
 
 

@@ -65,7 +65,10 @@ def test_tour_stops_close_the_loop():
     assert s[3, 2] == pytest.approx(math.atan2(-3.0, -4.0)) and s[0, 2] == pytest.approx(s[3, 2])
 
 
-@pytest.mark.parametrize("bad", [dict(n_waypoints=1), dict(min_leg=5.0, max_leg=2.0), dict(max_steps=0)])
+@pytest.mark.parametrize(
+    "bad",
+    [dict(n_waypoints=1), dict(min_leg=5.0, max_leg=2.0), dict(max_steps=0), dict(mount_height_jitter=-0.01)],
+)
 def test_config_validation(bad):
     with pytest.raises(ConfigError):
         ExpertConfig(**bad)
@@ -143,6 +146,19 @@ def test_tour_deterministic():
         assert np.array_equal(t1.arrays[k], t2.arrays[k]), k
     t3 = record_tour("corridor", 12, cfg)
     assert not np.array_equal(t1.arrays["cloud"], t3.arrays["cloud"])
+
+
+def test_mount_height_jitter_moves_the_sensor_per_tour_within_bounds():
+    nominal = preset("p3dx").lidar_mount[2]
+    cfg = ExpertConfig(max_steps=5, mount_height_jitter=0.05, **SHORT)
+    tourers = [ExpertTourer(generate("corridor", s), cfg, seed=s) for s in range(6)]
+    heights = {e.lidar_height for e in tourers}
+    assert len(heights) == 6 and all(abs(h - nominal) <= 0.05 for h in heights)
+    assert all(e.lidar3d.mount.z == e.lidar_height for e in tourers)  # the recording sensor is the moved one
+    assert ExpertTourer(generate("corridor", 3), ExpertConfig(**SHORT), seed=3).lidar_height == nominal
+    t = record_tour("corridor", 11, cfg)
+    t0 = record_tour("corridor", 11, ExpertConfig(max_steps=5, **SHORT))
+    assert t.meta["lidar_height_m"] != t0.meta["lidar_height_m"] == round(nominal, 4)
 
 
 def test_expert_costmap_centres_the_path():

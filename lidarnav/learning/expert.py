@@ -69,6 +69,9 @@ class ExpertConfig:
     odometry_slip: float = 0.02
     expert_scan_height: float = 0.08  # m: the expert's own planar scanner, low enough to see 0.1 m clutter
     lidar_noise: float = 0.01  # m, VLP-16 range noise
+    # m: the VLP-16's height is drawn per tour from nominal ± this (uniform; 0 = nominal), a training-diversity
+    # ingredient of issue 26 (a real robot's sensor sits a few cm higher or lower than the one trained on)
+    mount_height_jitter: float = 0.0
     pipeline: str = "paper000"
     scan_z_band: tuple[float, float] = SCAN_Z_BAND
     scan_range_max: float = SCAN_RANGE_MAX
@@ -88,6 +91,8 @@ class ExpertConfig:
             raise ConfigError("ExpertConfig needs dt, max_speed and leg_time_limit > 0")
         if self.max_steps is not None and self.max_steps < 1:
             raise ConfigError(f"ExpertConfig.max_steps must be >= 1 or None, got {self.max_steps}")
+        if not 0.0 <= self.mount_height_jitter <= 0.2:
+            raise ConfigError(f"ExpertConfig.mount_height_jitter must be in [0, 0.2] m, got {self.mount_height_jitter}")
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -292,9 +297,13 @@ class ExpertTourer:
         self.sim = cls(scene, self.robot, dict(old.sensors), dt=c.dt, goal_tolerance=0.0)
         self.nav.sim = self.sim
         r = self.robot
+        dz = 0.0
+        if c.mount_height_jitter > 0:
+            dz = float(np.random.default_rng([self.seed, 11]).uniform(-c.mount_height_jitter, c.mount_height_jitter))
+        self.lidar_height = r.lidar_mount[2] + dz
         self.lidar3d = Lidar3D(
             Lidar3DConfig(
-                mount=Mount(r.lidar_mount[0], r.lidar_mount[1], r.lidar_mount[2], 0.0),
+                mount=Mount(r.lidar_mount[0], r.lidar_mount[1], self.lidar_height, 0.0),
                 noise_std=c.lidar_noise,
                 seed=seed + 2,
             )
@@ -377,6 +386,7 @@ class ExpertTourer:
             "closed": failure is None,
             "failure": failure,
             "expert": c.to_dict(),
+            "lidar_height_m": round(self.lidar_height, 4),
             "behaviour_thresholds": {"omega": BEHAVIOUR_OMEGA, "v": BEHAVIOUR_V},
         }
         return Tour(arrays, {"waypoints": stops, **meta})

@@ -1,0 +1,155 @@
+"""Leave-kind-out protocol (issue 26): config checks, the matrix's unseen / seen bookkeeping, a tiny end-to-end run
+that resumes instead of redoing work."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from lidarnav.errors import ConfigError
+from lidarnav.learning import lko
+from lidarnav.learning.lko import LKOConfig, load_lko_config, matrix, matrix_table
+
+
+def test_leave_one_out_folds_hold_out_each_kind_once():
+    cfg = LKOConfig(kinds=["corridor", "office", "hall"])
+    folds = cfg.fold_list()
+    assert [f for f, _ in folds] == ["no_corridor", "no_office", "no_hall", "all"]
+    for name, kinds in folds[:-1]:
+        held = name.removeprefix("no_")
+        assert held not in kinds and len(kinds) == 2
+    assert folds[-1][1] == ["corridor", "office", "hall"]
+    assert [f for f, _ in LKOConfig(kinds=["corridor", "hall"], include_all=False).fold_list()] == [
+        "no_corridor",
+        "no_hall",
+    ]
+
+
+@pytest.mark.parametrize(
+    "raw, what",
+    [
+        ({"kinds": ["corridor", "atlantis"]}, "atlantis"),
+        ({"kinds": ["corridor"]}, "at least two"),
+        ({"kinds": ["hall", "hall"]}, "repeat"),
+        ({"train": {"dataset": "x"}}, "dataset"),
+        ({"eval": {"localization": "gps"}}, "localization"),
+        ({"surprise": 1}, "surprise"),
+        ({"kinds": ["corridor", "hall"], "extra_train_kinds": ["hall"]}, "also test kinds"),
+        ({"extra_train_kinds": ["lemuria"]}, "lemuria"),
+    ],
+)
+def test_bad_configs_are_refused_naming_the_field(tmp_path, raw, what):
+    import yaml
+
+    p = tmp_path / "lko.yaml"
+    p.write_text(yaml.safe_dump(raw))
+    with pytest.raises(ConfigError, match=what):
+        load_lko_config(p)
+
+
+def test_extra_train_kinds_join_every_fold_and_no_test(tmp_path):
+    cfg = LKOConfig(out=str(tmp_path), kinds=["corridor", "hall"], extra_train_kinds=["maze"], include_all=False)
+    for fold, kinds in cfg.fold_list():
+        ds = lko.train_config(cfg, fold, kinds).dataset
+        assert [p.rsplit("/", 1)[-1] for p in ds] == [*kinds, "maze"]
+    assert "maze" not in {k for _, ks in cfg.fold_list() for k in ks}
+
+
+def test_explicit_folds_must_be_subsets():
+    with pytest.raises(ConfigError, match="subset"):
+        LKOConfig(kinds=["corridor", "hall"], folds=[["office"]]).fold_list()
+
+
+def _cell(outcomes):
+    n = len(outcomes)
+    return {
+        "episodes": n,
+        "success": outcomes.count("success") / n,
+        "collision": outcomes.count("collision") / n,
+        "outcomes": outcomes,
+    }
+
+
+def test_matrix_pools_unseen_and_seen_cells_separately():
+    cfg = LKOConfig(kinds=["corridor", "hall"], include_all=False)
+    S, C, T = "success", "collision", "timeout"
+    cells = {
+        ("no_corridor", "corridor"): _cell([C, C, S, T]),  # unseen
+        ("no_corridor", "hall"): _cell([S, S, S, S]),  # seen
+        ("no_hall", "corridor"): _cell([S, S, S, C]),  # seen
+        ("no_hall", "hall"): _cell([S, T, T, T]),  # unseen
+        ("classic", "corridor"): _cell([S, S, S, S]),
+        ("classic", "hall"): _cell([S, S, S, C]),
+    }
+    m = matrix(cfg, cells)
+    assert m["unseen"]["episodes"] == 8 and m["unseen"]["success"] == 0.25 and m["unseen"]["collision"] == 0.25
+    assert m["seen"]["episodes"] == 8 and m["seen"]["success"] == 0.875 and m["seen"]["collision"] == 0.125
+    lo, hi = m["unseen"]["success_ci95"]
+    assert lo < 0.25 < hi
+    assert m["rows"][0]["cells"]["corridor"]["split"] == "unseen"
+    assert m["rows"][0]["cells"]["hall"]["split"] == "seen"
+    assert m["classic_on_unseen"] == {"episodes": 8, "success": 0.875, "collision": 0.125}
+    t = matrix_table(m)
+    assert "**0.25 / 0.50**" in t and "| 1.00 / 0.00 |" in t and "classic navigator" in t
+
+
+def test_tiny_run_end_to_end_then_resumes_without_redoing(tmp_path, monkeypatch):
+    cfg = LKOConfig(
+        name="tiny",
+        out=str(tmp_path / "lko"),
+        kinds=["corridor", "hall"],
+        include_all=False,
+        collect={"worlds": 2, "seed": 3, "expert": {"n_waypoints": 2, "max_steps": 40}},
+        train={
+            "model": {"kind": "navcnn", "size": "compact", "overrides": {}},
+            "epochs": 1,
+            "batch_size": 8,
+            "max_train_batches": 2,
+            "val_fraction": 0.5,
+            "threads": 1,
+            "torchscript": False,
+        },
+        eval={"episodes": 2, "seed": 5, "config": {"time_base": 3.0, "time_per_m": 0.0}},
+    )
+    rep = lko.run(cfg, workers=1, log=lambda m: None)
+    m = rep["matrix"]
+    assert [r["fold"] for r in m["rows"]] == ["no_corridor", "no_hall"]
+    assert m["unseen"]["episodes"] == 4 and m["seen"]["episodes"] == 4
+    assert set(m["classic"]) == {"corridor", "hall"}
+    saved = json.loads((tmp_path / "lko" / "matrix.json").read_text())
+    assert saved["rows"] == m["rows"]
+    for fold in ("no_corridor", "no_hall"):
+        s = json.loads((tmp_path / "lko" / "runs" / fold / "lko_summary.json").read_text())
+        assert s["kinds"] == (["hall"] if fold == "no_corridor" else ["corridor"])
+    # the same episodes for every fold of a column (paired): equal world seeds
+    a = json.loads((tmp_path / "lko" / "eval" / "no_corridor__hall.json").read_text())
+    b = json.loads((lko.classic_dir(cfg) / "classic__hall.json").read_text())
+    assert a["world_seeds"] == b["world_seeds"] and all(s >= 10**9 for s in a["world_seeds"])
+
+    def boom(*a, **k):
+        raise AssertionError("a finished stage was redone")
+
+    monkeypatch.setattr("lidarnav.learning.train_il.train", boom)
+    monkeypatch.setattr("lidarnav.eval.il_eval.evaluate", boom)
+    again = lko.run(cfg, workers=1, stages=("train", "eval"), log=lambda m: None)
+    assert again["matrix"]["rows"] == m["rows"]
+
+
+def test_eval_before_training_names_the_missing_model(tmp_path):
+    cfg = LKOConfig(out=str(tmp_path / "x"), kinds=["corridor", "hall"])
+    with pytest.raises(ConfigError, match="no trained model"):
+        lko.run(cfg, stages=("eval",), log=lambda m: None)
+
+
+REPO = __import__("pathlib").Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("path", sorted(p.name for p in (REPO / "configs" / "lko").glob("*.yaml")))
+def test_every_committed_recipe_loads_and_builds_each_folds_training_config(path):
+    cfg = load_lko_config(REPO / "configs" / "lko" / path)
+    assert cfg.out.startswith("out/")
+    for fold, kinds in cfg.fold_list():
+        t = lko.train_config(cfg, fold, kinds)
+        assert t.checkpoint_dir.endswith(f"runs/{fold}") and len(t.dataset) == len(kinds) + len(cfg.extra_train_kinds)
+    lko.eval_config(cfg)
