@@ -31,6 +31,8 @@ def obstacles(
     workers: int = typer.Option(1, "--workers", help="worker processes"),
     records: Path = typer.Option(None, "--records", help="resumable JSON-lines record file"),
     safety: bool = typer.Option(False, "--safety", help="the collision monitor before the motors (recoveries too)"),
+    ray: bool = typer.Option(False, "--ray", help="run the episodes as Ray tasks on a local Ray of --workers CPUs"),
+    ray_address: str | None = typer.Option(None, "--ray-address", help="run them on this Ray cluster"),
     json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
 ) -> None:
     """Floor-level obstacles (pallets, forks, boxes 0.1-0.3 m) in generated warehouses; the last line is a JSON
@@ -39,8 +41,9 @@ def obstacles(
 
     try:
         summary, recs = evaluate(
-            sensor, episodes, seed, dynamic, workers, records, progress=not json_only, safety=safety
-        )
+            sensor, episodes, seed, dynamic, workers, records, progress=not json_only, safety=safety,
+            backend="ray" if (ray or ray_address) else "local", ray_address=ray_address,
+        )  # fmt: skip
     except LidarnavError as e:
         typer.secho(f"error: {e}", fg="red", err=True)
         raise typer.Exit(2) from None

@@ -265,9 +265,12 @@ def evaluate(
     record_file=None,
     progress: bool = True,
     safety: bool = False,
+    backend: str = "local",
+    ray_address: str | None = None,
 ) -> tuple[dict, list[dict]]:
     """Episodes ``seed .. seed + episodes - 1`` (world seeds); (summary, records). ``safety``: the collision
-    monitor (:mod:`lidarnav.navigation.safety`) between every command, recoveries included, and the motors."""
+    monitor (:mod:`lidarnav.navigation.safety`) between every command, recoveries included, and the motors.
+    ``backend`` / ``ray_address``: as :func:`lidarnav.eval.runner.run_tasks` (same records either way)."""
     from lidarnav.eval.runner import run_tasks
 
     if sensor not in SENSORS:
@@ -288,7 +291,9 @@ def evaluate(
     recs = run_tasks(
         tasks,
         run_episode,
+        backend=backend,
         workers=workers,
+        ray_address=ray_address,
         record_file=record_file,
         header=header,
         progress=progress,

@@ -63,6 +63,8 @@ def eval_rl(
     localization: str = typer.Option("odometry", "--localization", help="odometry (estimated pose) | ground_truth"),
     ideal: bool = typer.Option(False, "--ideal", help="no realism layer"),
     records: Path | None = typer.Option(None, "--records", help="resumable JSON-lines record file"),
+    ray: bool = typer.Option(False, "--ray", help="run the episodes as Ray tasks on a local Ray of --workers CPUs"),
+    ray_address: str | None = typer.Option(None, "--ray-address", help="run them on this Ray cluster"),
     json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
 ) -> None:
     """A TD3 model on random start/goal episodes in unseen worlds; the last line is
@@ -72,7 +74,8 @@ def eval_rl(
     try:
         ks = tuple(k.strip() for k in kinds.split(",") if k.strip()) if kinds else None
         summary, _ = evaluate_rl(model, episodes, seed, workers, ks, pool, chunk, localization, not ideal, records,
-                                 progress=not json_only)  # fmt: skip
+                                 progress=not json_only, backend="ray" if (ray or ray_address) else "local",
+                                 ray_address=ray_address)  # fmt: skip
     except LidarnavError as e:
         _fail(e)
     if not json_only:
@@ -93,6 +96,8 @@ def eval_explore(
     localization: str = typer.Option("scan_matching", "--localization", help="scan_matching | odometry | ground_truth"),
     ideal: bool = typer.Option(False, "--ideal", help="no realism layer"),
     records: Path | None = typer.Option(None, "--records", help="resumable JSON-lines record file"),
+    ray: bool = typer.Option(False, "--ray", help="run the episodes as Ray tasks on a local Ray of --workers CPUs"),
+    ray_address: str | None = typer.Option(None, "--ray-address", help="run them on this Ray cluster"),
     json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
 ) -> None:
     """Far goals in unknown worlds (sensed map, estimated pose); the last line is
@@ -102,7 +107,9 @@ def eval_explore(
     try:
         ks = tuple(k.strip() for k in kinds.split(",") if k.strip())
         summary, recs = evaluate_explore(controller, ks, episodes, seed, workers, model, robot, not ideal,
-                                         localization, records, progress=not json_only)  # fmt: skip
+                                         localization, records, progress=not json_only,
+                                         backend="ray" if (ray or ray_address) else "local",
+                                         ray_address=ray_address)  # fmt: skip
     except LidarnavError as e:
         _fail(e)
     if not json_only:

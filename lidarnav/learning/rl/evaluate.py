@@ -130,8 +130,10 @@ def summarise_rl(records: list[dict]) -> dict:
 
 def evaluate_rl(model: str, episodes: int, seed: int, workers: int = 1, kinds: tuple[str, ...] | None = None,
                 pool: int = 100, chunk: int = 100, localization: str = "odometry", realism: bool = True,
-                record_file=None, progress: bool = True) -> tuple[dict, list[dict]]:  # fmt: skip
-    """(summary, records) of ``episodes`` episodes of the model on unseen worlds of seed ``seed``."""
+                record_file=None, progress: bool = True, backend: str = "local",
+                ray_address: str | None = None) -> tuple[dict, list[dict]]:  # fmt: skip
+    """(summary, records) of ``episodes`` episodes of the model on unseen worlds of seed ``seed``; ``backend`` /
+    ``ray_address`` as :func:`lidarnav.eval.runner.run_tasks` (same records either way)."""
     from lidarnav.eval.runner import run_tasks
     from lidarnav.learning.collect import eval_world_seed
     from lidarnav.learning.dataset import file_sha256
@@ -154,6 +156,7 @@ def evaluate_rl(model: str, episodes: int, seed: int, workers: int = 1, kinds: t
         specs.append({"key": f"rl/{seed}/{j}", "model": str(path), "weights_sha256": sha, "task": task,
                       "seed": int(seed) * 100_003 + j, "episodes": m, "localization": localization,
                       "realism": bool(realism)})  # fmt: skip
-    recs = run_tasks(specs, rl_episode_task, workers=workers, record_file=record_file, progress=progress,
-                     desc="eval rl", header={"eval": "rl", "model_sha256": sha})  # fmt: skip
+    recs = run_tasks(specs, rl_episode_task, backend=backend, workers=workers, ray_address=ray_address,
+                     record_file=record_file, progress=progress, desc="eval rl",
+                     header={"eval": "rl", "model_sha256": sha})  # fmt: skip
     return summarise_rl(recs), recs

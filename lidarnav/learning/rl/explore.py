@@ -165,7 +165,8 @@ def summarise_explore(records: list[dict]) -> dict:
 def evaluate_explore(controller: str, kinds: tuple[str, ...], episodes: int, seed: int, workers: int = 1,
                      model: str = "td3-nav", robot: str = "p3dx", realism: bool = True,
                      localization: str = "scan_matching", record_file=None,
-                     progress: bool = True) -> tuple[dict, list[dict]]:  # fmt: skip
+                     progress: bool = True, backend: str = "local",
+                     ray_address: str | None = None) -> tuple[dict, list[dict]]:  # fmt: skip
     from lidarnav.eval.runner import run_tasks
     from lidarnav.learning.collect import eval_world_seed
 
@@ -191,8 +192,9 @@ def evaluate_explore(controller: str, kinds: tuple[str, ...], episodes: int, see
                     progress_timeout=PROGRESS_TIMEOUT)  # fmt: skip
         specs.append({**spec, "model": model if sha else None, "weights_sha256": sha,
                       "max_waypoint_distance": MAX_WAYPOINT if sha else None})  # fmt: skip
-    recs = run_tasks(specs, explore_task, workers=workers, record_file=record_file, progress=progress,
-                     desc=f"explore {controller}", header={"eval": "explore"})  # fmt: skip
+    recs = run_tasks(specs, explore_task, backend=backend, workers=workers, ray_address=ray_address,
+                     record_file=record_file, progress=progress, desc=f"explore {controller}",
+                     header={"eval": "explore"})  # fmt: skip
     for s, r in zip(specs, recs, strict=True):
         r["kind"] = s["kind"]
     return summarise_explore(recs), recs
