@@ -94,6 +94,23 @@ def test_matrix_pools_unseen_and_seen_cells_separately():
     assert "**0.25 / 0.50**" in t and "| 1.00 / 0.00 |" in t and "classic navigator" in t
 
 
+def test_reference_rows_are_marked_but_stay_out_of_the_pools():
+    cfg = LKOConfig(kinds=["corridor", "hall"], include_all=False, eval={"reference": {"il-cnn-scan": ["corridor"]}})
+    S, C = "success", "collision"
+    cells = {(f, k): _cell([S, S]) for f in ("no_corridor", "no_hall", "classic") for k in ("corridor", "hall")}
+    cells[("ref_il-cnn-scan", "corridor")] = _cell([S, S])
+    cells[("ref_il-cnn-scan", "hall")] = _cell([C, C])
+    m = matrix(cfg, cells)
+    (r,) = m["reference"]
+    assert r["cells"]["hall"] == {"success": 0.0, "collision": 1.0, "episodes": 2, "split": "unseen"}
+    assert r["cells"]["corridor"]["split"] == "seen"
+    assert m["unseen"]["collision"] == 0.0  # the reference's collisions are not the recipe's
+    assert "| reference il-cnn-scan (corridor) | 1.00 / 0.00 | **0.00 / 1.00** |" in matrix_table(m)
+    # the shared folder does not depend on which references a recipe lists
+    other = LKOConfig(kinds=["corridor", "hall"], include_all=False)
+    assert lko.shared_dir(cfg) == lko.shared_dir(other)
+
+
 def test_tiny_run_end_to_end_then_resumes_without_redoing(tmp_path, monkeypatch):
     cfg = LKOConfig(
         name="tiny",
@@ -124,7 +141,7 @@ def test_tiny_run_end_to_end_then_resumes_without_redoing(tmp_path, monkeypatch)
         assert s["kinds"] == (["hall"] if fold == "no_corridor" else ["corridor"])
     # the same episodes for every fold of a column (paired): equal world seeds
     a = json.loads((tmp_path / "lko" / "eval" / "no_corridor__hall.json").read_text())
-    b = json.loads((lko.classic_dir(cfg) / "classic__hall.json").read_text())
+    b = json.loads((lko.shared_dir(cfg) / "classic__hall.json").read_text())
     assert a["world_seeds"] == b["world_seeds"] and all(s >= 10**9 for s in a["world_seeds"])
 
     def boom(*a, **k):

@@ -30,3 +30,4 @@ eval:
   localization: scan_matching
   realism: true
   classic: true
+  reference: {il-cnn-scan: [corridor, office, hall]}   # the shipped model (DAgger, 564k samples) on the same episodes

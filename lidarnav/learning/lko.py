@@ -60,6 +60,11 @@ class EvalSection(BaseModel):
     localization: Literal["scan_matching", "odometry", "ground_truth"] = "scan_matching"
     realism: bool = True
     classic: bool = Field(True, description="also run the classic navigator on the same episodes")
+    reference: dict[str, list[str]] = Field(
+        default_factory=dict,
+        description="models trained elsewhere, judged on the same episodes: {shipped name or weights: its "
+        "training kinds} (e.g. {il-cnn-scan: [corridor, office, hall]}); rows of their own, not in the pools",
+    )
     config: dict = Field(default_factory=dict, description="further ILEvalConfig fields")
 
 
@@ -232,10 +237,11 @@ def eval_config(cfg: LKOConfig):
         raise ConfigError(f"lko {cfg.name}: eval.config: {e}") from e
 
 
-def _key(section: BaseModel) -> str:
+def _key(section: BaseModel, exclude=()) -> str:
     import hashlib
 
-    return hashlib.sha256(json.dumps(section.model_dump(mode="json"), sort_keys=True).encode()).hexdigest()[:10]
+    d = section.model_dump(mode="json", exclude=set(exclude))
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:10]
 
 
 def data_dir(cfg: LKOConfig) -> Path:
@@ -244,20 +250,20 @@ def data_dir(cfg: LKOConfig) -> Path:
     return Path(cfg.out).parent / f"data_{_key(cfg.collect)}"
 
 
-def classic_dir(cfg: LKOConfig) -> Path:
-    """Where the classic navigator's cells live: beside the recipes' folders, keyed by the evaluation section
-    (recipes that share it share the classic runs, which do not depend on the recipe)."""
-    return Path(cfg.out).parent / f"classic_{_key(cfg.eval)}"
+def shared_dir(cfg: LKOConfig) -> Path:
+    """Where the cells not trained by a recipe (classic navigator, reference models) live: beside the recipes'
+    folders, keyed by the evaluation settings (recipes that evaluate alike share these runs)."""
+    return Path(cfg.out).parent / f"classic_{_key(cfg.eval, exclude=('reference',))}"
 
 
-def _cell(cfg: LKOConfig, name: str, kind: str, controller: str, model, workers: int) -> dict:
+def _cell(cfg: LKOConfig, name: str, kind: str, controller: str, model, workers: int, shared: bool = False) -> dict:
     """One cell: ``controller`` / ``model`` on the ``kind`` episodes; cached in ``<out>/eval/<name>__<kind>.json``."""
     from lidarnav.eval.il_episodes import make_episodes
     from lidarnav.eval.il_eval import evaluate, summarise
 
     d = Path(cfg.out) / "eval"
-    if controller == "classic":  # the same episodes for every recipe of one evaluation setting: shared
-        d = classic_dir(cfg)
+    if shared:  # not trained by the recipe (classic, reference models): shared by recipes with this eval section
+        d = shared_dir(cfg)
     done = d / f"{name}__{kind}.json"
     if done.exists():
         return json.loads(done.read_text())
@@ -282,9 +288,14 @@ def eval_stage(cfg: LKOConfig, workers: int = 1, log=print) -> dict:
         for k in cfg.kinds:
             cells[(fold, k)] = _cell(cfg, fold, k, "il-cnn", model, workers)
             log(f"[lko {cfg.name}] {fold} on {k}: success {cells[(fold, k)]['success']}")
+    for ref in cfg.eval.reference:
+        tag = "ref_" + Path(ref).stem  # a reference model is the same for every recipe: shared like the classic
+        for k in cfg.kinds:
+            cells[(tag, k)] = _cell(cfg, tag, k, "il-cnn", ref, workers, shared=True)
+            log(f"[lko {cfg.name}] reference {ref} on {k}: success {cells[(tag, k)]['success']}")
     if cfg.eval.classic:
         for k in cfg.kinds:
-            cells[("classic", k)] = _cell(cfg, "classic", k, "classic", None, workers)
+            cells[("classic", k)] = _cell(cfg, "classic", k, "classic", None, workers, shared=True)
             log(f"[lko {cfg.name}] classic on {k}: success {cells[('classic', k)]['success']}")
     return cells
 
@@ -331,6 +342,21 @@ def matrix(cfg: LKOConfig, cells: dict) -> dict:
                 "collision": round(nc / n, 4),
                 "collision_ci95": wilson(nc, n),
             }
+    refs = []
+    for ref, kinds in cfg.eval.reference.items():
+        tag = "ref_" + Path(ref).stem
+        row = {"model": ref, "train_kinds": list(kinds), "cells": {}}
+        for k in cfg.kinds:
+            c = cells[(tag, k)]
+            row["cells"][k] = {
+                "success": c["success"],
+                "collision": c["collision"],
+                "episodes": int(c["episodes"]),
+                "split": "seen" if k in kinds else "unseen",
+            }
+        refs.append(row)
+    if refs:
+        out["reference"] = refs
     if cfg.eval.classic:
         out["classic"] = {
             k: {"success": cells[("classic", k)]["success"], "collision": cells[("classic", k)]["collision"]}
@@ -364,6 +390,13 @@ def matrix_table(m: dict) -> str:
             t = f"{c['success']:.2f} / {c['collision']:.2f}"
             cells.append(f"**{t}**" if c["split"] == "unseen" else t)
         lines.append(f"| {r['fold']} ({', '.join(r['train_kinds'])}) | " + " | ".join(cells) + " |")
+    for r in m.get("reference", []):
+        cells = []
+        for k in kinds:
+            c = r["cells"][k]
+            t = f"{c['success']:.2f} / {c['collision']:.2f}"
+            cells.append(f"**{t}**" if c["split"] == "unseen" else t)
+        lines.append(f"| reference {r['model']} ({', '.join(r['train_kinds'])}) | " + " | ".join(cells) + " |")
     if "classic" in m:
         lines.append(
             "| classic navigator | "
