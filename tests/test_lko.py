@@ -111,6 +111,18 @@ def test_reference_rows_are_marked_but_stay_out_of_the_pools():
     assert lko.shared_dir(cfg) == lko.shared_dir(other)
 
 
+def test_unseen_only_evaluation_leaves_seen_cells_empty_and_pools_only_unseen():
+    cfg = LKOConfig(kinds=["corridor", "hall"], include_all=False, eval={"cells": "unseen"})
+    S, C = "success", "collision"
+    cells = {("no_corridor", "corridor"): _cell([S, C]), ("no_hall", "hall"): _cell([S, S])}
+    cells.update({("classic", k): _cell([S, S]) for k in ("corridor", "hall")})
+    m = matrix(cfg, cells)
+    assert m["rows"][0]["cells"]["hall"] is None and "seen" not in m
+    assert m["unseen"] == {**m["unseen"], "episodes": 4, "success": 0.75, "collision": 0.25}
+    assert "| no_corridor (hall) | **0.50 / 0.50** | – |" in matrix_table(m)
+    assert lko.shared_dir(cfg) == lko.shared_dir(LKOConfig(kinds=["corridor", "hall"]))
+
+
 def test_tiny_run_end_to_end_then_resumes_without_redoing(tmp_path, monkeypatch):
     cfg = LKOConfig(
         name="tiny",

@@ -31,4 +31,5 @@ eval:
   localization: scan_matching
   realism: true
   classic: true
+  cells: unseen       # a recipe is chosen on the unseen cells; the seen ones are in the baseline's full matrix
   reference: {il-cnn-scan: [corridor, office, hall]}   # the shipped model (DAgger, 564k samples) on the same episodes

@@ -60,6 +60,11 @@ class EvalSection(BaseModel):
     localization: Literal["scan_matching", "odometry", "ground_truth"] = "scan_matching"
     realism: bool = True
     classic: bool = Field(True, description="also run the classic navigator on the same episodes")
+    cells: Literal["all", "unseen"] = Field(
+        "all",
+        description="all: every fold on every kind (the full matrix); unseen: each fold only on the kinds it "
+        "did not train on (what a recipe is chosen on; a fifth of the episodes with leave-one-out)",
+    )
     reference: dict[str, list[str]] = Field(
         default_factory=dict,
         description="models trained elsewhere, judged on the same episodes: {shipped name or weights: its "
@@ -253,7 +258,7 @@ def data_dir(cfg: LKOConfig) -> Path:
 def shared_dir(cfg: LKOConfig) -> Path:
     """Where the cells not trained by a recipe (classic navigator, reference models) live: beside the recipes'
     folders, keyed by the evaluation settings (recipes that evaluate alike share these runs)."""
-    return Path(cfg.out).parent / f"classic_{_key(cfg.eval, exclude=('reference',))}"
+    return Path(cfg.out).parent / f"classic_{_key(cfg.eval, exclude=('reference', 'cells'))}"
 
 
 def _cell(cfg: LKOConfig, name: str, kind: str, controller: str, model, workers: int, shared: bool = False) -> dict:
@@ -281,11 +286,13 @@ def _cell(cfg: LKOConfig, name: str, kind: str, controller: str, model, workers:
 
 def eval_stage(cfg: LKOConfig, workers: int = 1, log=print) -> dict:
     cells: dict = {}
-    for fold, _ in cfg.fold_list():
+    for fold, kinds in cfg.fold_list():
         model = Path(cfg.out) / "runs" / fold / "best.pt"
         if not model.exists():
             raise ConfigError(f"lko {cfg.name}: fold {fold} has no trained model at {model} (run the train stage)")
         for k in cfg.kinds:
+            if cfg.eval.cells == "unseen" and k in kinds:
+                continue
             cells[(fold, k)] = _cell(cfg, fold, k, "il-cnn", model, workers)
             log(f"[lko {cfg.name}] {fold} on {k}: success {cells[(fold, k)]['success']}")
     for ref in cfg.eval.reference:
@@ -311,6 +318,9 @@ def matrix(cfg: LKOConfig, cells: dict) -> dict:
     for fold, kinds in folds:
         row = {"fold": fold, "train_kinds": kinds, "cells": {}}
         for k in cfg.kinds:
+            if (fold, k) not in cells:  # eval.cells: unseen
+                row["cells"][k] = None
+                continue
             s = cells[(fold, k)]
             n = int(s["episodes"])
             ns = sum(o == "success" for o in s["outcomes"])
@@ -387,6 +397,9 @@ def matrix_table(m: dict) -> str:
         cells = []
         for k in kinds:
             c = r["cells"][k]
+            if c is None:
+                cells.append("–")
+                continue
             t = f"{c['success']:.2f} / {c['collision']:.2f}"
             cells.append(f"**{t}**" if c["split"] == "unseen" else t)
         lines.append(f"| {r['fold']} ({', '.join(r['train_kinds'])}) | " + " | ".join(cells) + " |")
