@@ -6,7 +6,7 @@ name: baseline
 out: out/il_lko/baseline
 kinds: [corridor, office, hall, warehouse, cluttered]
 folds: leave_one_out
-include_all: false   # recipe comparison; the chosen recipe reruns with true for the shipped model
+include_all: true    # the fold "all" (every kind): the model a chosen recipe would ship
 collect:
   worlds: 12          # per kind: training world seeds 21*10^6 + i
   seed: 21
