@@ -179,3 +179,41 @@ def test_cli_refuses_a_bad_suite_file(tmp_path):
     assert res.exit_code == 2
     assert "faults: unknown fault(s) lidar_melted" in res.output
     assert not (tmp_path / "out").exists()  # nothing was run or written
+
+
+def test_given_world_files_are_worlds_of_the_suite(tmp_path):
+    """worlds.files (issue 24: a suite of maps no generator made): paired episodes in each file, evaluation
+    world seeds, the records carry the file, relative paths resolve beside the suite file."""
+    from lidarnav.eval.suite import run_suite_task, summarise_cells
+    from lidarnav.world.generators import generate
+    from lidarnav.world.importers import save_ros_map
+    from lidarnav.world.io import save_scene
+
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    save_scene(generate("office", 4242), maps / "office.yaml")
+    save_ros_map(generate("corridor", 4343), maps / "corridor_map.yaml")
+    (tmp_path / "s.yaml").write_text(
+        "worlds: {files: [maps]}\ncontrollers: [dwa, il-cnn-scan]\nepisodes_per_cell: 2\n"
+        "config: {max_leg: 5.0, time_base: 2.0, time_per_m: 0.0}\n"
+    )
+    suite = load_suite(tmp_path / "s.yaml")
+    assert [Path(f).name for f in suite.files] == ["corridor_map.yaml", "office.yaml"] and not suite.kinds
+    tasks, _ = expand_tasks(suite)
+    assert len(tasks) == 2 * 2 * 2
+    assert all(t["world_seed"] >= 10**9 and Path(t["world_file"]).parent == maps for t in tasks)
+    pairs: dict = {}
+    for t in tasks:
+        pairs.setdefault((t["kind"], t["episode"]), set()).add((*t["start"], *t["goal"]))
+    assert len(pairs) == 4 and all(len(v) == 1 for v in pairs.values())  # both controllers, the same episodes
+    rec = run_suite_task(tasks[0])
+    rec["task"] = tasks[0]["key"]
+    assert rec["kind"] == "corridor_map.yaml" and rec["outcome"] in ("success", "collision", "timeout", "stopped")
+    per_cell = summarise_cells([rec], suite)["per_cell"]
+    assert [c["kind"] for c in per_cell] == ["corridor_map.yaml"]
+    with pytest.raises(ConfigError, match=r"worlds\.files: --worlds: .*nowhere\.yaml does not exist"):
+        parse_suite({"worlds": {"files": ["nowhere.yaml"]}, "controllers": ["dwa"]}, "s.yaml", tmp_path)
+    with pytest.raises(ConfigError, match="kinds and seeds go together"):
+        parse_suite({"worlds": {"files": ["maps"], "kinds": ["office"]}, "controllers": ["dwa"]}, "s.yaml", tmp_path)
+    with pytest.raises(ConfigError, match=r"worlds\.kinds: missing \(required unless worlds\.files"):
+        parse_suite({"worlds": {}, "controllers": ["dwa"]}, "s.yaml")

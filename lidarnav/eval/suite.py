@@ -7,6 +7,9 @@ A suite file (YAML or JSON)::
       kinds: [office, cluttered]            # world generators (lidarnav.world.generators.GENERATORS)
       seeds: [11, 12]                       # world seeds: every kind is generated with every seed
       params: {office: {n_rooms: 4}}        # optional generator parameters per kind
+      files: [maps/lab.yaml, data:movingai/rooms]   # optional: given worlds (scene YAML/JSON, ROS map YAML,
+                                            # BARN .world, MovingAI .map; a folder = its world files; data:... is
+                                            # a path inside LIDARNAV_DATA)
     controllers: [dwa, pure-pursuit]        # see below
     faults: [none, lidar_dropout_50]        # lidarnav.sim.faults.FAULTS ("none": no fault); default [none]
     episodes_per_cell: 2                    # start/goal pairs per world (default 1)
@@ -14,6 +17,11 @@ A suite file (YAML or JSON)::
     safety: false                           # the collision monitor between controller and motors
     config: {localization: scan_matching}   # ILEvalConfig fields (realism, lidar_noise, time_base, ...)
     learning_curves: [runs/il/history.json] # training histories (or checkpoint folders) for the report
+
+``kinds`` and ``seeds`` may be left out when ``files`` is given. A given world is one world of the suite (its
+cells are named by the file name); its world seed, which seeds the sensors and the start/goal draws, is
+``eval_world_seed(0, i)`` for the ``i``-th file (an evaluation seed, >= 10^9; the start/goal draws take
+``episode_seed`` too, as in a generated world).
 
 Unknown keys, kinds, faults and controllers are refused with :class:`~lidarnav.errors.ConfigError` naming the key.
 
@@ -74,7 +82,7 @@ TRAJECTORY_EVERY = 5  # control steps between stored trajectory points (0.5 s at
 _SUITE_SET = ("fault", "classic_controller", "safety", "world_params")
 _TOP_KEYS = ("name", "worlds", "controllers", "faults", "episodes_per_cell", "episode_seed", "safety", "config",
              "learning_curves", "trajectory_every")
-_WORLD_KEYS = ("kinds", "seeds", "params")
+_WORLD_KEYS = ("kinds", "seeds", "params", "files")
 
 # one row per episode in results.parquet: (column, polars dtype name)
 COLUMNS: tuple[tuple[str, str], ...] = (
@@ -113,6 +121,7 @@ class Suite:
     safety: bool = False
     config: dict = field(default_factory=dict)  # ILEvalConfig fields
     params: dict = field(default_factory=dict)  # per-kind generator parameters
+    files: tuple[str, ...] = ()  # given world files (after folder expansion)
     learning_curves: tuple[str, ...] = ()
     trajectory_every: int = TRAJECTORY_EVERY
     source: str = ""  # the file it was read from
@@ -207,15 +216,44 @@ def parse_suite(data, source: str = "", base_dir: Path | None = None) -> Suite:
     bad = sorted(set(map(str, worlds)) - set(_WORLD_KEYS))
     if bad:
         raise ConfigError(f"{_where(source)}worlds: unknown key(s) {', '.join(bad)}; known: {', '.join(_WORLD_KEYS)}")
+    files = []
+    if worlds.get("files") is not None:
+        from lidarnav.eval.il_episodes import world_files
+
+        raw = worlds["files"]
+        raw = [raw] if isinstance(raw, str) else raw
+        if not isinstance(raw, list) or not raw or any(not isinstance(f, str) for f in raw):
+            raise ConfigError(f"{_where(source)}worlds.files: expected a list of world files or folders, got {raw!r}")
+        resolved_files = []
+        for f in raw:
+            if f.startswith("data:"):  # inside the shared datasets (LIDARNAV_DATA): data:movingai/rooms
+                from lidarnav.data import data_path
+
+                q = data_path(*f[len("data:"):].strip("/").split("/"))
+                if not q.exists():
+                    raise ConfigError(f"{_where(source)}worlds.files: {f} is not in the datasets ({q}); set "
+                                      f"LIDARNAV_DATA")
+                resolved_files.append(str(q))
+                continue
+            q = Path(f).expanduser()
+            if not q.is_absolute() and base_dir is not None and not q.exists():
+                q = base_dir / q
+            resolved_files.append(str(q))
+        try:
+            files = world_files(resolved_files)
+        except ConfigError as e:
+            raise ConfigError(f"{_where(source)}worlds.files: {e}") from None
     for req in ("kinds", "seeds"):
-        if req not in worlds:
-            raise ConfigError(f"{_where(source)}worlds.{req}: missing (required)")
-    kinds = _names(worlds["kinds"], "worlds.kinds", source)
+        if req not in worlds and not files:
+            raise ConfigError(f"{_where(source)}worlds.{req}: missing (required unless worlds.files is given)")
+    if ("kinds" in worlds) != ("seeds" in worlds):
+        raise ConfigError(f"{_where(source)}worlds: kinds and seeds go together")
+    kinds = _names(worlds["kinds"], "worlds.kinds", source) if "kinds" in worlds else []
     unknown = [k for k in kinds if k not in GENERATORS]
     if unknown:
         raise ConfigError(f"{_where(source)}worlds.kinds: unknown world kind(s) {', '.join(unknown)}; known: "
                           f"{', '.join(sorted(GENERATORS))}")
-    seeds = _names(worlds["seeds"], "worlds.seeds", source, allow_int=True)
+    seeds = _names(worlds["seeds"], "worlds.seeds", source, allow_int=True) if "seeds" in worlds else []
     if any(s < 0 for s in seeds):
         raise ConfigError(f"{_where(source)}worlds.seeds: world seeds must be >= 0, got {seeds}")
     params = worlds.get("params") or {}
@@ -280,6 +318,7 @@ def parse_suite(data, source: str = "", base_dir: Path | None = None) -> Suite:
         safety=safety,
         config=config,
         params={k: dict(v) for k, v in params.items()},
+        files=tuple(files),
         learning_curves=tuple(resolved),
         trajectory_every=_int(data.get("trajectory_every", TRAJECTORY_EVERY), "trajectory_every", source, 1),
         source=source,
@@ -323,6 +362,36 @@ def world_episodes(kind: str, world_seed: int, n: int, seed: int = 0, config=Non
     return out
 
 
+def suite_worlds(suite: Suite) -> list[tuple[str, int, str]]:
+    """``[(kind or file name, world seed, world file or "")]``: the generated worlds (kind × seed), then the given
+    files (world seed ``eval_world_seed(0, i)`` for the ``i``-th: the start/goal draws also take ``episode_seed``)."""
+    from lidarnav.learning.collect import eval_world_seed
+
+    out = [(k, int(ws), "") for k in suite.kinds for ws in suite.seeds]
+    out += [(Path(f).name, eval_world_seed(0, i), f) for i, f in enumerate(suite.files)]
+    return out
+
+
+def file_episodes(path: str, world_seed: int, n: int, seed: int = 0, config=None):
+    """``n`` episodes in a given world file, drawn as :func:`world_episodes` draws them in a generated one."""
+    from lidarnav.errors import SpawnError
+    from lidarnav.eval.il_episodes import Episode, _world_from_file, sample_start_goal
+    from lidarnav.eval.il_eval import ILEvalConfig
+    from lidarnav.robot import preset
+
+    cfg = config or ILEvalConfig()
+    scene = _world_from_file(path)
+    robot = preset(cfg.robot)
+    out = []
+    for j in range(int(n)):
+        try:
+            start, goals = sample_start_goal(scene, robot, cfg, np.random.default_rng([int(world_seed), int(seed), j]))
+        except SpawnError as e:
+            raise SpawnError(f"{path}: {e}") from None
+        out.append(Episode(j, Path(path).name, int(world_seed), start, goals[0], {}, world_file=path))
+    return out
+
+
 def cell_name(kind: str, world_seed: int, controller: str, fault: str) -> str:
     return f"{kind}/{world_seed}/{controller}/{fault}"
 
@@ -339,38 +408,41 @@ def expand_tasks(suite: Suite) -> tuple[list[dict], list[dict]]:
     skipped = [{"controller": c.name, "fault": f} for c in suite.controllers for f in suite.faults
                if not applies(FAULTS[f])]
     skip = {(s["controller"], s["fault"]) for s in skipped}
-    for kind in suite.kinds:
-        for ws in suite.seeds:
+    for kind, ws, wfile in suite_worlds(suite):
+        if wfile:
+            eps = file_episodes(wfile, ws, suite.episodes_per_cell, suite.episode_seed, geometry)
+        else:
             eps = world_episodes(kind, ws, suite.episodes_per_cell, suite.episode_seed, geometry,
                                  suite.params.get(kind))
-            for c in suite.controllers:
-                for f in suite.faults:
-                    if (c.name, f) in skip:
-                        continue
-                    cfg = dict(suite.config, fault=f, safety=suite.safety)
-                    if c.classic_controller is not None:
-                        cfg["classic_controller"] = c.classic_controller
-                    cfg = asdict(ILEvalConfig(**cfg))
-                    for ep in eps:
-                        cell = cell_name(kind, ws, c.name, f)
-                        tasks.append({
-                            "key": f"{cell}/{ep.index}",
-                            "format": SUITE_FORMAT,
-                            "cell": cell,
-                            "kind": kind,
-                            "world_seed": int(ws),
-                            "episode": ep.index,
-                            "start": list(ep.start),
-                            "goal": list(ep.goal),
-                            "params": dict(ep.params),
-                            "controller": c.name,
-                            "il_controller": c.il_controller,
-                            "model": c.model,
-                            "weights_sha256": c.weights_sha256,
-                            "fault": f,
-                            "config": cfg,
-                            "trajectory_every": suite.trajectory_every,
-                        })
+        for c in suite.controllers:
+            for f in suite.faults:
+                if (c.name, f) in skip:
+                    continue
+                cfg = dict(suite.config, fault=f, safety=suite.safety)
+                if c.classic_controller is not None:
+                    cfg["classic_controller"] = c.classic_controller
+                cfg = asdict(ILEvalConfig(**cfg))
+                for ep in eps:
+                    cell = cell_name(kind, ws, c.name, f)
+                    tasks.append({
+                        "key": f"{cell}/{ep.index}",
+                        "format": SUITE_FORMAT,
+                        "cell": cell,
+                        "kind": kind,
+                        "world_seed": int(ws),
+                        "episode": ep.index,
+                        "start": list(ep.start),
+                        "goal": list(ep.goal),
+                        "params": dict(ep.params),
+                        **({"world_file": wfile} if wfile else {}),
+                        "controller": c.name,
+                        "il_controller": c.il_controller,
+                        "model": c.model,
+                        "weights_sha256": c.weights_sha256,
+                        "fault": f,
+                        "config": cfg,
+                        "trajectory_every": suite.trajectory_every,
+                    })
     return tasks, skipped
 
 
@@ -395,7 +467,7 @@ def run_suite_task(spec: dict) -> dict:
 
     cfg = ILEvalConfig(**spec["config"])
     ep = Episode(int(spec["episode"]), spec["kind"], int(spec["world_seed"]), tuple(spec["start"]),
-                 tuple(spec["goal"]), dict(spec["params"]))
+                 tuple(spec["goal"]), dict(spec["params"]), world_file=spec.get("world_file", ""))
     ctl = _controller(spec["il_controller"], spec["model"], cfg.robot)
     rec = run_episode(ep, ctl, cfg, trajectory_every=int(spec.get("trajectory_every", TRAJECTORY_EVERY)))
     rec.update(cell=spec["cell"], controller=spec["controller"], fault=spec["fault"], safety=bool(cfg.safety))
@@ -471,14 +543,13 @@ def summarise_cells(records: list[dict], suite: Suite) -> dict:
     for r in records:
         by_cell.setdefault(r["cell"], []).append(r)
     per_cell = []
-    for kind in suite.kinds:
-        for ws in suite.seeds:
-            for c in suite.controllers:
-                for f in suite.faults:
-                    recs = by_cell.get(cell_name(kind, ws, c.name, f))
-                    if recs:
-                        per_cell.append({"cell": cell_name(kind, ws, c.name, f), "kind": kind, "world_seed": ws,
-                                         "controller": c.name, "fault": f, **_rates(recs)})
+    for kind, ws, _ in suite_worlds(suite):
+        for c in suite.controllers:
+            for f in suite.faults:
+                recs = by_cell.get(cell_name(kind, ws, c.name, f))
+                if recs:
+                    per_cell.append({"cell": cell_name(kind, ws, c.name, f), "kind": kind, "world_seed": ws,
+                                     "controller": c.name, "fault": f, **_rates(recs)})
     per_group = []
     for c in suite.controllers:
         for f in suite.faults:

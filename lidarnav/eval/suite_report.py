@@ -232,8 +232,10 @@ def render_html(suite, records: list[dict], summary: dict, result: dict) -> str:
         ("suite file", e(suite.source or "–")),
         ("episodes", f"{result['rows']} in {result['cells']} cells ({result['ran']} run, {result['resumed']} "
                      f"resumed)"),
-        ("worlds", f"{e(', '.join(suite.kinds))} × seeds {e(', '.join(map(str, suite.seeds)))}, "
-                   f"{suite.episodes_per_cell} episode(s) per world (start/goal seed {suite.episode_seed})"),
+        ("worlds", (f"{e(', '.join(suite.kinds))} × seeds {e(', '.join(map(str, suite.seeds)))}" if suite.kinds
+                    else "") + (f"{'; ' if suite.kinds else ''}files {e(', '.join(Path(f).name for f in suite.files))}"
+                                if suite.files else "")
+                   + f", {suite.episodes_per_cell} episode(s) per world (start/goal seed {suite.episode_seed})"),
         ("controllers", e(", ".join(ctrls))),
         ("faults", e(", ".join(faults))),
         ("collision monitor", "on" if suite.safety else "off"),
