@@ -6,7 +6,7 @@ name: baseline
 out: out/il_lko/baseline
 kinds: [corridor, office, hall, warehouse, cluttered]
 folds: leave_one_out
-include_all: true    # the fold "all" (every kind): the model a chosen recipe would ship
+include_all: false   # the fold "all" (every kind) is for the recipe that is chosen: it then ships
 collect:
   worlds: 12          # per kind: training world seeds 21*10^6 + i
   seed: 21
