@@ -211,6 +211,10 @@ def test_given_world_files_are_worlds_of_the_suite(tmp_path):
     assert rec["kind"] == "corridor_map.yaml" and rec["outcome"] in ("success", "collision", "timeout", "stopped")
     per_cell = summarise_cells([rec], suite)["per_cell"]
     assert [c["kind"] for c in per_cell] == ["corridor_map.yaml"]
+    from lidarnav.eval.suite_report import _example_figures
+
+    (cap, png), = _example_figures(suite, [rec])  # drawn on the file's own scene
+    assert "corridor_map.yaml" in cap and png[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(ConfigError, match=r"worlds\.files: --worlds: .*nowhere\.yaml does not exist"):
         parse_suite({"worlds": {"files": ["nowhere.yaml"]}, "controllers": ["dwa"]}, "s.yaml", tmp_path)
     with pytest.raises(ConfigError, match="kinds and seeds go together"):
