@@ -35,3 +35,20 @@ def atomic_write_bytes(path, data: bytes) -> Path:
 
 def atomic_write_text(path, text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def read_yaml_mapping(path, what: str, fields: str) -> dict:
+    """A YAML file that must hold a mapping (an empty file is ``{}``); ``ConfigError`` naming the file otherwise:
+    ``"<path>: cannot read <what>: <why>"`` or ``"<path>: expected a mapping of <fields> fields"``."""
+    import yaml
+
+    from lidarnav.errors import ConfigError
+
+    path = Path(path)
+    try:
+        d = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
+        raise ConfigError(f"{path}: cannot read {what}: {e}") from e
+    if not isinstance(d, dict):
+        raise ConfigError(f"{path}: expected a mapping of {fields} fields")
+    return d

@@ -344,21 +344,28 @@ def load_suite(path) -> Suite:
 # ---------------------------------------------------------------------------------------------------------
 # episodes and tasks
 # ---------------------------------------------------------------------------------------------------------
-def world_episodes(kind: str, world_seed: int, n: int, seed: int = 0, config=None, params: dict | None = None):
-    """``n`` episodes in world ``generate(kind, world_seed, **params)``: episode ``j`` from
-    ``sample_start_goal`` with ``default_rng([world_seed, seed, j])``."""
+def world_episodes(kind: str, world_seed: int, n: int, seed: int = 0, config=None, params: dict | None = None,
+                   world_file: str = ""):  # fmt: skip
+    """``n`` episodes in world ``generate(kind, world_seed, **params)`` — or in the given ``world_file`` (``kind``
+    is then its name) —: episode ``j`` from ``sample_start_goal`` with ``default_rng([world_seed, seed, j])``."""
+    from lidarnav.errors import SpawnError
     from lidarnav.eval.il_eval import Episode, ILEvalConfig, sample_start_goal
     from lidarnav.robot import preset
-    from lidarnav.world.generators import generate
 
     cfg = config or ILEvalConfig()
-    params = dict(params or {})
-    scene = generate(kind, int(world_seed), **params)
+    proto = Episode(0, kind, int(world_seed), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), dict(params or {}),
+                    world_file=world_file)  # fmt: skip
+    scene = proto.scene()
     robot = preset(cfg.robot)
     out = []
     for j in range(int(n)):
-        start, goals = sample_start_goal(scene, robot, cfg, np.random.default_rng([int(world_seed), int(seed), j]))
-        out.append(Episode(j, kind, int(world_seed), start, goals[0], params))
+        try:
+            start, goals = sample_start_goal(scene, robot, cfg, np.random.default_rng([int(world_seed), int(seed), j]))
+        except SpawnError as e:
+            if not world_file:
+                raise
+            raise SpawnError(f"{world_file}: {e}") from None
+        out.append(dataclasses.replace(proto, index=j, start=start, goal=goals[0]))
     return out
 
 
@@ -372,24 +379,14 @@ def suite_worlds(suite: Suite) -> list[tuple[str, int, str]]:
     return out
 
 
-def file_episodes(path: str, world_seed: int, n: int, seed: int = 0, config=None):
-    """``n`` episodes in a given world file, drawn as :func:`world_episodes` draws them in a generated one."""
-    from lidarnav.errors import SpawnError
-    from lidarnav.eval.il_episodes import Episode, _world_from_file, sample_start_goal
-    from lidarnav.eval.il_eval import ILEvalConfig
-    from lidarnav.robot import preset
+def suite_scene(suite: Suite, kind: str, world_seed: int):
+    """The scene of one world of the suite (generated, or its given file)."""
+    from lidarnav.eval.il_eval import Episode
 
-    cfg = config or ILEvalConfig()
-    scene = _world_from_file(path)
-    robot = preset(cfg.robot)
-    out = []
-    for j in range(int(n)):
-        try:
-            start, goals = sample_start_goal(scene, robot, cfg, np.random.default_rng([int(world_seed), int(seed), j]))
-        except SpawnError as e:
-            raise SpawnError(f"{path}: {e}") from None
-        out.append(Episode(j, Path(path).name, int(world_seed), start, goals[0], {}, world_file=path))
-    return out
+    files = {(k, ws): f for k, ws, f in suite_worlds(suite) if f}
+    f = files.get((kind, int(world_seed)), "")
+    return Episode(0, kind, int(world_seed), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), dict(suite.params.get(kind, {})),
+                   world_file=f).scene()  # fmt: skip
 
 
 def cell_name(kind: str, world_seed: int, controller: str, fault: str) -> str:
@@ -409,11 +406,8 @@ def expand_tasks(suite: Suite) -> tuple[list[dict], list[dict]]:
                if not applies(FAULTS[f])]
     skip = {(s["controller"], s["fault"]) for s in skipped}
     for kind, ws, wfile in suite_worlds(suite):
-        if wfile:
-            eps = file_episodes(wfile, ws, suite.episodes_per_cell, suite.episode_seed, geometry)
-        else:
-            eps = world_episodes(kind, ws, suite.episodes_per_cell, suite.episode_seed, geometry,
-                                 suite.params.get(kind))
+        eps = world_episodes(kind, ws, suite.episodes_per_cell, suite.episode_seed, geometry, suite.params.get(kind),
+                             wfile)
         for c in suite.controllers:
             for f in suite.faults:
                 if (c.name, f) in skip:

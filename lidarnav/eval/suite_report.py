@@ -200,20 +200,13 @@ _RATE_HEAD = ("<th>episodes</th><th>success [95 % CI]</th><th>collision [95 % CI
 
 def _example_figures(suite, records: list[dict]) -> list[tuple[str, bytes]]:
     """(caption, PNG) per controller: the suite's first world and episode, every fault's drive of it."""
-    from lidarnav.eval.suite import suite_worlds
-    from lidarnav.world.generators import generate
+    from lidarnav.eval.suite import suite_scene
 
     if not records:
         return []
     first = records[0]
     kind, ws, ep = first["kind"], int(first["world_seed"]), int(first["episode"])
-    files = {(k, s): f for k, s, f in suite_worlds(suite) if f}
-    if (kind, ws) in files:  # a given world file (worlds.files)
-        from lidarnav.eval.il_episodes import _world_from_file
-
-        scene = _world_from_file(files[(kind, ws)])
-    else:
-        scene = generate(kind, ws, **dict(suite.params.get(kind, {})))
+    scene = suite_scene(suite, kind, ws)
     radius = float(suite.config.get("success_radius", 0.4))
     out = []
     for c in suite.controllers:

@@ -31,16 +31,11 @@ def _expert_overrides(config: Path | None, sets: list[str]) -> dict:
     import yaml
 
     from lidarnav.errors import ConfigError
+    from lidarnav.fileio import read_yaml_mapping
 
     d: dict = {}
     if config is not None:
-        try:
-            loaded = yaml.safe_load(config.read_text()) or {}
-        except (OSError, yaml.YAMLError) as e:
-            raise ConfigError(f"{config}: cannot read expert config: {e}") from e
-        if not isinstance(loaded, dict):
-            raise ConfigError(f"{config}: expected a mapping of ExpertConfig fields")
-        d.update(loaded)
+        d.update(read_yaml_mapping(config, "expert config", "ExpertConfig"))
     for it in sets:
         if "=" not in it:
             raise ConfigError(f"--set expects field=value, got {it!r}")

@@ -141,15 +141,10 @@ class LKOConfig(BaseModel):
 
 
 def load_lko_config(path) -> LKOConfig:
-    import yaml
+    from lidarnav.fileio import read_yaml_mapping
 
     path = Path(path)
-    try:
-        raw = yaml.safe_load(path.read_text()) or {}
-    except (OSError, yaml.YAMLError) as e:
-        raise ConfigError(f"{path}: cannot read leave-kind-out config: {e}") from e
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{path}: expected a mapping of LKOConfig fields")
+    raw = read_yaml_mapping(path, "leave-kind-out config", "LKOConfig")
     try:
         return LKOConfig(**raw)
     except ValidationError as e:
@@ -261,9 +256,14 @@ def shared_dir(cfg: LKOConfig) -> Path:
     return Path(cfg.out).parent / f"classic_{_key(cfg.eval, exclude=('reference', 'cells'))}"
 
 
-def _cell(cfg: LKOConfig, name: str, kind: str, controller: str, model, workers: int, shared: bool = False) -> dict:
-    """One cell: ``controller`` / ``model`` on the ``kind`` episodes; cached in ``<out>/eval/<name>__<kind>.json``."""
-    from lidarnav.eval.il_episodes import make_episodes
+def _ref_tag(ref: str) -> str:
+    return "ref_" + Path(ref).stem
+
+
+def _cell(cfg: LKOConfig, name: str, kind: str, controller: str, model, workers: int, episodes, ecfg,
+          shared: bool = False) -> dict:  # fmt: skip
+    """One cell: ``controller`` / ``model`` on ``episodes(kind)`` (called only when the cell is not cached in
+    ``<out>/eval/<name>__<kind>.json``)."""
     from lidarnav.eval.il_eval import evaluate, summarise
 
     d = Path(cfg.out) / "eval"
@@ -272,11 +272,9 @@ def _cell(cfg: LKOConfig, name: str, kind: str, controller: str, model, workers:
     done = d / f"{name}__{kind}.json"
     if done.exists():
         return json.loads(done.read_text())
-    ecfg = eval_config(cfg)
-    eps = make_episodes([kind], cfg.eval.episodes, cfg.eval.seed, ecfg)
     side = d / f"{name}__{kind}.jsonl"
     d.mkdir(parents=True, exist_ok=True)
-    recs = evaluate(eps, controller, model, ecfg, workers, record_file=side)
+    recs = evaluate(episodes(kind), controller, model, ecfg, workers, record_file=side)
     s = summarise(recs, controller=controller, model=None if model is None else str(model), seed=cfg.eval.seed)
     s["outcomes"] = [r["outcome"] for r in recs]  # in episode order: the pairing of the matrix's columns
     _write_json_atomic(done, s)
@@ -285,6 +283,12 @@ def _cell(cfg: LKOConfig, name: str, kind: str, controller: str, model, workers:
 
 
 def eval_stage(cfg: LKOConfig, workers: int = 1, log=print) -> dict:
+    from functools import cache
+
+    from lidarnav.eval.il_episodes import make_episodes
+
+    ecfg = eval_config(cfg)
+    episodes = cache(lambda kind: make_episodes([kind], cfg.eval.episodes, cfg.eval.seed, ecfg))  # one set per kind
     cells: dict = {}
     for fold, kinds in cfg.fold_list():
         model = Path(cfg.out) / "runs" / fold / "best.pt"
@@ -293,16 +297,16 @@ def eval_stage(cfg: LKOConfig, workers: int = 1, log=print) -> dict:
         for k in cfg.kinds:
             if cfg.eval.cells == "unseen" and k in kinds:
                 continue
-            cells[(fold, k)] = _cell(cfg, fold, k, "il-cnn", model, workers)
+            cells[(fold, k)] = _cell(cfg, fold, k, "il-cnn", model, workers, episodes, ecfg)
             log(f"[lko {cfg.name}] {fold} on {k}: success {cells[(fold, k)]['success']}")
     for ref in cfg.eval.reference:
-        tag = "ref_" + Path(ref).stem  # a reference model is the same for every recipe: shared like the classic
+        tag = _ref_tag(ref)  # a reference model is the same for every recipe: shared like the classic
         for k in cfg.kinds:
-            cells[(tag, k)] = _cell(cfg, tag, k, "il-cnn", ref, workers, shared=True)
+            cells[(tag, k)] = _cell(cfg, tag, k, "il-cnn", ref, workers, episodes, ecfg, shared=True)
             log(f"[lko {cfg.name}] reference {ref} on {k}: success {cells[(tag, k)]['success']}")
     if cfg.eval.classic:
         for k in cfg.kinds:
-            cells[("classic", k)] = _cell(cfg, "classic", k, "classic", None, workers, shared=True)
+            cells[("classic", k)] = _cell(cfg, "classic", k, "classic", None, workers, episodes, ecfg, shared=True)
             log(f"[lko {cfg.name}] classic on {k}: success {cells[('classic', k)]['success']}")
     return cells
 
@@ -310,6 +314,10 @@ def eval_stage(cfg: LKOConfig, workers: int = 1, log=print) -> dict:
 # ---------------------------------------------------------------------------------------------------------
 # the matrix
 # ---------------------------------------------------------------------------------------------------------
+def _entry(s: dict, split: str) -> dict:
+    return {"success": s["success"], "collision": s["collision"], "episodes": int(s["episodes"]), "split": split}
+
+
 def matrix(cfg: LKOConfig, cells: dict) -> dict:
     """The report: per cell rates and whether it is unseen; pooled unseen / seen; the classic row."""
     folds = cfg.fold_list()
@@ -322,15 +330,12 @@ def matrix(cfg: LKOConfig, cells: dict) -> dict:
                 row["cells"][k] = None
                 continue
             s = cells[(fold, k)]
-            n = int(s["episodes"])
-            ns = sum(o == "success" for o in s["outcomes"])
-            nc = sum(o == "collision" for o in s["outcomes"])
             tag = "seen" if k in kinds else "unseen"
-            row["cells"][k] = {"success": s["success"], "collision": s["collision"], "episodes": n, "split": tag}
+            row["cells"][k] = _entry(s, tag)
             p = pooled[tag]
-            p[0] += ns
-            p[1] += nc
-            p[2] += n
+            p[0] += s["outcomes"].count("success")
+            p[1] += s["outcomes"].count("collision")
+            p[2] += int(s["episodes"])
         rows.append(row)
     out = {
         "name": cfg.name,
@@ -354,17 +359,8 @@ def matrix(cfg: LKOConfig, cells: dict) -> dict:
             }
     refs = []
     for ref, kinds in cfg.eval.reference.items():
-        tag = "ref_" + Path(ref).stem
-        row = {"model": ref, "train_kinds": list(kinds), "cells": {}}
-        for k in cfg.kinds:
-            c = cells[(tag, k)]
-            row["cells"][k] = {
-                "success": c["success"],
-                "collision": c["collision"],
-                "episodes": int(c["episodes"]),
-                "split": "seen" if k in kinds else "unseen",
-            }
-        refs.append(row)
+        cs = {k: _entry(cells[(_ref_tag(ref), k)], "seen" if k in kinds else "unseen") for k in cfg.kinds}
+        refs.append({"model": ref, "train_kinds": list(kinds), "cells": cs})
     if refs:
         out["reference"] = refs
     if cfg.eval.classic:
@@ -378,8 +374,8 @@ def matrix(cfg: LKOConfig, cells: dict) -> dict:
             for k in cfg.kinds:
                 if k not in kinds:
                     o = cells[("classic", k)]["outcomes"]
-                    ns += sum(x == "success" for x in o)
-                    nc += sum(x == "collision" for x in o)
+                    ns += o.count("success")
+                    nc += o.count("collision")
                     n += len(o)
         if n:
             out["classic_on_unseen"] = {"episodes": n, "success": round(ns / n, 4), "collision": round(nc / n, 4)}
@@ -393,23 +389,17 @@ def matrix_table(m: dict) -> str:
         "| fold (train kinds) | " + " | ".join(kinds) + " |",
         "|---|" + "---:|" * len(kinds),
     ]
-    for r in m["rows"]:
-        cells = []
+
+    def row(label: str, r: dict) -> str:
+        out = []
         for k in kinds:
             c = r["cells"][k]
-            if c is None:
-                cells.append("–")
-                continue
-            t = f"{c['success']:.2f} / {c['collision']:.2f}"
-            cells.append(f"**{t}**" if c["split"] == "unseen" else t)
-        lines.append(f"| {r['fold']} ({', '.join(r['train_kinds'])}) | " + " | ".join(cells) + " |")
-    for r in m.get("reference", []):
-        cells = []
-        for k in kinds:
-            c = r["cells"][k]
-            t = f"{c['success']:.2f} / {c['collision']:.2f}"
-            cells.append(f"**{t}**" if c["split"] == "unseen" else t)
-        lines.append(f"| reference {r['model']} ({', '.join(r['train_kinds'])}) | " + " | ".join(cells) + " |")
+            t = "–" if c is None else f"{c['success']:.2f} / {c['collision']:.2f}"
+            out.append(f"**{t}**" if c is not None and c["split"] == "unseen" else t)
+        return f"| {label} ({', '.join(r['train_kinds'])}) | " + " | ".join(out) + " |"
+
+    lines += [row(r["fold"], r) for r in m["rows"]]
+    lines += [row(f"reference {r['model']}", r) for r in m.get("reference", [])]
     if "classic" in m:
         lines.append(
             "| classic navigator | "

@@ -142,15 +142,10 @@ class TD3TrainConfig:
 
 
 def load_config(path: Path | str, **over) -> TD3TrainConfig:
-    import yaml
+    from lidarnav.fileio import read_yaml_mapping
 
     p = Path(path)
-    try:
-        d = yaml.safe_load(p.read_text()) or {}
-    except (OSError, yaml.YAMLError) as e:
-        raise ConfigError(f"{p}: cannot read td3 config: {e}") from e
-    if not isinstance(d, dict):
-        raise ConfigError(f"{p}: expected a mapping of td3 config fields")
+    d = read_yaml_mapping(p, "td3 config", "td3 config")
     d.update(over)
     known = {f.name for f in fields(TD3TrainConfig)}
     bad = sorted(set(d) - known)
