@@ -312,6 +312,11 @@ def test_bad_barn_inputs(tmp_path):
     with pytest.raises(WorldFileError) as exc:
         load_barn_world(tilted)
     _assert_error(exc, tilted, "model unit_cylinder_0/link link/collision c/geometry")
+    far = tmp_path / "far.world"  # finite but absurd (found by the fuzzer: the extent overflowed the lattice)
+    far.write_text(SDF_BOX.replace("<pose>-1 -1 0 0 0 0</pose>", "<pose>1e308 -1 0 0 0 0</pose>"))
+    with pytest.raises(WorldFileError) as exc:
+        load_barn_world(far)
+    _assert_error(exc, far, "model unit_cylinder_0/pose")
     npy = tmp_path / "path_1.npy"
     np.save(npy, np.zeros((3, 3)))
     with pytest.raises(WorldFileError) as exc:

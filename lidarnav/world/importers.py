@@ -106,6 +106,7 @@ BARN_GOAL_TOLERANCE = 1.0
 BARN_CYLINDER_RADIUS = 0.075
 BARN_CYLINDER_LENGTH = 1.0
 BARN_LATTICE = 0.15
+POSE_LIMIT = 1e6  # |x|, |y|, |z| in m and |angles| in rad of an SDF <pose>: beyond it a world file is refused
 _BARN_PATH_SHIFT = (-4.575, 5.075)
 
 
@@ -127,7 +128,10 @@ def _pose(path: Path, field: str, elem: ET.Element, required: bool) -> list[floa
         if required:
             raise WorldFileError(path, field, "missing <pose>")
         return [0.0] * 6
-    return _floats(path, field, p.text, 6)
+    vals = _floats(path, field, p.text, 6)
+    if any(abs(v) > POSE_LIMIT for v in vals):  # finite but absurd: the world's extent would overflow the lattice
+        raise WorldFileError(path, field, f"values beyond ±{POSE_LIMIT:g} (m or rad): {p.text!r}")
+    return vals
 
 
 def _compose(a: list[float], b: list[float]) -> list[float]:
