@@ -37,6 +37,12 @@ def test_leave_one_out_folds_hold_out_each_kind_once():
         ({"surprise": 1}, "surprise"),
         ({"kinds": ["corridor", "hall"], "extra_train_kinds": ["hall"]}, "also test kinds"),
         ({"extra_train_kinds": ["lemuria"]}, "lemuria"),
+        ({"dagger": {"rounds": 1, "seed": 21}}, "exclude collect.seed"),  # DAgger worlds = expert worlds
+        ({"dagger": {"rounds": 2, "seed": 999}}, "below 1000"),
+        ({"dagger": {"config": {"model": "il-cnn-scan"}}}, "must not set model"),
+        ({"dagger": {"config": {"beta": 2.0}}}, "beta"),
+        ({"dagger": {"config": {"bogus": 1}}}, "bogus"),
+        ({"dagger": {"rounds": -1}}, "rounds"),
     ],
 )
 def test_bad_configs_are_refused_naming_the_field(tmp_path, raw, what):
@@ -54,6 +60,23 @@ def test_extra_train_kinds_join_every_fold_and_no_test(tmp_path):
         ds = lko.train_config(cfg, fold, kinds).dataset
         assert [p.rsplit("/", 1)[-1] for p in ds] == [*kinds, "maze"]
     assert "maze" not in {k for _, ks in cfg.fold_list() for k in ks}
+
+
+def test_dagger_rounds_chain_models_and_add_only_the_folds_own_kinds(tmp_path):
+    cfg = LKOConfig(out=str(tmp_path / "r"), kinds=["corridor", "hall", "office"], include_all=False,
+                    dagger={"rounds": 2, "worlds": 3, "seed": 40, "epochs": 2})  # fmt: skip
+    fold, kinds = cfg.fold_list()[0]  # no_corridor
+    t0, t1, t2 = (lko.train_config(cfg, fold, kinds, r) for r in range(3))
+    assert t0.init_from is None and t0.checkpoint_dir == str(lko.runs_dir(cfg) / fold)
+    assert t1.init_from == str(lko.runs_dir(cfg) / fold / "best.pt") and t1.epochs == 2
+    assert t2.init_from == str(tmp_path / "r" / "runs" / f"{fold}_r1" / "best.pt")
+    assert len(t2.dataset) == len(t1.dataset) + 2 == len(t0.dataset) + 4
+    assert "corridor" not in {d.rsplit("/", 1)[-1] for d in t2.dataset}  # the held-out kind: never in DAgger
+    assert lko.fold_model(cfg, fold) == tmp_path / "r" / "runs" / f"{fold}_r2" / "best.pt"
+    # the round-0 models are shared with the recipe's expert-only twin (same collect and train), not with others
+    twin = LKOConfig(out=str(tmp_path / "b"), kinds=["corridor", "hall", "office"], include_all=False)
+    assert lko.runs_dir(twin) == lko.runs_dir(cfg)
+    assert lko.runs_dir(LKOConfig(out=str(tmp_path / "c"), train={"lr": 0.1})) != lko.runs_dir(twin)
 
 
 def test_explicit_folds_must_be_subsets():
@@ -149,7 +172,7 @@ def test_tiny_run_end_to_end_then_resumes_without_redoing(tmp_path, monkeypatch)
     saved = json.loads((tmp_path / "lko" / "matrix.json").read_text())
     assert saved["rows"] == m["rows"]
     for fold in ("no_corridor", "no_hall"):
-        s = json.loads((tmp_path / "lko" / "runs" / fold / "lko_summary.json").read_text())
+        s = json.loads((lko.runs_dir(cfg) / fold / "lko_summary.json").read_text())
         assert s["kinds"] == (["hall"] if fold == "no_corridor" else ["corridor"])
     # the same episodes for every fold of a column (paired): equal world seeds
     a = json.loads((tmp_path / "lko" / "eval" / "no_corridor__hall.json").read_text())
@@ -163,6 +186,40 @@ def test_tiny_run_end_to_end_then_resumes_without_redoing(tmp_path, monkeypatch)
     monkeypatch.setattr("lidarnav.eval.il_eval.evaluate", boom)
     again = lko.run(cfg, workers=1, stages=("train", "eval"), log=lambda m: None)
     assert again["matrix"]["rows"] == m["rows"]
+
+
+def test_tiny_dagger_round_drives_the_round0_model_and_is_judged_by_its_own_cells(tmp_path):
+    base = dict(
+        kinds=["corridor", "hall"],
+        include_all=False,
+        collect={"worlds": 2, "seed": 3, "expert": {"n_waypoints": 2, "max_steps": 30}},
+        train={
+            "model": {"kind": "navcnn", "size": "compact", "overrides": {}},
+            "epochs": 1,
+            "batch_size": 8,
+            "max_train_batches": 2,
+            "val_fraction": 0.5,
+            "threads": 1,
+            "torchscript": False,
+        },
+        eval={"episodes": 1, "seed": 5, "classic": False, "cells": "unseen",
+              "config": {"time_base": 2.0, "time_per_m": 0.0}},
+    )  # fmt: skip
+    cfg = LKOConfig(name="d", out=str(tmp_path / "d"), dagger={"rounds": 1, "worlds": 1, "seed": 4, "epochs": 1},
+                    **base)  # fmt: skip
+    rep = lko.run(cfg, workers=1, log=lambda m: None)
+    for fold, kinds in cfg.fold_list():
+        r = rep["train"][fold]
+        assert [x["round"] for x in r["rounds"]] == [0, 1]
+        (d,) = lko.dagger_dirs(cfg, fold, kinds, 1)
+        man = json.loads((d / "manifest.json").read_text())
+        assert man["kind"] == "dagger" and man["config"]["dagger"]["model"] == str(lko.run_dir(cfg, fold) / "best.pt")
+        assert lko.fold_model(cfg, fold).exists()
+    assert rep["matrix"]["dagger_rounds"] == 1 and rep["matrix"]["unseen"]["episodes"] == 2
+    assert (tmp_path / "d" / "eval" / "no_corridor_r1__corridor.json").exists()
+    # the expert-only twin reuses the round-0 models: nothing is trained again
+    twin = LKOConfig(name="b", out=str(tmp_path / "b"), **base)
+    assert lko.train_stage(twin, log=lambda m: None) == {f: rep["train"][f]["rounds"][0] for f in rep["train"]}
 
 
 def test_eval_before_training_names_the_missing_model(tmp_path):
@@ -179,6 +236,7 @@ def test_every_committed_recipe_loads_and_builds_each_folds_training_config(path
     cfg = load_lko_config(REPO / "configs" / "lko" / path)
     assert cfg.out.startswith("out/")
     for fold, kinds in cfg.fold_list():
-        t = lko.train_config(cfg, fold, kinds)
-        assert t.checkpoint_dir.endswith(f"runs/{fold}") and len(t.dataset) == len(kinds) + len(cfg.extra_train_kinds)
+        t = lko.train_config(cfg, fold, kinds, cfg.dagger.rounds)
+        n = (len(kinds) + len(cfg.extra_train_kinds)) * (1 + cfg.dagger.rounds)
+        assert t.checkpoint_dir == str(lko.fold_model(cfg, fold).parent) and len(t.dataset) == n
     lko.eval_config(cfg)

@@ -10,8 +10,14 @@ navigation in *unseen* environments. The protocol here makes "unseen" mean anoth
    never a test kind). A fold is a set of training kinds: ``folds: leave_one_out`` trains on all kinds
    but one, once per kind, plus the fold ``all`` (every kind: the recipe a shipped model is trained with); an
    explicit list of kind lists is allowed too. Each fold's run is :func:`lidarnav.learning.train_il.train` with the
-   ``train`` section's fields and the fold's folders as ``dataset`` (``<out>/runs/<fold>``);
-3. **evaluate** — every fold's model on ``eval.episodes`` closed-loop episodes of *every* kind
+   ``train`` section's fields and the fold's folders as ``dataset`` (:func:`runs_dir`, keyed by the collect and
+   train sections, so recipes that differ only after this step share these round-0 models);
+   then, with ``dagger.rounds`` R > 0, R DAgger rounds per fold (:mod:`lidarnav.learning.dagger`): round r drives
+   the fold's round r − 1 model in ``dagger.worlds`` fresh training worlds of each of the fold's kinds (world
+   seeds ``(dagger.seed + r − 1) * 10^6 + i``; never a kind the fold leaves out, never an evaluation seed), the
+   expert labels every state it reached, and the model is fine-tuned (``init_from`` the previous round,
+   ``dagger.epochs`` epochs) on the expert tours plus every DAgger round so far (``<out>/runs/<fold>_r<r>``);
+3. **evaluate** — every fold's model (its last DAgger round's) on ``eval.episodes`` closed-loop episodes of *every* kind
    (:func:`lidarnav.eval.il_eval.evaluate`; evaluation world seeds >= 10^9 from ``eval.seed``). The episodes of
    one kind are the same for every fold and for the classic navigator (paired), so the cells of a column differ
    only by the model. The relative target comes from the estimated pose (``eval.localization``, default
@@ -36,7 +42,7 @@ import time
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from lidarnav.errors import ConfigError
 
@@ -50,6 +56,26 @@ class CollectSection(BaseModel):
     seed: int = Field(21, ge=0, lt=1000, description="collection seed S: world seeds S*10^6 + i")
     expert: dict = Field(default_factory=dict, description="ExpertConfig fields (world_params, max_speed, ...)")
     compress: bool = True
+
+
+class DaggerSection(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    rounds: int = Field(0, ge=0, description="DAgger rounds per fold after the expert-only model (0: none)")
+    worlds: int = Field(6, ge=1, description="training worlds per kind per round")
+    seed: int = Field(23, ge=0, lt=1000, description="round r's world seeds (seed + r - 1)*10^6 + i")
+    epochs: int = Field(3, ge=1, description="fine-tuning epochs per round (from the previous round's weights)")
+    config: dict = Field(default_factory=dict, description="DaggerConfig fields except model (beta, ...)")
+
+    @field_validator("config")
+    @classmethod
+    def _no_model(cls, v: dict) -> dict:
+        from lidarnav.learning.dagger import DaggerConfig
+
+        if "model" in v:
+            raise ValueError("dagger.config must not set model: each round drives the fold's previous model")
+        DaggerConfig.from_dict({"model": "x", **v})  # unknown fields / bad values fail here, not mid-run
+        return v
 
 
 class EvalSection(BaseModel):
@@ -87,7 +113,18 @@ class LKOConfig(BaseModel):
     include_all: bool = Field(True, description="add the fold 'all' (every kind) to leave_one_out")
     collect: CollectSection = Field(default_factory=CollectSection)
     train: dict = Field(default_factory=dict, description="TrainILConfig fields except dataset / checkpoint_dir")
+    dagger: DaggerSection = Field(default_factory=DaggerSection)
     eval: EvalSection = Field(default_factory=EvalSection)
+
+    @model_validator(mode="after")
+    def _dagger_worlds_are_new(self):
+        seeds = range(self.dagger.seed, self.dagger.seed + self.dagger.rounds)
+        if self.collect.seed in seeds or (self.dagger.rounds and self.dagger.seed + self.dagger.rounds > 1000):
+            raise ValueError(
+                f"dagger.seed {self.dagger.seed} with {self.dagger.rounds} rounds uses collection seeds "
+                f"{list(seeds)}: they must stay below 1000 and exclude collect.seed {self.collect.seed}"
+            )
+        return self
 
     @field_validator("kinds")
     @classmethod
@@ -193,33 +230,77 @@ def collect_stage(cfg: LKOConfig, workers: int = 1, log=print) -> dict:
     return rep
 
 
-def train_config(cfg: LKOConfig, fold: str, kinds: list[str]):
+def train_config(cfg: LKOConfig, fold: str, kinds: list[str], round_: int = 0):
+    """Round 0: the expert-only model of the fold (in :func:`runs_dir`); round r > 0: fine-tuned from round
+    r − 1 on the expert tours plus DAgger rounds 1..r (in ``<out>/runs/<fold>_r<r>``)."""
     from lidarnav.learning.train_il import config_from_dict
 
     d = {"progress": False, **cfg.train}
     d["dataset"] = [str(data_dir(cfg) / k) for k in [*kinds, *cfg.extra_train_kinds]]
-    d["checkpoint_dir"] = str(Path(cfg.out) / "runs" / fold)
-    return config_from_dict(d, source=f"lko {cfg.name} fold {fold}")
+    d["checkpoint_dir"] = str(run_dir(cfg, fold, round_))
+    if round_:
+        d["dataset"] += [str(p) for r in range(1, round_ + 1) for p in dagger_dirs(cfg, fold, kinds, r)]
+        d["init_from"] = str(run_dir(cfg, fold, round_ - 1) / "best.pt")
+        d["epochs"] = cfg.dagger.epochs
+    return config_from_dict(d, source=f"lko {cfg.name} fold {fold} round {round_}")
 
 
-def train_stage(cfg: LKOConfig, log=print) -> dict:
-    """One training run per fold; a finished run (``summary.json``) is reused, a started one resumed."""
+def run_dir(cfg: LKOConfig, fold: str, round_: int = 0) -> Path:
+    return runs_dir(cfg) / fold if round_ == 0 else Path(cfg.out) / "runs" / f"{fold}_r{round_}"
+
+
+def fold_model(cfg: LKOConfig, fold: str) -> Path:
+    """The model a fold is judged by: its last DAgger round's (round 0 without DAgger)."""
+    return run_dir(cfg, fold, cfg.dagger.rounds) / "best.pt"
+
+
+def dagger_dirs(cfg: LKOConfig, fold: str, kinds: list[str], round_: int) -> list[Path]:
+    return [Path(cfg.out) / "dagger" / fold / f"r{round_}" / k for k in [*kinds, *cfg.extra_train_kinds]]
+
+
+def _train_once(cfg: LKOConfig, fold: str, kinds: list[str], round_: int, log) -> dict:
     from lidarnav.learning.train_il import train
 
+    run = run_dir(cfg, fold, round_)
+    done = run / "lko_summary.json"
+    if done.exists():
+        return json.loads(done.read_text())
+    tcfg = train_config(cfg, fold, kinds, round_)
+    t0 = time.perf_counter()
+    s = train(tcfg, resume=(run / "last.pt").exists(), log=lambda m: None)
+    s = {"kinds": kinds, "round": round_, "wall_s": round(time.perf_counter() - t0, 1), **_small(s)}
+    _write_json_atomic(done, s)
+    log(f"[lko {cfg.name}] trained {fold} round {round_} on {kinds}: {s}")
+    return s
+
+
+def _dagger_round(cfg: LKOConfig, fold: str, kinds: list[str], round_: int, workers: int, log) -> dict:
+    """Drive the fold's round r − 1 model in fresh training worlds of the fold's own kinds; the expert labels."""
+    from lidarnav.learning.collect import collect
+
+    learner = str(run_dir(cfg, fold, round_ - 1) / "best.pt")
+    dag = {**cfg.dagger.config, "model": learner}
+    rep = {}
+    for k, out in zip([*kinds, *cfg.extra_train_kinds], dagger_dirs(cfg, fold, kinds, round_), strict=True):
+        t0 = time.perf_counter()
+        r = collect(out, [k], cfg.dagger.worlds, cfg.dagger.seed + round_ - 1, "train", dict(cfg.collect.expert),
+                    workers, workers > 1, None, cfg.collect.compress, progress=False, dagger=dag)  # fmt: skip
+        rep[k] = {"samples_written": r.to_dict()["samples_written"], "wall_s": round(time.perf_counter() - t0, 1)}
+        log(f"[lko {cfg.name}] dagger {fold} round {round_} {k}: {rep[k]}")
+    return rep
+
+
+def train_stage(cfg: LKOConfig, workers: int = 1, log=print) -> dict:
+    """Per fold: the expert-only model, then its DAgger rounds (each collection and training run resumable; a
+    finished run, its ``lko_summary.json``, is reused)."""
     rep = {}
     for fold, kinds in cfg.fold_list():
-        run = Path(cfg.out) / "runs" / fold
-        done = run / "lko_summary.json"
-        if done.exists():
-            rep[fold] = json.loads(done.read_text())
-            continue
-        tcfg = train_config(cfg, fold, kinds)
-        t0 = time.perf_counter()
-        s = train(tcfg, resume=(run / "last.pt").exists(), log=lambda m: None)
-        s = {"kinds": kinds, "wall_s": round(time.perf_counter() - t0, 1), **_small(s)}
-        _write_json_atomic(done, s)
-        log(f"[lko {cfg.name}] trained {fold} on {kinds}: {s}")
-        rep[fold] = s
+        rounds = [_train_once(cfg, fold, kinds, 0, log)]
+        for r in range(1, cfg.dagger.rounds + 1):
+            if not (run_dir(cfg, fold, r) / "lko_summary.json").exists():
+                _dagger_round(cfg, fold, kinds, r, workers, log)
+            rounds.append(_train_once(cfg, fold, kinds, r, log))
+        rep[fold] = rounds[-1] if len(rounds) == 1 else {**rounds[-1], "rounds": rounds}
     return rep
 
 
@@ -248,6 +329,15 @@ def data_dir(cfg: LKOConfig) -> Path:
     """Where a kind's expert tours live: beside the recipes' folders, keyed by the collect section (recipes that
     collect alike share the data; a kind is collected once)."""
     return Path(cfg.out).parent / f"data_{_key(cfg.collect)}"
+
+
+def runs_dir(cfg: LKOConfig) -> Path:
+    """Where the folds' expert-only (round-0) models live: beside the recipes' folders, keyed by what they
+    depend on (collect, train, extra_train_kinds), so a DAgger recipe starts from its expert-only twin's models."""
+    import hashlib
+
+    d = {"collect": cfg.collect.model_dump(mode="json"), "train": cfg.train, "extra": cfg.extra_train_kinds}
+    return Path(cfg.out).parent / f"runs_{hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:10]}"
 
 
 def shared_dir(cfg: LKOConfig) -> Path:
@@ -291,13 +381,14 @@ def eval_stage(cfg: LKOConfig, workers: int = 1, log=print) -> dict:
     episodes = cache(lambda kind: make_episodes([kind], cfg.eval.episodes, cfg.eval.seed, ecfg))  # one set per kind
     cells: dict = {}
     for fold, kinds in cfg.fold_list():
-        model = Path(cfg.out) / "runs" / fold / "best.pt"
+        model = fold_model(cfg, fold)
         if not model.exists():
             raise ConfigError(f"lko {cfg.name}: fold {fold} has no trained model at {model} (run the train stage)")
         for k in cfg.kinds:
             if cfg.eval.cells == "unseen" and k in kinds:
                 continue
-            cells[(fold, k)] = _cell(cfg, fold, k, "il-cnn", model, workers, episodes, ecfg)
+            name = fold if not cfg.dagger.rounds else f"{fold}_r{cfg.dagger.rounds}"  # a cell is one model's
+            cells[(fold, k)] = _cell(cfg, name, k, "il-cnn", model, workers, episodes, ecfg)
             log(f"[lko {cfg.name}] {fold} on {k}: success {cells[(fold, k)]['success']}")
     for ref in cfg.eval.reference:
         tag = _ref_tag(ref)  # a reference model is the same for every recipe: shared like the classic
@@ -346,6 +437,7 @@ def matrix(cfg: LKOConfig, cells: dict) -> dict:
         "localization": cfg.eval.localization,
         "realism": cfg.eval.realism,
         "map": "none (mapless learned policy); classic: its own sensed map",
+        "dagger_rounds": cfg.dagger.rounds,
         "rows": rows,
     }
     for tag, (ns, nc, n) in pooled.items():
@@ -431,7 +523,7 @@ def run(cfg: LKOConfig, workers: int = 1, stages=("collect", "train", "eval"), l
     if "collect" in stages:
         rep["collect"] = collect_stage(cfg, workers, log)
     if "train" in stages:
-        rep["train"] = train_stage(cfg, log)
+        rep["train"] = train_stage(cfg, workers, log)
     if "eval" in stages:
         m = matrix(cfg, eval_stage(cfg, workers, log))
         m["config"] = rep["config"]
