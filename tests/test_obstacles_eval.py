@@ -78,3 +78,30 @@ def test_a_2d_lidar_at_its_mounting_height_runs_into_a_floor_level_obstacle():
     assert r2["outcome"] == "collision" and r2["hit"].startswith("low"), r2
     with pytest.raises(ConfigError, match="sensor"):
         run_episode({"sensor": "4d", "world_seed": 900})
+
+
+def test_the_global_path_keeps_off_gaps_the_dwa_circle_cannot_pass():
+    """The crawler (0.5 m wide, inscribed 0.25 m) fits a 0.7 m gap, the DWA's checked circle (0.48 m) does not: the
+    planner must take the open end of the wall, not the gap it would only spin in front of."""
+    import dataclasses
+
+    from lidarnav.eval.obstacles import navigator_config
+    from lidarnav.navigation.navigator import Navigator
+    from lidarnav.planning.base import Goal
+    from lidarnav.robot import preset
+
+    sc = Scene(bounds=(-1.0, -4.0, 12.0, 4.0))
+    for rect in ((-1.0, -4.0, 12.0, -3.8), (-1.0, 3.8, 12.0, 4.0), (4.8, -3.8, 5.2, -0.35), (4.8, 0.35, 5.2, 2.3)):
+        sc.add(Solid.rect(*rect))
+    ys = {}
+    for name, cfg in (("inscribed", dataclasses.replace(navigator_config("2d"), plan_radius=None)),
+                      ("dwa circle", navigator_config("2d"))):  # fmt: skip
+        nav = Navigator(sc, preset("crawler"), dataclasses.replace(cfg, map="true"), seed=0)
+        r = nav.plan((1.0, 0.0), Goal(9.0, 0.0))
+        assert r.success
+        ys[name] = float(r.path[np.argmin(np.abs(r.path[:, 0] - 5.0)), 1])
+        if name == "dwa circle":
+            cc = nav.controller.config
+            assert nav.plan_inscribed_radius == pytest.approx(cc.footprint_radius + cc.footprint_padding)
+    assert abs(ys["inscribed"]) < 0.2  # what the old setting did: through the gap
+    assert ys["dwa circle"] > 2.3  # around the wall's open end

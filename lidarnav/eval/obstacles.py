@@ -21,7 +21,8 @@ see :mod:`lidarnav.sim.movers`), so a collision is the robot driving into someth
 
 **Robot** (:func:`navigator_config`): the ``crawler`` through the realism layer; the robot's own map
 (``map="sensed"``: no prior map; the obstacles are new clutter), localisation ``scan_matching`` on the planar scan;
-improved bidirectional A*, DWA (0.8 m/s). ``sensor="3d"``: the VLP-16 sweep (450 columns) and the D435i-like depth
+improved bidirectional A* keeping the robot centre :func:`plan_radius` off obstacles, DWA (0.8 m/s).
+``sensor="3d"``: the VLP-16 sweep (450 columns) and the D435i-like depth
 camera (106 × 60) into the voxel layer and the controller's scan, ground removed by the line fit
 (:mod:`lidarnav.navigation.obstacles3d`); ``sensor="2d"``: the planar scan at 0.35 m only.
 
@@ -195,6 +196,17 @@ def _place_mover(scene, robot, rng, route, cum, start_xy, j: int, person: bool):
     return None
 
 
+def plan_radius() -> float:
+    """How far the global path keeps the crawler's centre from obstacles: the circle the DWA checks (bounding
+    radius + its footprint padding, 0.48 m), not the inscribed 0.25 m — with the inscribed radius the planner
+    sends the robot into gaps between a floor obstacle and a shelf or pallet that the DWA's circle cannot pass,
+    and it turns in front of them until its recoveries run out (29 of the 30 failures of seeds 4000-4199)."""
+    from lidarnav.planning.dwa import DWAConfig
+    from lidarnav.robot import preset
+
+    return float(preset("crawler").bounding_radius + DWAConfig().footprint_padding)
+
+
 def navigator_config(sensor: str, safety: bool = False):
     from lidarnav.navigation.navigator import NavigatorConfig
 
@@ -202,6 +214,7 @@ def navigator_config(sensor: str, safety: bool = False):
         raise ConfigError(f"eval obstacles: sensor must be one of {SENSORS}, got {sensor!r}")
     three = sensor == "3d"
     return NavigatorConfig(
+        plan_radius=plan_radius(),
         planner="improved_astar",
         map="sensed",
         localization="scan_matching",
