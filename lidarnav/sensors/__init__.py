@@ -1,5 +1,5 @@
-"""Sensors: ray-casting kernels, Lidar2D, Lidar3D (VLP-16 profile), Camera, DepthCamera (D435i-like), Imu,
-WheelOdometry, faults."""
+"""Sensors: ray-casting kernels, Lidar2D, Lidar3D (VLP-16 profile), Camera, PanTiltCamera, DepthCamera (D435i-like),
+Imu, WheelOdometry, faults."""
 
 from lidarnav.sensors.base import Faults, Mount, Sensor
 from lidarnav.sensors.camera import Camera, CameraConfig
@@ -13,6 +13,7 @@ from lidarnav.sensors.lidar import (
     Lidar3DConfig,
     Lidar3DScan,
 )
+from lidarnav.sensors.pantilt import PanTiltCamera, PanTiltConfig
 from lidarnav.sensors.proprio import (
     Imu,
     ImuConfig,
@@ -38,6 +39,8 @@ __all__ = [
     "Lidar2D",
     "Lidar2DConfig",
     "Lidar3D",
+    "PanTiltCamera",
+    "PanTiltConfig",
     "Lidar3DConfig",
     "Lidar3DScan",
     "Mount",

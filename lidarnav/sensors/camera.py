@@ -130,6 +130,25 @@ def _shade(
         _ = dz
 
 
+def camera_rays(c: CameraConfig, tilt: float = 0.0) -> tuple[RayFan, np.ndarray]:
+    """The pixel rays of ``c`` with the optical axis raised ``tilt`` rad above the horizontal (0: level): the
+    fan (azimuth, tan elevation, horizontal limit ``max_range``) and the unit directions (H*W, 3) in the camera
+    body frame before its yaw (x forward, y left, z up)."""
+    f = c.focal
+    u = (np.arange(c.width) + 0.5 - 0.5 * c.width) / f
+    v = (np.arange(c.height) + 0.5 - 0.5 * c.height) / f
+    U, V = np.meshgrid(u, v)  # (H, W)
+    d = np.stack([np.ones_like(U), -U, -V], -1).reshape(-1, 3)  # level body frame: x forward, y left, z up
+    if tilt:
+        ct, st = math.cos(tilt), math.sin(tilt)
+        d = d @ np.array([[ct, 0.0, st], [0.0, 1.0, 0.0], [-st, 0.0, ct]])  # x_new = ct x - st z, z_new = st x + ct z
+    hn = np.hypot(d[:, 0], d[:, 1])
+    if not (hn > 1e-9).all():
+        raise SensorError(f"camera tilt {math.degrees(tilt):.1f}° puts pixel rays straight up or down")
+    fan = RayFan(np.arctan2(d[:, 1], d[:, 0]), d[:, 2] / hn, c.max_range)
+    return fan, np.ascontiguousarray(d / np.linalg.norm(d, axis=1, keepdims=True))
+
+
 class Camera(Sensor):
     name = "camera"
     exteroceptive = True
@@ -137,16 +156,7 @@ class Camera(Sensor):
     def __init__(self, config: CameraConfig | None = None, faults: Faults | None = None, **kw) -> None:
         self.config = config or CameraConfig(**kw)
         super().__init__(self.config.mount, self.config.seed, faults)
-        c = self.config
-        f = c.focal
-        u = (np.arange(c.width) + 0.5 - 0.5 * c.width) / f
-        v = (np.arange(c.height) + 0.5 - 0.5 * c.height) / f
-        U, V = np.meshgrid(u, v)  # (H, W)
-        dy, dz = -U, -V  # camera body frame: x forward, y left, z up
-        hn = np.sqrt(1.0 + dy * dy)
-        self.fan = RayFan(np.arctan2(dy, 1.0).ravel(), (dz / hn).ravel(), c.max_range)
-        d = np.stack([np.ones_like(dy), dy, dz], -1).reshape(-1, 3)
-        self._dirs = np.ascontiguousarray(d / np.linalg.norm(d, axis=1, keepdims=True))
+        self.fan, self._dirs = camera_rays(self.config)
 
     def intrinsics(self) -> np.ndarray:
         """K for the optical frame (x right, y down, z forward)."""
