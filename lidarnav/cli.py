@@ -61,6 +61,7 @@ _register_subapps()
 COMMAND_MODULES: tuple[str, ...] = (
     "lidarnav.eval.cli_patrol",
     "lidarnav.eval.cli_obstacles",
+    "lidarnav.eval.cli_detection",
     "lidarnav.learning.rl.cli",
     "lidarnav.eval.cli_fusion",
     "lidarnav.eval.cli_optim",
