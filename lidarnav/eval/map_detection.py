@@ -55,13 +55,9 @@ def frontier_mask(obstacles: np.ndarray, unknown: np.ndarray, min_cells: int = 1
     unknown = np.asarray(unknown, bool)
     if obstacles.shape != unknown.shape:
         raise ConfigError(f"frontier_mask: obstacles {obstacles.shape} and unknown {unknown.shape} differ in shape")
-    free = ~obstacles & ~unknown
-    near = np.zeros_like(unknown)
-    near[1:, :] |= unknown[:-1, :]
-    near[:-1, :] |= unknown[1:, :]
-    near[:, 1:] |= unknown[:, :-1]
-    near[:, :-1] |= unknown[:, 1:]
-    fr = free & near
+    from lidarnav.planning.idle import unknown_rim
+
+    fr = unknown_rim(~obstacles & ~unknown, unknown)
     if min_cells > 1 and fr.any():
         labels, n = ndimage.label(fr, structure=np.ones((3, 3), bool))
         sizes = np.bincount(labels.ravel(), minlength=n + 1)

@@ -377,19 +377,24 @@ def information_score(points, grid: ValueGrid | None, config: IdleConfig | None 
 # ---------------------------------------------------------------------------------------------------------
 # POIs
 # ---------------------------------------------------------------------------------------------------------
+def unknown_rim(free: np.ndarray, unknown: np.ndarray) -> np.ndarray:
+    """(H, W) bool: cells of ``free`` with a cell of ``unknown`` among their 4 neighbours (the frontier)."""
+    unknown = np.asarray(unknown, dtype=bool)
+    near = np.zeros_like(unknown)
+    near[1:, :] |= unknown[:-1, :]
+    near[:-1, :] |= unknown[1:, :]
+    near[:, 1:] |= unknown[:, :-1]
+    near[:, :-1] |= unknown[:, 1:]
+    return np.asarray(free, dtype=bool) & near
+
+
 def frontier_cells(costmap) -> np.ndarray:
     """(H, W) bool: known cells a robot may occupy (cost < 253) with an unknown (255) 4-neighbour."""
     cost = np.asarray(costmap.cost)
     unknown = cost == 255
     if not unknown.any():
         return np.zeros(cost.shape, dtype=bool)
-    free = cost < 253
-    near = np.zeros_like(unknown)
-    near[1:, :] |= unknown[:-1, :]
-    near[:-1, :] |= unknown[1:, :]
-    near[:, 1:] |= unknown[:, :-1]
-    near[:, :-1] |= unknown[:, 1:]
-    return free & near
+    return unknown_rim(cost < 253, unknown)
 
 
 def _frontier_points(costmap, c: IdleConfig) -> np.ndarray:
