@@ -16,8 +16,8 @@ r = 0.25 m, 1.75 m tall, 0.8–1.4 m/s) walking back and forth across or along t
 forklifts (1.0 × 1.8 m, 2 m tall, 0.6–1.2 m/s) driving back and forth along it over up to 6 m (on it or up to 0.8 m
 to one side), each at a seeded point of the route; a mover's path is shortened (to 1.5 m) until it is free of static
 solids, and a mover with no free place is left out (``info["movers"]`` lists those placed; in the small warehouse's
-2.5 m aisles a forklift fits in about one episode in four). Movers yield (they stop rather than walk into the robot,
-and turn back after waiting 3 s: see :mod:`lidarnav.sim.movers`), so a collision is the robot driving into something.
+2.5 m aisles a forklift fits in about one episode in four). Movers yield (they stop rather than walk into the robot:
+see :mod:`lidarnav.sim.movers`), so a collision is the robot driving into something.
 
 **Robot** (:func:`navigator_config`): the ``crawler`` through the realism layer; the robot's own map
 (``map="sensed"``: no prior map; the obstacles are new clutter), localisation ``scan_matching`` on the planar scan;
