@@ -146,6 +146,17 @@ def test_unseen_only_evaluation_leaves_seen_cells_empty_and_pools_only_unseen():
     assert lko.shared_dir(cfg) == lko.shared_dir(LKOConfig(kinds=["corridor", "hall"]))
 
 
+TINY_TRAIN = {  # a training run of two batches: the protocol's plumbing, not a model
+    "model": {"kind": "navcnn", "size": "compact", "overrides": {}},
+    "epochs": 1,
+    "batch_size": 8,
+    "max_train_batches": 2,
+    "val_fraction": 0.5,
+    "threads": 1,
+    "torchscript": False,
+}
+
+
 def test_tiny_run_end_to_end_then_resumes_without_redoing(tmp_path, monkeypatch):
     cfg = LKOConfig(
         name="tiny",
@@ -153,15 +164,7 @@ def test_tiny_run_end_to_end_then_resumes_without_redoing(tmp_path, monkeypatch)
         kinds=["corridor", "hall"],
         include_all=False,
         collect={"worlds": 2, "seed": 3, "expert": {"n_waypoints": 2, "max_steps": 40}},
-        train={
-            "model": {"kind": "navcnn", "size": "compact", "overrides": {}},
-            "epochs": 1,
-            "batch_size": 8,
-            "max_train_batches": 2,
-            "val_fraction": 0.5,
-            "threads": 1,
-            "torchscript": False,
-        },
+        train=TINY_TRAIN,
         eval={"episodes": 2, "seed": 5, "config": {"time_base": 3.0, "time_per_m": 0.0}},
     )
     rep = lko.run(cfg, workers=1, log=lambda m: None)
@@ -193,15 +196,7 @@ def test_tiny_dagger_round_drives_the_round0_model_and_is_judged_by_its_own_cell
         kinds=["corridor", "hall"],
         include_all=False,
         collect={"worlds": 2, "seed": 3, "expert": {"n_waypoints": 2, "max_steps": 30}},
-        train={
-            "model": {"kind": "navcnn", "size": "compact", "overrides": {}},
-            "epochs": 1,
-            "batch_size": 8,
-            "max_train_batches": 2,
-            "val_fraction": 0.5,
-            "threads": 1,
-            "torchscript": False,
-        },
+        train=TINY_TRAIN,
         eval={"episodes": 1, "seed": 5, "classic": False, "cells": "unseen",
               "config": {"time_base": 2.0, "time_per_m": 0.0}},
     )  # fmt: skip

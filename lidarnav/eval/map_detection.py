@@ -88,12 +88,10 @@ def prf(detected: np.ndarray, truth: np.ndarray, resolution: float, tolerance: f
         d_det = ndimage.distance_transform_edt(~detected) * resolution if n_det else np.full(truth.shape, np.inf)
         out["recall"] = float(np.count_nonzero(truth & (d_det <= tol))) / n_true
     p, r = out["precision"], out["recall"]
-    if p is not None and r is not None:
+    if p is None or r is None:  # nothing claimed but something to find, or only false alarms
+        out["f1"] = 0.0
+    else:
         out["f1"] = 0.0 if p + r == 0 else 2 * p * r / (p + r)
-    elif p is None and r is not None:
-        out.update(precision=None, f1=0.0)  # nothing claimed, something to find
-    elif r is None and p is not None:
-        out.update(f1=0.0)  # only false alarms
     return out
 
 

@@ -318,11 +318,14 @@ def eval_config(cfg: LKOConfig):
         raise ConfigError(f"lko {cfg.name}: eval.config: {e}") from e
 
 
-def _key(section: BaseModel, exclude=()) -> str:
+def _hash(d) -> str:
     import hashlib
 
-    d = section.model_dump(mode="json", exclude=set(exclude))
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:10]
+
+
+def _key(section: BaseModel, exclude=()) -> str:
+    return _hash(section.model_dump(mode="json", exclude=set(exclude)))
 
 
 def data_dir(cfg: LKOConfig) -> Path:
@@ -334,10 +337,8 @@ def data_dir(cfg: LKOConfig) -> Path:
 def runs_dir(cfg: LKOConfig) -> Path:
     """Where the folds' expert-only (round-0) models live: beside the recipes' folders, keyed by what they
     depend on (collect, train, extra_train_kinds), so a DAgger recipe starts from its expert-only twin's models."""
-    import hashlib
-
     d = {"collect": cfg.collect.model_dump(mode="json"), "train": cfg.train, "extra": cfg.extra_train_kinds}
-    return Path(cfg.out).parent / f"runs_{hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:10]}"
+    return Path(cfg.out).parent / f"runs_{_hash(d)}"
 
 
 def shared_dir(cfg: LKOConfig) -> Path:
@@ -384,10 +385,10 @@ def eval_stage(cfg: LKOConfig, workers: int = 1, log=print) -> dict:
         model = fold_model(cfg, fold)
         if not model.exists():
             raise ConfigError(f"lko {cfg.name}: fold {fold} has no trained model at {model} (run the train stage)")
+        name = model.parent.name  # <fold> or <fold>_r<R>: a cell is one model's
         for k in cfg.kinds:
             if cfg.eval.cells == "unseen" and k in kinds:
                 continue
-            name = fold if not cfg.dagger.rounds else f"{fold}_r{cfg.dagger.rounds}"  # a cell is one model's
             cells[(fold, k)] = _cell(cfg, name, k, "il-cnn", model, workers, episodes, ecfg)
             log(f"[lko {cfg.name}] {fold} on {k}: success {cells[(fold, k)]['success']}")
     for ref in cfg.eval.reference:

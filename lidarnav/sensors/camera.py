@@ -201,8 +201,12 @@ class Camera(Sensor):
             img = np.clip(img + self.rng.normal(0, c.noise_std, img.shape), 0, 255)
         return img.astype(np.uint8), depth.reshape(c.height, c.width).astype(np.float32)
 
+    def view(self, packed, scene_id: int, state) -> np.ndarray:
+        """The clean RGB frame the camera sees at ``state`` (a subclass that moves the camera overrides this)."""
+        return self.render(packed, scene_id, self.mount.world_origin(state))[0]
+
     def read(self, packed, scene_id: int, state) -> np.ndarray:
-        img, _ = self.render(packed, scene_id, self.mount.world_origin(state))
+        img = self.view(packed, scene_id, state)
         f = self.faults
         if f.any and f.active(state.t):
             if f.blackout:

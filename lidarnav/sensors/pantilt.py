@@ -100,9 +100,7 @@ class PanTiltCamera(Camera):
         if not math.isfinite(value):
             raise SensorError(f"pan-tilt {what} target must be finite, got {value!r}")
         lo, hi = math.radians(lo_deg), math.radians(hi_deg)
-        if lo - 1e-12 <= value <= hi + 1e-12:
-            return min(max(value, lo), hi)
-        if clip:
+        if clip or lo - 1e-12 <= value <= hi + 1e-12:
             return min(max(value, lo), hi)
         raise SensorError(
             f"pan-tilt {what} target {math.degrees(value):.2f}° is outside the joint's range [{lo_deg:g}°, {hi_deg:g}°]"
@@ -176,16 +174,10 @@ class PanTiltCamera(Camera):
         origin[3] += self.pan
         return self.render(packed, scene_id, origin)
 
-    def read(self, packed, scene_id: int, state) -> np.ndarray:
+    def view(self, packed, scene_id: int, state) -> np.ndarray:
+        """The frame at ``state``: the joints moved on to its time stamp first (``read`` adds the faults)."""
         self.advance(state.t)
-        img, _ = self.render_at(packed, scene_id, state)
-        f = self.faults
-        if f.any and f.active(state.t):
-            if f.blackout:
-                img = np.zeros_like(img)
-            elif f.drop_prob > 0:
-                img[self.rng.random(img.shape[:2]) < f.drop_prob] = 0
-        return self._freeze(img, state.t)
+        return self.render_at(packed, scene_id, state)[0]
 
 
 def base_pose_from_camera(R: np.ndarray, t: np.ndarray, T_base_optical: np.ndarray) -> tuple[float, float, float]:
