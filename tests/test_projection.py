@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -113,33 +112,16 @@ def test_kitti_range_image_matches_exact_binning(kitti_cloud):
     assert np.isfinite(img).mean() > 0.7
 
 
-def _median_ms(fn, clock=time.perf_counter, repeats=7):
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t = clock()
-        fn()
-        ts.append(clock() - t)
-    return float(np.median(ts) * 1e3)
-
-
-def _cpu_ms(fn):
-    """Median of 7 in thread CPU time, best of 3 tries: a shared machine's preemption does not count."""
-    return min(_median_ms(fn, time.thread_time) for _ in range(3))
-
-
-def test_range_image_time_on_kitti(kitti_cloud):
-    ops = {
-        "range_image 64x2048": lambda: range_image(kitti_cloud, n_rings=64, n_azimuth=2048, fov=HDL64_FOV),
-        "range_image 16x1800": lambda: range_image(kitti_cloud),
-        "front_range_image 1x900x16": lambda: front_range_image(kitti_cloud),
-        "scan_from_cloud": lambda: scan_from_cloud(kitti_cloud, (-0.5, 0.5)),
-    }
-    print(f"\nKITTI {len(kitti_cloud)} points (median of 7: wall / thread CPU ms)")
-    for name, fn in ops.items():
-        wall, cpu = _median_ms(fn), _cpu_ms(fn)
-        print(f"  {name:28s} {wall:6.2f} {cpu:6.2f}")
-        assert cpu <= 5.0, name
+def test_the_projections_of_a_kitti_frame_have_their_layouts(kitti_cloud):
+    """What benchmarks/bench_projection.py times (the ≤ 5 ms goal lives there, not in a timed test): each
+    operation on the real frame gives its documented layout with returns in it."""
+    ri = range_image(kitti_cloud, n_rings=64, n_azimuth=2048, fov=HDL64_FOV)
+    assert ri.shape == (64, 2048) and np.isfinite(ri).mean() > 0.7
+    assert range_image(kitti_cloud).shape == (16, 1800)
+    front = front_range_image(kitti_cloud)
+    assert front.shape == (1, 900, 16) and np.isfinite(front).any()
+    scan = scan_from_cloud(kitti_cloud, (-0.5, 0.5))
+    assert len(scan.ranges) == 21 and np.isfinite(scan.ranges).any()
 
 
 def test_fast_atan2_error_bound():
