@@ -4,7 +4,6 @@ pursuit (L-shaped path, rotate to heading, collision stop) and the PID / wheel-s
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -280,20 +279,17 @@ def test_lidar_mount_moves_the_points():
     assert scan_points_base(scan, (-0.1, 0.2, math.pi / 2)) == pytest.approx(np.array([[-0.1, 2.2]]))
 
 
-def test_dwa_step_time_is_small():
-    """The benchmark measures the budget (<= 5 ms); here a loose bound guards against regressions."""
+def test_dwa_step_is_deterministic_and_within_limits():
+    """Its time is measured by benchmarks/bench_controllers.py and bench_budgets.py (a speed goal is not a test)."""
     d = DWA(robot="p3dx")
     rng = np.random.default_rng(0)
     scan = scan_of(rng.uniform(0.6, 4.0, 360))
     obs = Observation(0.0, (0.0, 0.0, 0.0), (0.8, 0.2), scan)
     goal = Goal(6.0, 1.0)
-    d.act(obs, goal)
-    times = []
-    for _ in range(30):
-        t0 = time.perf_counter()
-        d.act(obs, goal)
-        times.append(time.perf_counter() - t0)
-    assert np.median(times) < 0.025
+    a, b = d.act(obs, goal), d.act(obs, goal)
+    assert (a.v, a.omega) == (b.v, b.omega)
+    r = preset("p3dx")
+    assert -r.max_v - 1e-9 <= a.v <= r.max_v + 1e-9 and abs(a.omega) <= r.max_omega + 1e-9
 
 
 # -- DWA closed loop --------------------------------------------------------------------------

@@ -6,10 +6,8 @@ import functools
 import hashlib
 import json
 import os
-import statistics
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -400,16 +398,6 @@ def test_maze_is_a_perfect_maze(seed):
     # a perfect maze: the open passages form a spanning tree of the cells
     assert passages == nx * ny - 1
     assert len({root(a) for a in range(nx * ny)}) == 1
-
-
-def test_generation_is_fast():
-    for kind in KINDS:
-        times = []
-        for seed in (21, 22, 23):
-            t0 = time.perf_counter()
-            generate(kind, seed)
-            times.append(time.perf_counter() - t0)
-        assert statistics.median(times) < 1.0, (kind, times)
 
 
 # -- the repair step -----------------------------------------------------------------------------------------

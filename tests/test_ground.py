@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -132,29 +131,7 @@ def test_ransac_kitti_fractions(kitti):
         assert nz > math.cos(math.radians(5))
 
 
-def _median_ms(fn, clock=time.perf_counter, repeats=7):
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t = clock()
-        fn()
-        ts.append(clock() - t)
-    return float(np.median(ts) * 1e3)
-
-
-def test_ground_time_on_kitti_frame(kitti):
-    _, cloud, _ = kitti[0]
-    assert len(cloud) > 120_000
-    stages = {
-        "ground_linefit": GroundLineFit(sensor_height=KITTI_HEIGHT),
-        "ground_ransac": GroundRansac(sensor_height=KITTI_HEIGHT, distance_threshold=0.2),
-    }
-    print(f"\nKITTI {len(cloud)} points (median of 7: wall / thread CPU ms)")
-    for name, stage in stages.items():
-        wall = _median_ms(lambda s=stage: s(cloud))
-        cpu = min(_median_ms(lambda s=stage: s(cloud), time.thread_time) for _ in range(3))
-        print(f"  {name:16s} {wall:6.2f} {cpu:6.2f}")
-        assert cpu <= 30.0, name
+# the segmentation time on a KITTI frame (budget 30 ms thread CPU) is measured by benchmarks/bench_budgets.py
 
 
 # ---------------------------------------------------------------------------------------------------------

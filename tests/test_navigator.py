@@ -109,3 +109,24 @@ def test_scan_matching_localisation_beats_drifting_odometry():
 def test_bad_localization_is_a_config_error():
     with pytest.raises(Exception, match="localization"):
         NavigatorConfig(localization="gps")
+
+
+def _cul_de_sac() -> Scene:
+    """A 3 m corridor (y 0-3) whose far end (x = 16) is closed; the goal lies beyond it, reached through the hall
+    above (y 3-10): seen from the start the corridor looks open (its end is 15 m off, past the 10 m LiDAR)."""
+    s = Scene(bounds=(0.0, 0.0, 24.0, 10.0), ceiling_z=3.0)
+    for x0, y0, x1, y1 in ((0, 0, 24, 0.1), (0, 9.9, 24, 10), (0, 0, 0.1, 10), (23.9, 0, 24, 10),
+                           (3.0, 3.0, 16.0, 3.1), (15.9, 0.1, 16.0, 3.0)):  # fmt: skip
+        s.add(Solid.rect(x0, y0, x1, y1))
+    return s
+
+
+def test_a_detour_found_on_the_way_is_driven_without_recoveries():
+    # when the closed end comes into range the path to go jumps from ~14 m to ~25 m; measured against the best
+    # distance of the first path, driving back and round would look like no progress for ~20 s and set off the
+    # recoveries; the detour rule restarts the measure on the new path
+    nav = Navigator(_cul_de_sac(), "p3dx", NavigatorConfig(time_limit=150.0, localization="ground_truth"))
+    res = nav.run((1.0, 1.5, 0.0), Goal(20.0, 1.5))
+    assert res.success, res
+    assert res.recoveries == 0, res
+    assert res.path_length_m > 24.0  # it drove the way round, not through the wall

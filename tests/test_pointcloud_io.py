@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import struct
-import time
 
 import numpy as np
 import pytest
@@ -153,18 +152,13 @@ def test_small_gicp_ply(data_dir):
     assert len(tgt) > 60_000 and "scalar_intensity" in tgt.fields
 
 
-def test_kitti_frame_as_binary_pcd_reads_fast(data_dir, tmp_path):
+def test_kitti_frame_round_trips_through_binary_pcd(data_dir, tmp_path):
     f = data_dir / "kitti_odometry_seq00_frames" / "velodyne" / "000001.bin"
     if not f.is_file():
         pytest.skip("KITTI frame not present")
     c = read_cloud(f)
     p = write_cloud(tmp_path / "frame.pcd", c, format="binary")
-    best = np.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        back = read_cloud(p)
-        best = min(best, time.perf_counter() - t0)
-    assert best < 0.1, f"binary PCD read of {len(c)} points took {best:.3f} s"
+    back = read_cloud(p)  # its time (budget 0.1 s) is measured by benchmarks/bench_budgets.py
     assert_same_cloud(back, c, exact_bits=True)
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import bz2
 import math
-import time
 
 import numpy as np
 import pytest
@@ -145,14 +144,12 @@ def test_carmen_round_trip(tmp_path_factory, ranges, pose, t):
     assert np.allclose(s.laser_offset, 0.0, atol=1e-5)
 
 
-def test_real_carmen_logs_counts_and_speed():
+def test_real_carmen_logs_counts():
+    # its parse time (budget 20 s) is measured by benchmarks/bench_budgets.py, not here
     path = _need(RADISH / "intel.clf.bz2")
-    t0 = time.perf_counter()
     log = read_carmen(path)
-    dt = time.perf_counter() - t0
     assert len(log) == 13631 and log.scans[0].ranges.shape == (180,)
     assert log.meta["odom"].shape[0] == 26915
-    assert dt < 20.0  # a few seconds on a quiet machine
     # scans stay in file order: intel's ipc timestamps jitter backwards 631 times, the file order is the true one
     assert np.mean(np.diff(log.times) >= 0) > 0.95
     assert np.linalg.norm(np.diff(log.odometry[:, :2], axis=0), axis=1).sum() < 600.0

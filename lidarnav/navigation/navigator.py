@@ -10,11 +10,12 @@ true world (experts and oracles only, ``--privileged-map``: no real robot has it
 A goal is reached within ``xy_goal_tolerance`` (and
 ``yaw_goal_tolerance`` when the goal has a yaw) and, with ``stopped_goal_check`` (Nav2's stopped goal
 checker), only once the robot is at rest (``trans_stopped_velocity``, ``rot_stopped_velocity``).
-Progress is checked: without ``progress_distance`` of progress in ``progress_timeout`` seconds the
-recoveries run in order — rotate in place, back up, clear the costmap around the robot and re-plan — at
-most ``max_recoveries`` times. A start inside the
-inflation zone is handled by planning from the nearest free cell (``start_tolerance``) and letting the
-controller drive out of it, not by failing.
+Progress is checked along the global path: without ``progress_distance`` less still to drive in
+``progress_timeout`` seconds the recoveries run in order — rotate in place, back up, clear the costmap
+around the robot and re-plan — at most ``max_recoveries`` times. A re-plan that adopts a longer way round
+(a detour) restarts the measure on the new path, so a robot driving a detour is not taken for a stuck one.
+A start inside the inflation zone is handled by planning from the nearest free cell (``start_tolerance``) and
+letting the controller drive out of it, not by failing.
 
 Localisation (:mod:`lidarnav.navigation.localization`): "scan_matching" (default: the wheel odometry corrected
 by PL-ICP matches of each scan against the last keyframe scan), "odometry" (wheel odometry, drifting),
@@ -542,6 +543,11 @@ class Navigator:
                 last_plan_t = t
                 if r2.success:
                     path = r2.path
+                    # a detour (the new path is longer than the best distance still to drive) restarts the
+                    # progress measure on it: driving a longer way round an obstacle that appeared is progress
+                    detour = _remaining(path, pose)
+                    if math.isfinite(detour) and detour > best_dist:
+                        best_dist = detour
             if recovery:
                 cmd = recovery.pop(0)
             else:
