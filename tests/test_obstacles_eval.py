@@ -49,6 +49,34 @@ def test_movers_walk_ping_pong_are_seen_and_yield_to_the_robot():
         Mover(0, tmpl, np.array([(1.0, 1.0), (1.0, 1.0)]), 1.0)
 
 
+@pytest.mark.parametrize("turn_back_after", [None, 2.0])
+def test_a_held_mover_turns_back_after_its_wait_or_waits_for_ever(turn_back_after):
+    from lidarnav.sim.simulator import Simulator
+
+    sc = corridor()
+    tmpl = Solid.circle(6.0, -2.0, 0.25, 0.0, 1.75, "furniture", "person")
+    sc.add(tmpl)
+    m = Mover(len(sc.solids) - 1, tmpl, np.array([(6.0, -2.0), (6.0, 2.5)]), 1.0, radius=0.25,
+              turn_back_after=turn_back_after)  # fmt: skip
+    sim = Simulator(sc, "crawler", {}, dt=0.1)
+    Movers(sc, [m]).attach(sim)
+    sim.reset((6.0, 1.0, 0.0))  # the robot stands in the person's way
+    ys = []
+    for _ in range(80):
+        sim.step(Command(0.0, 0.0))
+        ys.append(sc.solids[-1].center[1])
+    stop = ys[30]  # it reached the robot's yield ring after ~2 s and stopped there
+    assert max(ys) <= stop + 1e-9
+    if turn_back_after is None:
+        assert ys[-1] == pytest.approx(stop)  # both stand: the deadlock the turn-back rule removes
+    else:
+        assert min(ys[40:]) < stop - 1.0  # it walked back down the aisle after waiting
+    sim.reset((6.0, 1.0, 0.0))
+    assert m.direction == 1.0 and m.held == 0.0
+    with pytest.raises(ConfigError, match="turn_back_after"):
+        Mover(0, tmpl, np.array([(1.0, 1.0), (1.0, 3.0)]), 1.0, turn_back_after=0.0)
+
+
 @pytest.mark.slow
 def test_episodes_are_seeded_low_and_on_the_route():
     from lidarnav.eval.obstacles import LIDAR_HEIGHT, make_episode

@@ -7,7 +7,10 @@ solids in ``scene.solids`` with translated copies and bumping the scene's versio
 it: the sensors see the new positions and the collision check judges against them. A mover **yields**: it does
 not take a step that would bring its footprint within ``yield_distance`` of the robot's bounding circle (people
 and forklift drivers stop for a robot; a robot standing still is never run over — a collision is the robot
-driving into a mover). Seeded and deterministic: the same seed gives the same motion for the same robot motion.
+driving into a mover). A mover held that way for ``turn_back_after`` seconds turns back along its path (a person
+who meets a robot in an aisle does not wait for ever; without it the mover and a robot waiting for it both stand
+until the robot gives up — ``None`` keeps that old behaviour). Seeded and deterministic: the same seed gives the
+same motion for the same robot motion.
 """
 
 from __future__ import annotations
@@ -31,6 +34,9 @@ class Mover:
     kind: str = "person"
     s: float = 0.0  # distance travelled along the ping-pong path
     radius: float = 0.3  # its bounding radius (for the yield check)
+    turn_back_after: float | None = 3.0  # s held by the robot before it turns back (None: it waits for ever)
+    direction: float = 1.0  # +1 forward along the ping-pong path, -1 back
+    held: float = 0.0  # s it has been held so far
 
     def __post_init__(self) -> None:
         self.path = np.asarray(self.path, float).reshape(-1, 2)
@@ -38,6 +44,8 @@ class Mover:
             raise ConfigError(f"Mover {self.kind}: needs >= 2 finite waypoints")
         if not (math.isfinite(self.speed) and self.speed >= 0):
             raise ConfigError(f"Mover {self.kind}: speed must be >= 0, got {self.speed!r}")
+        if self.turn_back_after is not None and not (math.isfinite(self.turn_back_after) and self.turn_back_after > 0):
+            raise ConfigError(f"Mover {self.kind}: turn_back_after must be > 0 s or None, got {self.turn_back_after!r}")
         seg = np.hypot(*np.diff(self.path, axis=0).T)
         self._cum = np.concatenate([[0.0], np.cumsum(seg)])
         if self._cum[-1] <= 0:
@@ -74,19 +82,24 @@ class Movers:
 
     def reset(self) -> None:
         for m, s0 in zip(self.movers, self._s0, strict=True):
-            m.s = s0
+            m.s, m.direction, m.held = s0, 1.0, 0.0
             self.scene.solids[m.index] = m.solid_at(m.s)
         self.scene._version += 1
 
     def advance(self, dt: float, robot_xy: tuple[float, float]) -> None:
-        """Move every mover by ``dt`` seconds unless that brings it within its yield distance of the robot."""
+        """Move every mover by ``dt`` seconds unless that brings it within its yield distance of the robot (then
+        it waits, and turns back once it has waited ``turn_back_after`` seconds)."""
         rx, ry = robot_xy
         changed = False
         for m in self.movers:
-            s1 = m.s + m.speed * dt
+            s1 = m.s + m.direction * m.speed * dt
             x, y = m.position(s1)
             if math.hypot(x - rx, y - ry) < m.radius + self.robot_radius + m.yield_distance:
+                m.held += dt
+                if m.turn_back_after is not None and m.held >= m.turn_back_after - 1e-9:
+                    m.direction, m.held = -m.direction, 0.0
                 continue
+            m.held = 0.0
             m.s = s1
             self.scene.solids[m.index] = m.solid_at(s1)
             changed = True
