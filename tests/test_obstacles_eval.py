@@ -133,3 +133,35 @@ def test_the_global_path_keeps_off_gaps_the_dwa_circle_cannot_pass():
             assert nav.plan_inscribed_radius == pytest.approx(cc.footprint_radius + cc.footprint_padding)
     assert abs(ys["inscribed"]) < 0.2  # what the old setting did: through the gap
     assert ys["dwa circle"] > 2.3  # around the wall's open end
+
+
+@pytest.mark.parametrize(("p", "want"), [((5.0, 0.0), 0.0), ((5.0, 0.8), 0.3), ((10.4, 0.0), 0.5),
+                                         ((10.2, 0.9), 0.5), ((-0.9, -0.5), 0.0)])  # fmt: skip
+def test_lane_distance_is_to_the_swept_rectangle(p, want):
+    from lidarnav.eval.obstacles import _lane_distance
+
+    # a 1.8 x 1.0 m box driving from (0, 0) to (9, 0) sweeps x -0.9..9.9, y -0.5..0.5
+    assert _lane_distance(p, (0.0, 0.0), (9.0, 0.0), 0.9, 0.5) == pytest.approx(want, abs=1e-9)
+    # the same lane turned by 90 degrees
+    assert _lane_distance((-p[1], p[0]), (0.0, 0.0), (0.0, 9.0), 0.9, 0.5) == pytest.approx(want, abs=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [6007, 6060])
+def test_forklift_lanes_keep_clear_of_the_goal(seed):
+    """Development seeds whose forklift shuttled across (6007) or beside (6060) the goal without the rule: with it
+    the lane keeps FORKLIFT_GOAL_CLEARANCE from the goal (or there is no forklift); the people are the same."""
+    from lidarnav.eval.obstacles import FORKLIFT_GOAL_CLEARANCE, _lane_distance, make_episode
+
+    def lanes_of(movers, goal):
+        return [_lane_distance(goal, m.path[0], m.path[-1], 0.9, 0.5) for m in movers if m.kind == "forklift"]
+
+    _, _, goal, old, _ = make_episode(seed, dynamic=True, lanes="anywhere")
+    _, _, goal2, new, _ = make_episode(seed, dynamic=True)
+    assert goal2 == goal
+    assert min(lanes_of(old, goal)) < 0.3  # the case the rule is for
+    assert all(d >= FORKLIFT_GOAL_CLEARANCE for d in lanes_of(new, goal))
+    people = [(m.path.tolist(), m.speed, m.s) for m in old if m.kind == "person"]
+    assert people == [(m.path.tolist(), m.speed, m.s) for m in new if m.kind == "person"]
+    with pytest.raises(ConfigError, match="lanes"):
+        make_episode(seed, dynamic=True, lanes="nowhere")

@@ -33,6 +33,10 @@ def obstacles(
     safety: bool = typer.Option(False, "--safety", help="the collision monitor before the motors (recoveries too)"),
     ray: bool = typer.Option(False, "--ray", help="run the episodes as Ray tasks on a local Ray of --workers CPUs"),
     ray_address: str | None = typer.Option(None, "--ray-address", help="run them on this Ray cluster"),
+    lanes_anywhere: bool = typer.Option(
+        False, "--forklift-lanes-anywhere",
+        help="episodes before the lane rule: a forklift lane may cross the goal (for comparison with old figures)",
+    ),
     json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
 ) -> None:
     """Floor-level obstacles (pallets, forks, boxes 0.1-0.3 m) in generated warehouses; the last line is a JSON
@@ -43,6 +47,7 @@ def obstacles(
         summary, recs = evaluate(
             sensor, episodes, seed, dynamic, workers, records, progress=not json_only, safety=safety,
             backend="ray" if (ray or ray_address) else "local", ray_address=ray_address,
+            lanes="anywhere" if lanes_anywhere else "clear_of_goal",
         )  # fmt: skip
     except LidarnavError as e:
         typer.secho(f"error: {e}", fg="red", err=True)

@@ -16,8 +16,13 @@ r = 0.25 m, 1.75 m tall, 0.8–1.4 m/s) walking back and forth across or along t
 forklifts (1.0 × 1.8 m, 2 m tall, 0.6–1.2 m/s) driving back and forth along it over up to 6 m (on it or up to 0.8 m
 to one side), each at a seeded point of the route; a mover's path is shortened (to 1.5 m) until it is free of static
 solids, and a mover with no free place is left out (``info["movers"]`` lists those placed; in the small warehouse's
-2.5 m aisles a forklift fits in about one episode in four). Movers yield (they stop rather than walk into the robot:
-see :mod:`lidarnav.sim.movers`), so a collision is the robot driving into something.
+2.5 m aisles a forklift fits in about one episode in four). Movers yield (they stop rather than walk into the robot,
+and turn back after 3 s held: see :mod:`lidarnav.sim.movers`), so a collision is the robot driving into something.
+A forklift's lane (the rectangle its footprint sweeps) keeps :data:`FORKLIFT_GOAL_CLEARANCE` from the goal (the
+inspection point): a robot standing at the goal must not stand in a forklift lane. Without that rule (``lanes=
+"anywhere"``, the episodes measured before 2026-12-24 17:00 UTC) 7 of the 100 development episodes 6000-6099 put
+the goal in or beside the lane, and 4 of the 7 dynamic failures there were those: the forklift shuttling past the
+goal keeps re-marking the cells beside it, and the robot cannot settle within 0.25 m of it.
 
 **Robot** (:func:`navigator_config`): the ``crawler`` through the realism layer; the robot's own map
 (``map="sensed"``: no prior map; the obstacles are new clutter), localisation ``scan_matching`` on the planar scan;
@@ -42,6 +47,10 @@ from lidarnav.errors import ConfigError
 
 SENSORS = ("3d", "2d")
 LIDAR_HEIGHT = 0.35  # m: the 2D LiDAR's mounting height
+# m between a forklift's swept lane and the goal: the crawler's bounding radius (0.43) + the goal tolerance (0.25)
+# + 5 cm, so the robot anywhere within tolerance of the goal is out of the lane
+FORKLIFT_GOAL_CLEARANCE = 0.73
+LANES = ("clear_of_goal", "anywhere")
 
 
 def _true_planner_costmap(scene, robot, margin: float = 0.05):
@@ -96,12 +105,17 @@ def make_episode(
     n_people: int = 3,
     n_forklifts: int = 1,
     scene_name: str = "small",
+    lanes: str = "clear_of_goal",
 ):
-    """(true scene, start pose, goal xy, movers (list of :class:`~lidarnav.sim.movers.Mover`), info)."""
+    """(true scene, start pose, goal xy, movers (list of :class:`~lidarnav.sim.movers.Mover`), info).
+    ``lanes``: ``"clear_of_goal"`` (forklift lanes keep :data:`FORKLIFT_GOAL_CLEARANCE` from the goal) or
+    ``"anywhere"`` (the episodes before that rule; people are placed the same way under both)."""
     from lidarnav.eval.mapbuild import SCENES
     from lidarnav.robot import preset
     from lidarnav.world.generators import generate
 
+    if lanes not in LANES:
+        raise ConfigError(f"obstacles episode: lanes must be one of {LANES}, got {lanes!r}")
     robot = preset("crawler")
     scene = generate("warehouse", int(world_seed), **SCENES[scene_name])
     start_xy, goal = scene.start.center, scene.goal.center
@@ -138,7 +152,8 @@ def make_episode(
     movers: list = []
     if dynamic:
         for j in range(n_people + n_forklifts):
-            m = _place_mover(scene, robot, rng, route, cum, start_xy, j, j < n_people)
+            keep_off = goal if lanes == "clear_of_goal" else None
+            m = _place_mover(scene, robot, rng, route, cum, start_xy, j, j < n_people, keep_off)
             if m is not None:
                 scene.add(m.solid_at(m.s))
                 movers.append(m)
@@ -151,9 +166,22 @@ def make_episode(
     return scene, (float(start_xy[0]), float(start_xy[1]), float(yaw0)), (float(goal[0]), float(goal[1])), movers, info
 
 
-def _place_mover(scene, robot, rng, route, cum, start_xy, j: int, person: bool):
+def _lane_distance(p, a, b, along: float, across: float) -> float:
+    """Distance from ``p`` to the rectangle a box of half-length ``along`` and half-width ``across``, heading
+    a → b, sweeps driving from ``a`` to ``b`` (0 inside)."""
+    a, b, p = (np.asarray(v, float) for v in (a, b, p))
+    d = b - a
+    L = float(np.hypot(*d))
+    u = d / L
+    w = p - (a + b) / 2
+    lon, lat = abs(float(w @ u)) - (L / 2 + along), abs(float(w[0] * -u[1] + w[1] * u[0])) - across
+    return float(np.hypot(max(lon, 0.0), max(lat, 0.0)))
+
+
+def _place_mover(scene, robot, rng, route, cum, start_xy, j: int, person: bool, keep_off=None):
     """A mover at a seeded point of the route: a person walking across it or along it, a forklift driving along
-    it (offset to one side); its path is shortened until it is free of static solids (None: no place found)."""
+    it (offset to one side); its path is shortened until it is free of static solids (None: no place found).
+    ``keep_off``: a point (the goal) a forklift's lane keeps :data:`FORKLIFT_GOAL_CLEARANCE` from."""
     from lidarnav.sim.movers import Mover
     from lidarnav.world.scene import Solid
 
@@ -188,6 +216,10 @@ def _place_mover(scene, robot, rng, route, cum, start_xy, j: int, person: bool):
                 s=float(rng.uniform(0, 2 * half)),
             )
             if any(_overlaps(scene, m.solid_at(v), 0.02) for v in np.linspace(0, 2 * half, 9)):
+                continue
+            if not person and keep_off is not None and _lane_distance(keep_off, a, b, 0.9, 0.5) < (
+                FORKLIFT_GOAL_CLEARANCE
+            ):
                 continue
             x0, y0 = m.position(m.s)
             if math.hypot(x0 - start_xy[0], y0 - start_xy[1]) < rad + robot.bounding_radius + 1.0:
@@ -240,7 +272,9 @@ def run_episode(spec: dict) -> dict:
     from lidarnav.sim.movers import Movers
 
     t0 = time.perf_counter()
-    scene, start, goal, movers, info = make_episode(int(spec["world_seed"]), bool(spec.get("dynamic", False)))
+    lanes = spec.get("lanes", "clear_of_goal")
+    scene, start, goal, movers, info = make_episode(int(spec["world_seed"]), bool(spec.get("dynamic", False)),
+                                                    lanes=lanes)  # fmt: skip
     cfg = navigator_config(spec["sensor"], bool(spec.get("safety", False)))
     nav = Navigator(scene, preset("crawler"), cfg, seed=int(spec["world_seed"]))
     if movers:
@@ -280,22 +314,29 @@ def evaluate(
     safety: bool = False,
     backend: str = "local",
     ray_address: str | None = None,
+    lanes: str = "clear_of_goal",
 ) -> tuple[dict, list[dict]]:
     """Episodes ``seed .. seed + episodes - 1`` (world seeds); (summary, records). ``safety``: the collision
     monitor (:mod:`lidarnav.navigation.safety`) between every command, recoveries included, and the motors.
-    ``backend`` / ``ray_address``: as :func:`lidarnav.eval.runner.run_tasks` (same records either way)."""
+    ``backend`` / ``ray_address``: as :func:`lidarnav.eval.runner.run_tasks` (same records either way).
+    ``lanes``: as :func:`make_episode` (part of every task's spec, so a record file of the other rule is not
+    resumed into this one)."""
     from lidarnav.eval.runner import run_tasks
 
     if sensor not in SENSORS:
         raise ConfigError(f"eval obstacles: sensor must be one of {SENSORS}, got {sensor!r}")
+    if lanes not in LANES:
+        raise ConfigError(f"eval obstacles: lanes must be one of {LANES}, got {lanes!r}")
     if not (isinstance(episodes, int) and episodes >= 1):
         raise ConfigError(f"eval obstacles: episodes must be >= 1, got {episodes!r}")
     tasks = [
         {
-            "key": f"{sensor}/{'dynamic' if dynamic else 'static'}/{seed + i}{'/safety' if safety else ''}",
+            "key": f"{sensor}/{'dynamic' if dynamic else 'static'}/{seed + i}{'/safety' if safety else ''}"
+            f"{'/lanes-anywhere' if lanes == 'anywhere' else ''}",
             "sensor": sensor,
             "world_seed": seed + i,
             "dynamic": bool(dynamic),
+            "lanes": lanes,
             **({"safety": True} if safety else {}),
         }
         for i in range(episodes)
@@ -321,6 +362,7 @@ def evaluate(
         "sensor": sensor,
         "dynamic": bool(dynamic),
         "safety": bool(safety),
+        "lanes": lanes,
         "seeds": [seed, seed + episodes - 1],
     }
     return summary, recs
