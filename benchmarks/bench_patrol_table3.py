@@ -32,6 +32,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from lidarnav.eval.cli_patrol import ensure_map  # noqa: E402
+from lidarnav.eval.obstacles import plan_radius  # noqa: E402
 from lidarnav.eval.patrol import (  # noqa: E402
     PatrolConfig,
     RoutePoint,
@@ -118,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
         c, s = math.cos(dyaw), math.sin(dyaw)
         for tx, ty, tyaw in PAPER_TARGETS:
             wx, wy = dx + c * tx - s * ty, dy + s * tx + c * ty
-            sx, sy = snap(check, wx, wy, robot.inscribed_radius)
+            sx, sy = snap(check, wx, wy, plan_radius())
             tgt = RoutePoint(f"({tx:g},{ty:g},pi)", sx, sy, round(math.remainder(dyaw + tyaw, 2 * math.pi), 4))
             pc = PatrolConfig(scene=a.scene, seed=a.seed, laps=a.n, planner=a.planner)
             res = run_patrol(pc, d, [tgt, dock])
@@ -139,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"two-point {tgt.name}: {stats(go)} / back {stats(back)}", flush=True)
     if not a.skip_multi:
         for k in range(1, 5):
-            pts = auto_route(grid, unknown, (dx, dy), 6, 1000 * a.seed + k, robot.inscribed_radius)
+            pts = auto_route(grid, unknown, (dx, dy), 6, 1000 * a.seed + k, plan_radius())
             pc = PatrolConfig(scene=a.scene, seed=a.seed, laps=a.multi_laps, planner=a.planner)
             res = run_patrol(pc, d, pts)
             st = stats(res.arrivals)

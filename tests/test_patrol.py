@@ -105,3 +105,15 @@ def test_patrol_on_a_map_of_the_small_warehouse(tmp_path):
     assert s["mean_err_x_m"] < 0.08 and s["mean_err_y_m"] < 0.08 and s["mean_err_yaw_rad"] < 0.1
     with pytest.raises(ConfigError, match="built for seed 5"):
         run_patrol(PatrolConfig(scene="small", seed=6), tmp_path, pts)
+
+
+def test_patrol_plans_and_checks_points_with_the_dwa_circle():
+    """The global path and the route check use the circle the DWA checks (0.48 m), not the inscribed 0.25 m: a point
+    0.3-0.48 m from a shelf is one the planner would send the robot to and the DWA would never let it stop at."""
+    from lidarnav.eval.obstacles import plan_radius
+    from lidarnav.eval.patrol import PatrolConfig, patrol_navigator_config
+    from lidarnav.robot import preset
+
+    r = plan_radius()
+    assert r > preset("crawler").inscribed_radius + 0.2
+    assert patrol_navigator_config(PatrolConfig()).plan_radius == r

@@ -17,8 +17,9 @@ frame's origin pose is known to it).
 
 Route (:func:`load_route`): a YAML file ``points: [{name: A, x: 3.0, y: 2.0, yaw: 3.14}, ...]`` (a point may also be
 a list ``[x, y, yaw]``; ``yaw`` optional, default 0). Every point is checked against the *map* (what the robot
-knows): a point off the map or on an unknown cell, or whose centre cell lies within ``clearance`` (the robot's
-inscribed radius) of an occupied cell, is refused with a :class:`~lidarnav.errors.ConfigError` naming the point.
+knows): a point off the map or on an unknown cell, or whose centre cell lies within ``clearance`` (the circle the
+DWA checks, :func:`lidarnav.eval.obstacles.plan_radius`: 0.48 m — the robot cannot stand closer) of an occupied
+cell, is refused with a :class:`~lidarnav.errors.ConfigError` naming the point.
 ``auto`` (:func:`auto_route`): ``n`` points drawn (seeded) in known free space at least ``clearance + 0.25`` m
 from any occupied or unknown cell, reachable from the start on the map, at least ``min_separation`` apart.
 
@@ -102,6 +103,7 @@ class PatrolConfig:
 
 def patrol_navigator_config(pc: PatrolConfig):
     """The NavigatorConfig of a patrol (module docstring)."""
+    from lidarnav.eval.obstacles import plan_radius
     from lidarnav.navigation.navigator import NavigatorConfig
 
     params = {"max_vel_x": 1.0, "max_vel_theta": 1.5, **pc.controller_params}
@@ -121,6 +123,7 @@ def patrol_navigator_config(pc: PatrolConfig):
         yaw_goal_tolerance=pc.yaw_tolerance,
         progress_distance=0.02,
         time_limit=pc.time_limit,
+        plan_radius=plan_radius(),
         controller_params=params,
     )
 
@@ -391,6 +394,7 @@ def dock_pose(scene, robot) -> tuple[float, float, float]:
 def run_patrol(pc: PatrolConfig, map_dir, route="auto", n_auto: int = 6, progress=None) -> PatrolResult:
     """Patrol ``route`` (a YAML path, a list of :class:`RoutePoint`, or "auto") on the map in ``map_dir``."""
     from lidarnav.eval.mapbuild import config_for, make_scene
+    from lidarnav.eval.obstacles import plan_radius
     from lidarnav.robot import preset
 
     t0 = time.perf_counter()
@@ -401,7 +405,7 @@ def run_patrol(pc: PatrolConfig, map_dir, route="auto", n_auto: int = 6, progres
     robot = preset("crawler")
     scene = make_scene(config_for(pc.world, pc.seed, pc.scene), robot)
     start = dock_pose(scene, robot)
-    clearance = robot.inscribed_radius
+    clearance = plan_radius()  # the DWA's circle: a point nearer an obstacle is one the robot cannot stop at
     if isinstance(route, list):
         points = route
     elif str(route) == "auto":
