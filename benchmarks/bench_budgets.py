@@ -34,19 +34,16 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from lidarnav.data import data_root  # noqa: E402
+from lidarnav.eval.bench_perception import median_ms  # noqa: E402
 
 KITTI_HEIGHT = 1.73
 
 
-def _times(fn, repeats: int, clock=time.perf_counter, warm: bool = True) -> list[float]:
-    if warm:
-        fn()
-    out = []
-    for _ in range(repeats):
-        t = clock()
-        fn()
-        out.append(clock() - t)
-    return out
+def _once(fn) -> float:
+    """Wall seconds of one cold call (file reads and world generation are timed cold; warm ones by median_ms)."""
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
 
 
 def _row(op: str, seconds: float, budget_s: float, stat: str, clock: str = "wall") -> dict:
@@ -64,7 +61,7 @@ def carmen(data: Path) -> list[dict]:
     p = data / "radish" / "intel.clf.bz2"
     if not p.is_file():
         return [_skipped("read_carmen intel.clf.bz2", f"{p} not present")]
-    t = _times(lambda: read_carmen(p), 1, warm=False)[0]
+    t = _once(lambda: read_carmen(p))
     return [_row("read_carmen intel.clf.bz2", t, 20.0, "one run")]
 
 
@@ -83,7 +80,7 @@ def pcd_read(cloud) -> list[dict]:
         return [_skipped(op, "KITTI frame not present")]
     with tempfile.TemporaryDirectory() as d:
         p = write_cloud(Path(d) / "frame.pcd", cloud, format="binary")
-        t = min(_times(lambda: read_cloud(p), 3, warm=False))
+        t = min(_once(lambda: read_cloud(p)) for _ in range(3))
     return [_row(op, t, 0.1, "best of 3")]
 
 
@@ -92,11 +89,7 @@ def generators() -> list[dict]:
 
     rows = []
     for kind in sorted(GENERATORS):
-        ts = []
-        for seed in (21, 22, 23):
-            t0 = time.perf_counter()
-            generate(kind, seed)
-            ts.append(time.perf_counter() - t0)
+        ts = [_once(lambda k=kind, s=seed: generate(k, s)) for seed in (21, 22, 23)]
         rows.append(_row(f"generate {kind}", statistics.median(ts), 1.0, "median of seeds 21-23"))
     return rows
 
@@ -112,8 +105,8 @@ def dwa_step(repeats: int) -> list[dict]:
     scan = LaserScan(rng.uniform(0.6, 4.0, 360).astype(np.float32), angles.astype(np.float32), 0.05, 12.0)
     obs = Observation(0.0, (0.0, 0.0, 0.0), (0.8, 0.2), scan)
     goal = Goal(6.0, 1.0)
-    t = statistics.median(_times(lambda: d.act(obs, goal), max(repeats, 30)))
-    return [_row("DWA.act p3dx, 360 beams", t, 0.025, f"median of {max(repeats, 30)}")]
+    n = max(repeats, 30)
+    return [_row("DWA.act p3dx, 360 beams", median_ms(lambda: d.act(obs, goal), n) / 1e3, 0.025, f"median of {n}")]
 
 
 def ground(cloud, repeats: int) -> list[dict]:
@@ -125,7 +118,7 @@ def ground(cloud, repeats: int) -> list[dict]:
     stages = {"ground_linefit": GroundLineFit(sensor_height=KITTI_HEIGHT),
               "ground_ransac": GroundRansac(sensor_height=KITTI_HEIGHT, distance_threshold=0.2)}  # fmt: skip
     for name, stage in stages.items():
-        cpu = min(statistics.median(_times(lambda s=stage: s(cloud), repeats, time.thread_time)) for _ in range(3))
+        cpu = min(median_ms(lambda s=stage: s(cloud), repeats, time.thread_time) for _ in range(3)) / 1e3
         rows.append(_row(f"{name} (KITTI {len(cloud)} points)", cpu, 0.030, f"median of {repeats}, best of 3",
                          "thread CPU"))  # fmt: skip
     return rows

@@ -22,21 +22,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from lidarnav.eval.bench_perception import median_ms  # noqa: E402
 from lidarnav.perception.projection import front_range_image, range_image, scan_from_cloud  # noqa: E402
 from lidarnav.pointcloud import PointCloud  # noqa: E402
 
 HDL64_FOV = (math.radians(-24.9), math.radians(2.0))
 GOAL_CPU_MS = 5.0
-
-
-def median_ms(fn, clock=time.perf_counter, repeats: int = 7) -> float:
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t = clock()
-        fn()
-        ts.append(clock() - t)
-    return float(np.median(ts) * 1e3)
 
 
 def main() -> None:
@@ -55,7 +46,7 @@ def main() -> None:
     }
     rows = []
     for name, fn in ops.items():
-        cpu = min(median_ms(fn, time.thread_time) for _ in range(3))
+        cpu = min(median_ms(fn, clock=time.thread_time) for _ in range(3))
         rows.append({"op": name, "wall_ms": round(median_ms(fn), 3), "cpu_ms": round(cpu, 3),
                      "goal_met": cpu <= GOAL_CPU_MS})  # fmt: skip
     if not args.json:

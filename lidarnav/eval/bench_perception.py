@@ -26,13 +26,15 @@ from lidarnav.pointcloud import PointCloud
 PAPER004_SOR = {"mean_k": 20, "std_ratio": 2.0}  # the preset's statistical_outlier parameters (paper 004 §3)
 
 
-def _median_ms(fn, repeats: int) -> float:
+def median_ms(fn, repeats: int = 7, clock=time.perf_counter) -> float:
+    """Median ms of ``repeats`` timed calls of ``fn`` after one warm-up call, on ``clock`` (wall by default;
+    ``time.thread_time`` for this thread's CPU). The benchmarks' one timing rule."""
     fn()
     ts = []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t = clock()
         fn()
-        ts.append(time.perf_counter() - t)
+        ts.append(clock() - t)
     return float(np.median(ts) * 1e3)
 
 
@@ -146,8 +148,8 @@ def run_all(repeats: int = 7, scaling: bool = True, threads: tuple[int, ...] = (
     }
     table = {}
     for name, (stage, peer) in ops.items():
-        ours = _median_ms(lambda s=stage: s(cloud), repeats)
-        theirs = _median_ms(peer, repeats) if pc is not None else None
+        ours = median_ms(lambda s=stage: s(cloud), repeats)
+        theirs = median_ms(peer, repeats) if pc is not None else None
         table[name] = {
             "ours_ms": round(ours, 3),
             "open3d_ms": None if theirs is None else round(theirs, 3),
@@ -155,9 +157,9 @@ def run_all(repeats: int = 7, scaling: bool = True, threads: tuple[int, ...] = (
         }
     table["statistical_outlier_k20"]["knn"] = _knn_method(cloud, k)
     ground = build_stage("ground_linefit", sensor_height=1.73)
-    table["ground_linefit"] = {"ours_ms": round(_median_ms(lambda: ground(cloud), repeats), 3)}
+    table["ground_linefit"] = {"ours_ms": round(median_ms(lambda: ground(cloud), repeats), 3)}
     table["range_image_64x2048"] = {
-        "ours_ms": round(_median_ms(lambda: range_image(cloud, n_rings=64, n_azimuth=2048), repeats), 3)
+        "ours_ms": round(median_ms(lambda: range_image(cloud, n_rings=64, n_azimuth=2048), repeats), 3)
     }
     res["kitti"] = table
 
@@ -173,14 +175,14 @@ def run_all(repeats: int = 7, scaling: bool = True, threads: tuple[int, ...] = (
             if t == 1:
                 res[f"{name}_pipeline_cpu_ms_1t"] = cpu
             res[f"{name}_stages_{t}t"] = stages
-        sweep_sor[f"ours_ms_{t}t"] = round(_median_ms(lambda: sor(sweep), repeats), 3)
+        sweep_sor[f"ours_ms_{t}t"] = round(median_ms(lambda: sor(sweep), repeats), 3)
     numba.set_num_threads(top)
     # the headline numbers: on the most threads compared
     res["paper000_pipeline_ms"] = res[f"paper000_pipeline_ms_{top}t"]
     res["paper004_pipeline_ms"] = res[f"paper004_pipeline_ms_{top}t"]
     if o3d is not None:
         ps = _o3d_cloud(o3d, sweep)
-        theirs = _median_ms(lambda: ps.remove_statistical_outlier(k, ratio), repeats)
+        theirs = median_ms(lambda: ps.remove_statistical_outlier(k, ratio), repeats)
         sweep_sor["open3d_ms"] = round(theirs, 3)
         sweep_sor["ratio_open3d_over_ours"] = round(theirs / sweep_sor[f"ours_ms_{top}t"], 2)
         ours_idx = np.flatnonzero(_keep_mask(sor, sweep))
@@ -218,12 +220,12 @@ def _scaling(cloud: PointCloud, o3d, ground, k: int, ratio: float) -> list[dict]
             ("statistical_outlier_ms", build_stage("statistical_outlier", mean_k=k, std_ratio=ratio)),
             ("ground_linefit_ms", ground),
         ):
-            row[key] = round(_median_ms(lambda s=stage, c=c: s(c), 3), 3)
+            row[key] = round(median_ms(lambda s=stage, c=c: s(c), 3), 3)
         row["statistical_outlier_knn"] = _knn_method(c, k)
         if o3d is not None:
             p3 = _o3d_cloud(o3d, c)
-            row["open3d_voxel_ms"] = round(_median_ms(lambda p=p3: p.voxel_down_sample(0.2), 3), 3)
-            row["open3d_statistical_ms"] = round(_median_ms(lambda p=p3: p.remove_statistical_outlier(k, ratio), 3), 3)
+            row["open3d_voxel_ms"] = round(median_ms(lambda p=p3: p.voxel_down_sample(0.2), 3), 3)
+            row["open3d_statistical_ms"] = round(median_ms(lambda p=p3: p.remove_statistical_outlier(k, ratio), 3), 3)
         rows.append(row)
     return rows
 
@@ -238,12 +240,12 @@ def _scaling_sweeps(o3d, k: int, ratio: float) -> list[dict]:
         c = simulated_sweep(0, rings, naz)
         row: dict = {"points": len(c), "rings": rings, "azimuths": naz}
         sor = build_stage("statistical_outlier", mean_k=k, std_ratio=ratio)
-        row["statistical_outlier_ms"] = round(_median_ms(lambda s=sor, c=c: s(c), 3), 3)
+        row["statistical_outlier_ms"] = round(median_ms(lambda s=sor, c=c: s(c), 3), 3)
         row["statistical_outlier_knn"] = _knn_method(c, k)
-        row["paper004_pipeline_ms"] = round(_median_ms(lambda p=Pipeline.preset("paper004"), c=c: p(c), 3), 3)
+        row["paper004_pipeline_ms"] = round(median_ms(lambda p=Pipeline.preset("paper004"), c=c: p(c), 3), 3)
         if o3d is not None:
             p3 = _o3d_cloud(o3d, c)
-            row["open3d_statistical_ms"] = round(_median_ms(lambda p=p3: p.remove_statistical_outlier(k, ratio), 3), 3)
+            row["open3d_statistical_ms"] = round(median_ms(lambda p=p3: p.remove_statistical_outlier(k, ratio), 3), 3)
         rows.append(row)
     return rows
 

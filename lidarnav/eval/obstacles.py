@@ -151,8 +151,8 @@ def make_episode(
             break
     movers: list = []
     if dynamic:
+        keep_off = goal if lanes == "clear_of_goal" else None
         for j in range(n_people + n_forklifts):
-            keep_off = goal if lanes == "clear_of_goal" else None
             m = _place_mover(scene, robot, rng, route, cum, start_xy, j, j < n_people, keep_off)
             if m is not None:
                 scene.add(m.solid_at(m.s))

@@ -394,7 +394,6 @@ def dock_pose(scene, robot) -> tuple[float, float, float]:
 def run_patrol(pc: PatrolConfig, map_dir, route="auto", n_auto: int = 6, progress=None) -> PatrolResult:
     """Patrol ``route`` (a YAML path, a list of :class:`RoutePoint`, or "auto") on the map in ``map_dir``."""
     from lidarnav.eval.mapbuild import config_for, make_scene
-    from lidarnav.eval.obstacles import plan_radius
     from lidarnav.robot import preset
 
     t0 = time.perf_counter()
@@ -405,14 +404,15 @@ def run_patrol(pc: PatrolConfig, map_dir, route="auto", n_auto: int = 6, progres
     robot = preset("crawler")
     scene = make_scene(config_for(pc.world, pc.seed, pc.scene), robot)
     start = dock_pose(scene, robot)
-    clearance = plan_radius()  # the DWA's circle: a point nearer an obstacle is one the robot cannot stop at
+    nav_cfg = patrol_navigator_config(pc)
+    clearance = nav_cfg.plan_radius  # the DWA's circle: a point nearer an obstacle is one the robot cannot stop at
     if isinstance(route, list):
         points = route
     elif str(route) == "auto":
         points = auto_route(grid, unknown, start, n_auto, pc.seed + 17, clearance)
     else:
         points = load_route(route, grid, unknown, clearance)
-    ses = PatrolSession(scene, robot, patrol_navigator_config(pc), grid, unknown, seed=pc.seed)
+    ses = PatrolSession(scene, robot, nav_cfg, grid, unknown, seed=pc.seed)
     pose, carry = start, None
     arrivals: list[LegArrival] = []
     stopped = ""
