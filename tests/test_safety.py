@@ -118,11 +118,13 @@ def test_config_errors():
     assert cfg.polygons[0].name == "S"
 
 
-def _ram_wall(monitor: CollisionMonitor | None, latency: float, v: float = 0.5) -> tuple[bool, float]:
+def _ram_wall(monitor: CollisionMonitor | None, latency: float, v: float = 0.5, lidar_fault: str = "none"
+              ) -> tuple[bool, float]:
     """A blind controller driving straight at a wall 2.5 m ahead; (collided, final distance to the wall)."""
     sc = Scene(bounds=(-2.0, -3.0, 6.0, 3.0))
     sc.add(Solid.rect(2.5, -2.0, 2.7, 2.0, material="wall"))
-    lid = Lidar2D(n_beams=360, max_range=10.0, noise_std=0.01, mount=Mount(0.0, 0.0, 0.2, 0.0), seed=3)
+    lid = Lidar2D(n_beams=360, max_range=10.0, noise_std=0.01, mount=Mount(0.0, 0.0, 0.2, 0.0), seed=3,
+                  faults=fault(lidar_fault).lidar)
     real = realism_config("p3dx", {"command_latency": latency, "command_jitter": 0.0}, 1)
     sim = Simulator(sc, P3DX, {"scan": lid}, realism=real)
     obs = sim.reset((0.0, 0.0, 0.0))
@@ -144,6 +146,61 @@ def test_closed_loop_monitor_stops_a_blind_controller(latency):
     assert hit
     hit, gap = _ram_wall(_mon(), latency)
     assert not hit and 0.0 < gap < 0.5
+
+
+def test_sensor_margin_covers_a_lidar_that_reads_long():
+    """A LiDAR reading 0.10 m long (the matrix's ``lidar_bias``) with 0.3 s of command latency: without a margin
+    the stop box is used up by the bias and the robot hits the wall; a margin above the bias stops it short."""
+    hit, _ = _ram_wall(_mon(sensor_margin=0.0), 0.3, lidar_fault="lidar_bias")
+    assert hit
+    hit, gap = _ram_wall(_mon(sensor_margin=0.12), 0.3, lidar_fault="lidar_bias")
+    assert not hit and gap > 0.03
+    hit, gap_clean = _ram_wall(_mon(sensor_margin=0.12), 0.3)
+    assert not hit and gap_clean > gap + 0.05  # an honest sensor stops it the bias farther away
+    with pytest.raises(ConfigError, match="sensor_margin"):
+        _mon(sensor_margin=-0.1)
+
+
+def _sweep(fault_name: str, start=(2.0, 2.0, 0.3)):
+    from lidarnav.sensors.lidar import Lidar3D, Lidar3DConfig
+
+    sc = Scene(bounds=(0.0, 0.0, 8.0, 6.0))
+    sc.add(Solid.rect(6.0, 0.0, 6.3, 6.0, material="wall"))  # a wall 4 m ahead, inside the rings' floor ranges
+    sc.add(Solid.rect(2.8, 1.6, 3.0, 2.4, z_max=0.3))  # a low box in the lowest ring
+    lid = Lidar3D(Lidar3DConfig(mount=Mount(*P3DX.lidar_mount, 0.0), noise_std=0.02, seed=5),
+                  faults=fault(fault_name).lidar)
+    sim = Simulator(sc, P3DX, {})
+    sim.reset(start)
+    return lid, lid.read(sim.packed, 0, sim.state)
+
+
+@pytest.mark.parametrize("name,k,b", [("none", 0.0, 0.0), ("lidar_bias", 0.0, 0.10), ("lidar_scale", 0.05, 0.0)])
+def test_floor_range_error_reads_the_calibration_off_the_floor(name, k, b):
+    from lidarnav.navigation.safety import floor_range_error
+
+    lid, sw = _sweep(name)
+    fit = floor_range_error(sw.range_image, sw.elevations, P3DX.lidar_mount[2])
+    assert fit is not None
+    assert fit[0] == pytest.approx(k, abs=0.006) and fit[1] == pytest.approx(b, abs=0.015), fit
+    # no downward ring sees a floor: no estimate rather than a wrong one
+    assert floor_range_error(np.full_like(sw.range_image, 0.5), sw.elevations, P3DX.lidar_mount[2]) is None
+
+
+@pytest.mark.parametrize("name,grows", [("none", False), ("lidar_bias", True), ("lidar_scale", True)])
+def test_floor_check_raises_the_margin_only_for_a_lidar_that_reads_long(name, grows):
+    lid, sw = _sweep(name)
+    m = _mon(sensor_margin=0.04)
+    for i in range(3):
+        m.filter(0.1 * i, Command(0.3, 0.0), m.sources(sweep=sw, sweep_mount=lid.mount), odom_pose=(0, 0, 0))
+    approach = next(p for p in m.polygons if p.action_type == "approach")
+    if grows:  # bias 0.10, or 5 % over the memory's 3 m reach: 0.15
+        assert 0.13 <= m.margin <= 0.21 and m.stats["calibration"] == 3
+        assert approach.footprint_padding == pytest.approx(0.06 + m.margin)
+    else:
+        assert m.margin == 0.04 and m.stats["calibration"] == 0
+    off = _mon(sensor_margin=0.04, floor_check=False)
+    off.filter(0.0, Command(0.3, 0.0), off.sources(sweep=sw, sweep_mount=lid.mount), odom_pose=(0, 0, 0))
+    assert off.margin == 0.04
 
 
 def test_closed_loop_frozen_lidar_stops_the_robot():

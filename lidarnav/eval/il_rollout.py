@@ -164,8 +164,9 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
         t0 = time.perf_counter()
         cmd = controller.act(obs, goal)
         ms.append((time.perf_counter() - t0) * 1e3)
-        if monitor is not None:
-            cmd = monitor.filter(st.t, cmd, monitor.sources(sweep=sweep, sweep_mount=lidar.mount), (mv, mw), odom.pose)
+        if monitor is not None:  # point memory in the LiDAR odometry's frame (wheel slip does not move it)
+            frame = pose if cfg.localization == "scan_matching" else odom.pose
+            cmd = monitor.filter(st.t, cmd, monitor.sources(sweep=sweep, sweep_mount=lidar.mount), (mv, mw), frame)
         v_before = st.v
         step = sim.step(cmd)
         reading = odom.read(sim.packed, 0, step.state)

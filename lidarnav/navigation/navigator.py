@@ -598,8 +598,12 @@ class Navigator:
         m = self.lidar.mount
         m3 = self.lidar3d.mount if self.lidar3d is not None else None
         src = self.monitor.sources(obs.get("scan"), (m.x, m.y, m.yaw), obs.get("cloud"), m3)
-        odom = self.odom.pose if self.odom.pose is not None else None
-        return self.monitor.filter(t, cmd, src, self._measured_twist(obs), odom)
+        # the point memory's frame: the robot's LiDAR odometry where it has one (wheel slip does not move it),
+        # else the wheel odometry's
+        frame = self.odom.pose if self.odom.pose is not None else None
+        if self.config.localization == "scan_matching":
+            frame = tuple(float(v) for v in self.localizer.pose)
+        return self.monitor.filter(t, cmd, src, self._measured_twist(obs), frame)
 
     def _measured_twist(self, obs) -> tuple[float, float]:
         """The twist the robot measures (wheel odometry's; the true one under ground-truth localisation)."""

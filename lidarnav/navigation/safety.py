@@ -35,6 +35,15 @@ command while it still rolls lets latency and motor lag carry it on) and turning
 horizon, the rotation passes (a robot held at a wall can still turn away; Nav2 has no such rule). NaN readings
 are no returns.
 
+Range errors: a LiDAR that reads long (a calibration bias, a scale error, a dirty window) puts every obstacle
+farther than it is, and remembered points seen from far away carry the most of it; the stop boxes and the
+approach padding would be used up by the error. ``sensor_margin`` (m) is added to both (the datasheet accuracy
+of the ranges), and with ``floor_check`` the 3D LiDAR's own floor returns measure the error online
+(:func:`floor_range_error`: a flat floor at the mount's height below reads ``h / sin(-elevation)`` in each
+downward ring), and the margin grows by what they show reads long (median over ``floor_check_sweeps`` sweeps, up
+to ``max_margin``). Reading short is safe and is not corrected; a robot on a slope may read its floor "long"
+and drive more carefully for it.
+
 Degraded mode: when a source returns fewer than ``degraded_fraction`` of its rays (heavy dropout, a LiDAR behind
 dirt or glass, but not a black-out, which stops), obstacles are sparse: |v| is limited to
 ``degraded_linear_limit`` and the approach counts ``degraded_min_points`` points as a contact. A 2D scanner in a
@@ -86,21 +95,25 @@ class PolygonConfig:
             raise ConfigError(f"polygon {self.name!r}: need 0 < simulation_time_step <= time_before_collision")
 
 
-def default_polygons(robot: RobotConfig) -> tuple[PolygonConfig, ...]:
+def default_polygons(robot: RobotConfig, sensor_margin: float = 0.0) -> tuple[PolygonConfig, ...]:
     """A stop box just ahead of (and behind) the footprint, a slow-down box ahead, and the approach footprint.
-    Sized for <= 0.5 m/s with up to 0.3 s of command latency: 0.5 m/s x 0.3 s + braking at max_acc."""
+    Sized for <= 0.5 m/s with up to 0.3 s of command latency: 0.5 m/s x 0.3 s + braking at max_acc.
+    ``sensor_margin`` (m) lengthens the stop boxes and pads the approach footprint by the range error the
+    points may carry (see :class:`CollisionMonitorConfig`)."""
     if robot.footprint == "circle":
         front, rear, hw = robot.radius, -robot.radius, robot.radius
     else:
         front, rear, hw = 0.5 * robot.length, -0.5 * robot.length, 0.5 * robot.width
+    m = float(sensor_margin)
+    stop = 0.10 + m
     return (
-        PolygonConfig("PolygonStop", "stop", ((0.0, -hw), (front + 0.10, -hw), (front + 0.10, hw), (0.0, hw)),
+        PolygonConfig("PolygonStop", "stop", ((0.0, -hw), (front + stop, -hw), (front + stop, hw), (0.0, hw)),
                       direction="forward"),
-        PolygonConfig("PolygonStopRear", "stop", ((rear - 0.10, -hw), (0.0, -hw), (0.0, hw), (rear - 0.10, hw)),
+        PolygonConfig("PolygonStopRear", "stop", ((rear - stop, -hw), (0.0, -hw), (0.0, hw), (rear - stop, hw)),
                       direction="backward"),
         PolygonConfig("PolygonSlow", "slowdown", ((0.0, -hw), (front + 0.40, -hw), (front + 0.40, hw), (0.0, hw)),
                       slowdown_ratio=0.6, direction="forward"),
-        PolygonConfig("FootprintApproach", "approach", None, footprint_padding=0.06, time_before_collision=1.2),
+        PolygonConfig("FootprintApproach", "approach", None, footprint_padding=0.06 + m, time_before_collision=1.2),
     )
 
 
@@ -120,11 +133,19 @@ class CollisionMonitorConfig:
     point_memory: float = 10.0  # s (0 = off)
     memory_range: float = 3.0  # m
     memory_cell: float = 0.05  # m
+    sensor_margin: float = 0.0  # m: range error tolerated (default polygons only)
+    floor_check: bool = True  # raise the margin by the long-reading error the 3D LiDAR shows on the floor
+    floor_check_sweeps: int = 10  # median over this many sweeps' floor fits
+    max_margin: float = 0.3  # m: the margin (static + floor check) never exceeds this
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not (self.source_timeout > 0 and self.max_range > 0 and self.min_valid_returns >= 0):
             raise ConfigError("CollisionMonitorConfig needs source_timeout > 0, max_range > 0, min_valid_returns >= 0")
+        if not (math.isfinite(self.sensor_margin) and 0.0 <= self.sensor_margin <= 0.5):
+            raise ConfigError(f"CollisionMonitorConfig.sensor_margin must be in [0, 0.5] m, got {self.sensor_margin!r}")
+        if not (self.max_margin >= self.sensor_margin and self.floor_check_sweeps >= 1):
+            raise ConfigError("CollisionMonitorConfig needs max_margin >= sensor_margin and floor_check_sweeps >= 1")
 
     @classmethod
     def from_dict(cls, d: dict | None) -> CollisionMonitorConfig:
@@ -149,6 +170,7 @@ class Source:
     stamp: float
     valid_returns: int
     rays: int = 0  # rays of the reading (0: unknown); valid_returns / rays below degraded_fraction = degraded
+    range_error: tuple[float, float] | None = None  # (k, b) the floor shows: measured = (1 + k)·true + b
 
 
 def scan_source(scan, mount, name: str = "scan") -> Source | None:
@@ -162,9 +184,61 @@ def scan_source(scan, mount, name: str = "scan") -> Source | None:
     return Source(name, scan_points_base(scan, mount), float(scan.t), valid, int(r.size))
 
 
-def cloud_source(sweep, mount, min_z: float, max_z: float, name: str = "cloud") -> Source | None:
+def floor_range_error(range_image, elevations, mount_z: float, min_points: int = 40,
+                      max_floor_range: float = 5.0, window: float = 0.15, tol: float = 0.04
+                      ) -> tuple[float, float] | None:
+    """The range calibration error a LiDAR shows on the floor: ``(k, b)`` with measured = (1 + k)·true + b.
+
+    A downward ring's returns from a flat floor ``mount_z`` below the sensor all read ``mount_z / sin(-el)``
+    (+ the error); walls and obstacles in that ring read shorter by varying amounts. Per ring (floor range up to
+    ``max_floor_range``), the returns within ``window`` (relative) of that range are histogrammed by their
+    difference to it (1 cm bins), the densest bin found, and the median of the returns within ``tol`` of it
+    taken — the floor's reading, whatever else the ring sees. A line through the rings gives (k, b); one ring
+    (or rings close in range) a bias only. None when no ring has ``min_points`` floor returns (a robot boxed in,
+    a LiDAR without downward rings). Only the robot's own knowledge: its mount height, ring angles and ranges."""
+    r = np.asarray(range_image, dtype=np.float64)
+    el = np.asarray(elevations, dtype=np.float64).reshape(-1)
+    if r.ndim != 2 or r.shape[0] != el.size or not (mount_z > 0):
+        return None
+    xs, ys, ws = [], [], []
+    for i in np.flatnonzero(el < -math.radians(2.0)):
+        rg = mount_z / math.sin(-el[i])
+        if rg > max_floor_range:
+            continue
+        d = r[i][np.isfinite(r[i])] - rg
+        d = d[np.abs(d) <= window * rg]
+        if d.size < min_points:
+            continue
+        edges = np.arange(-window * rg, window * rg + 0.01, 0.01)
+        hist, _ = np.histogram(d, bins=edges)
+        hist = np.convolve(hist, np.ones(3), mode="same")
+        peak = 0.5 * (edges[int(np.argmax(hist))] + edges[int(np.argmax(hist)) + 1])
+        near = d[np.abs(d - peak) <= tol]
+        if near.size >= min_points:
+            xs.append(rg)
+            ys.append(float(np.median(near)))
+            ws.append(float(near.size))
+    if not xs:
+        return None
+    x, y, w = np.array(xs), np.array(ys), np.array(ws)
+    while len(x) >= 2 and float(np.ptp(x)) >= 0.3:
+        k, b = np.polyfit(x, y, 1, w=np.sqrt(w))
+        res = np.abs(y - (k * x + b))
+        if float(res.max()) <= 0.02 and abs(k) <= 0.2:
+            return float(k), float(b)
+        if len(x) == 2:  # two rings that disagree: trust the nearer (more floor, steeper beam)
+            x, y, w = x[:1], y[:1], w[:1]
+            break
+        keep = np.arange(len(x)) != int(np.argmax(res))  # a ring whose densest cluster was a wall
+        x, y, w = x[keep], y[keep], w[keep]
+    return 0.0, float(np.average(y, weights=w))
+
+
+def cloud_source(sweep, mount, min_z: float, max_z: float, name: str = "cloud", floor_check: bool = True
+                 ) -> Source | None:
     """A Source from a Lidar3D sweep: its points between ``min_z`` and ``max_z`` above the floor (the mount's
-    ``z`` is its height), in the base frame. ``mount`` is a :class:`~lidarnav.sensors.base.Mount`."""
+    ``z`` is its height), in the base frame. ``mount`` is a :class:`~lidarnav.sensors.base.Mount`. With
+    ``floor_check`` the sweep's :func:`floor_range_error` rides along."""
     if sweep is None:
         return None
     xyz = np.asarray(sweep.cloud.xyz)
@@ -174,7 +248,9 @@ def cloud_source(sweep, mount, min_z: float, max_z: float, name: str = "cloud") 
     c, s = math.cos(mount.yaw), math.sin(mount.yaw)
     px = c * band[:, 0] - s * band[:, 1] + mount.x
     py = s * band[:, 0] + c * band[:, 1] + mount.y
-    return Source(name, np.column_stack([px, py]), float(sweep.t), int(len(xyz)), int(np.size(sweep.range_image)))
+    err = floor_range_error(sweep.range_image, sweep.elevations, float(mount.z)) if floor_check else None
+    return Source(name, np.column_stack([px, py]), float(sweep.t), int(len(xyz)), int(np.size(sweep.range_image)),
+                  err)
 
 
 class CollisionMonitor:
@@ -184,7 +260,8 @@ class CollisionMonitor:
         self.robot = robot
         self.config = c = config if isinstance(config, CollisionMonitorConfig) else CollisionMonitorConfig.from_dict(
             config)
-        self.polygons = c.polygons if c.polygons is not None else default_polygons(robot)
+        self.polygons = c.polygons if c.polygons is not None else default_polygons(robot, c.sensor_margin)
+        self.margin = c.sensor_margin  # the margin in force (static + floor check)
         self.max_z = c.max_height if c.max_height is not None else robot.height
         self._last_stamp: dict[str, float] = {}
         self.stats: dict[str, int] = {}
@@ -192,15 +269,18 @@ class CollisionMonitor:
 
     def reset(self) -> None:
         self._memory = np.empty((0, 3))  # odometry-frame x, y, time seen
+        self._floor_fits: list[tuple[float, float]] = []
+        self._set_margin(self.config.sensor_margin)
         self.stats = {"steps": 0, "stop": 0, "slowdown": 0, "limit": 0, "approach": 0, "failsafe": 0, "rotation": 0,
-                      "degraded": 0}
+                      "degraded": 0, "calibration": 0}
 
     def sources(self, scan=None, scan_mount=(0.0, 0.0, 0.0), sweep=None, sweep_mount=None) -> list[Source | None]:
         out: list[Source | None] = []
         if scan is not None or sweep is None:
             out.append(scan_source(scan, scan_mount))
         if sweep is not None:
-            out.append(cloud_source(sweep, sweep_mount, self.config.min_height, self.max_z))
+            out.append(cloud_source(sweep, sweep_mount, self.config.min_height, self.max_z,
+                                    floor_check=self.config.floor_check))
         return out
 
     # -- geometry ---------------------------------------------------------------------------------
@@ -266,6 +346,7 @@ class CollisionMonitor:
                 return Command(0.0, 0.0)
             degraded |= src.rays > 0 and src.valid_returns < c.degraded_fraction * src.rays
             live.append(src)
+        self._floor_check(live)
         pts = self._points_now(t, live, twist)
         pts = pts[self._gap(pts) >= -0.01] if len(pts) else pts
         if c.point_memory > 0 and odom_pose is not None:
@@ -313,6 +394,29 @@ class CollisionMonitor:
         v = min(max(v, -lin_lim), lin_lim)
         w = min(max(w, -ang_lim), ang_lim)
         return Command(v, w)
+
+    def _floor_check(self, live: list[Source]) -> None:
+        """Margin = sensor_margin + the most a remembered or fresh point may read long, by the median of the
+        last ``floor_check_sweeps`` floor fits: max(0, b, k·R + b), R the memory's range (points are seen from
+        up to there). Reading short is safe and is not corrected."""
+        c = self.config
+        fits = [s.range_error for s in live if s.range_error is not None]
+        if not c.floor_check or not fits:
+            return
+        self._floor_fits = (self._floor_fits + fits)[-max(1, int(c.floor_check_sweeps)):]
+        k, b = (float(v) for v in np.median(np.asarray(self._floor_fits), axis=0))
+        reach = max(c.memory_range if c.point_memory > 0 else 0.0, 1.0)
+        excess = max(0.0, b, k * reach + b)
+        excess = excess if excess >= 0.01 else 0.0  # within the floor fit's noise
+        if excess > 0.0:
+            self.stats["calibration"] += 1
+        self._set_margin(c.sensor_margin + excess)
+
+    def _set_margin(self, m: float) -> None:
+        m = min(float(m), self.config.max_margin)
+        if self.config.polygons is None and abs(m - getattr(self, "margin", -1.0)) > 0.005:
+            self.polygons = default_polygons(self.robot, m)
+        self.margin = m
 
     def _rotation_free(self, pts: np.ndarray, w: float) -> bool:
         for poly in self.polygons:
