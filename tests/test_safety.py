@@ -269,3 +269,33 @@ def test_no_rotation_while_still_rolling():
     src = [_wall(P3DX.radius + 0.06)]
     assert m.filter(0.0, Command(0.3, 0.8), src, twist=(0.2, 0.0)) == Command(0.0, 0.0)
     assert m.filter(0.0, Command(0.3, 0.8), src, twist=(0.0, 0.0)) == Command(0.0, 0.8)
+
+
+@pytest.mark.parametrize("localization", ["scan_matching", "odometry"])
+def test_point_memory_frame_is_the_lidar_odometry_where_the_robot_has_one(localization, monkeypatch):
+    """Wheel slip moves remembered points with the wheel odometry's error; the robot's scan matching does not
+    slip, so the navigator gives the monitor its pose (wheels only: the wheel odometry's)."""
+    from lidarnav.navigation.navigator import Navigator, NavigatorConfig
+    from lidarnav.planning.base import Goal
+
+    sc = Scene(bounds=(-2.0, -3.0, 8.0, 3.0))
+    room = ((5.0, -2.0, 5.2, 2.0), (-1.5, 2.0, 5.2, 2.2), (-1.5, -2.2, 5.2, -2.0), (-1.7, -2.2, -1.5, 2.2))
+    boxes = ((1.0, 1.2, 1.4, 1.6), (2.5, -1.7, 2.8, -1.3), (3.8, 1.0, 4.0, 1.4))  # for the scan matcher to hold on
+    for x0, y0, x1, y1 in room + boxes:
+        sc.add(Solid.rect(x0, y0, x1, y1, material="wall"))
+    nav = Navigator(sc, "p3dx", NavigatorConfig(realism=True, safety=True, time_limit=12.0, localization=localization,
+                                                realism_params={"slip_v_std": 0.2, "slip_noise": 0.05}), seed=4)
+    seen = []
+    orig = CollisionMonitor.filter
+
+    def spy(self, t, command, sources, twist=(0.0, 0.0), odom_pose=None):
+        seen.append((odom_pose, tuple(nav.localizer.pose), tuple(nav.odom.pose)))
+        return orig(self, t, command, sources, twist, odom_pose)
+
+    monkeypatch.setattr(CollisionMonitor, "filter", spy)
+    nav.run((0.0, 0.0, 0.0), Goal(3.5, 0.0))
+    assert len(seen) > 10
+    frame, loc, wheels = seen[-1]
+    assert np.allclose(frame, loc if localization == "scan_matching" else wheels)
+    if localization == "scan_matching":
+        assert not np.allclose(loc, wheels, atol=1e-3)  # the two differ, so the test tells them apart
