@@ -1,0 +1,97 @@
+"""One table from one or more ``lidarnav eval faults --out DIR`` runs (e.g. the controllers split over processes).
+
+    python benchmarks/faults_report.py DIR [DIR ...] [--json]
+
+Each DIR's finished cells (``DIR/cells/C__F.json``, written as each cell completes, so a run still going or cut
+short counts what it finished) are read; the runs must share seed, episodes and safety (checked). Prints a markdown
+table success / **collision** per fault × controller, then per controller the pooled collisions over every cell
+with the Wilson 95 % upper bound (0 collisions in n episodes is not "never": it bounds the rate below 3.7 / n) and
+the collisions' faults; the last line is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from lidarnav.eval.stats import wilson_interval  # noqa: E402
+
+
+def load_cells(dirs: list[Path]) -> tuple[dict, dict]:
+    """{(controller, fault): records}, and the shared settings (seed, episodes, safety)."""
+    cells: dict[tuple[str, str], list[dict]] = {}
+    shared: dict | None = None
+    for d in dirs:
+        files = sorted((d / "cells").glob("*__*.json"))
+        if not files:
+            raise SystemExit(f"{d}: no finished cells under {d / 'cells'}")
+        for f in files:
+            saved = json.loads(f.read_text())
+            st = saved["settings"]
+            cfg = {k: v for k, v in st["config"].items() if k not in ("fault", "classic_controller")}
+            key = {"seed": st["seed"], "episodes": st["episodes"], "kinds": st["kinds"], "config": cfg}
+            if shared is None:
+                shared = key
+            elif key != shared:
+                raise SystemExit(f"{f}: settings {key} differ from the other runs' {shared}")
+            ctrl, fault = f.stem.split("__", 1)
+            cells[(ctrl, fault)] = saved["records"]
+    return cells, shared or {}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("dirs", nargs="+", type=Path)
+    args = ap.parse_args(argv)
+    cells, shared = load_cells(args.dirs)
+    from lidarnav.eval.faults import fault_controllers
+    from lidarnav.sim.faults import FAULTS
+
+    order_c = [c for c in fault_controllers() if any(k[0] == c for k in cells)]
+    order_f = [f for f in FAULTS if any(k[1] == f for k in cells)]
+    safety = bool(shared.get("config", {}).get("safety"))
+    print(f"episodes per cell {shared.get('episodes')}, seed {shared.get('seed')}, "
+          f"safety {'on' if safety else 'off'}; cells: success / collision")
+    print("| fault | " + " | ".join(order_c) + " |")
+    print("|---|" + "---|" * len(order_c))
+    for f in order_f:
+        row = []
+        for c in order_c:
+            recs = cells.get((c, f))
+            if recs is None:
+                row.append("–")
+                continue
+            n = len(recs)
+            s = sum(r["outcome"] == "success" for r in recs) / n
+            k = sum(r["outcome"] == "collision" for r in recs) / n
+            row.append(f"{s:.2f} / **{k:.2f}**")
+        print(f"| `{f}` | " + " | ".join(row) + " |")
+    summary = []
+    for c in order_c:
+        recs = [(f, r) for (cc, f), rr in cells.items() if cc == c for r in rr]
+        hits = [f for f, r in recs if r["outcome"] == "collision"]
+        n = len(recs)
+        lo, hi = wilson_interval(len(hits), n)
+        summary.append({"controller": c, "episodes": n, "cells": sum(1 for k in cells if k[0] == c),
+                        "collisions": len(hits), "collision_upper95": round(hi, 4), "collision_faults": sorted(hits),
+                        "success": round(sum(r["outcome"] == "success" for _, r in recs) / max(n, 1), 4)})
+    print("\n| controller | cells | episodes | collisions | rate ≤ (95 %) | faults of the collisions |")
+    print("|---|---:|---:|---:|---:|---|")
+    for s in summary:
+        print(f"| {s['controller']} | {s['cells']} | {s['episodes']} | {s['collisions']} | "
+              f"{s['collision_upper95']:.4f} | {', '.join(s['collision_faults']) or '–'} |")
+    total = sum(s["episodes"] for s in summary)
+    hits = sum(s["collisions"] for s in summary)
+    out = {"settings": shared, "controllers": summary, "episodes": total, "collisions": hits,
+           "collision_upper95": round(wilson_interval(hits, total)[1], 5) if total else None}
+    print(f"\nall: {hits} collisions in {total} episodes (95 % upper bound {out['collision_upper95']})")
+    print(json.dumps(out))
+    return out
+
+
+if __name__ == "__main__":
+    main()
