@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -90,7 +91,7 @@ def test_points_inside_footprint_are_dropped_and_nan_ignored():
 def test_base_shift_correction_moves_old_points_closer():
     m = _mon(source_timeout=1.0)
     src = [Source("scan", np.array([[1.0, 0.0]] * 5), 0.0, 360)]
-    now = m._points_now(0.5, src, (0.4, 0.0))
+    now, _ = m._points_now(0.5, src, (0.4, 0.0))
     np.testing.assert_allclose(now[0], [0.8, 0.0], atol=1e-9)
 
 
@@ -299,3 +300,31 @@ def test_point_memory_frame_is_the_lidar_odometry_where_the_robot_has_one(locali
     assert np.allclose(frame, loc if localization == "scan_matching" else wheels)
     if localization == "scan_matching":
         assert not np.allclose(loc, wheels, atol=1e-3)  # the two differ, so the test tells them apart
+
+
+def test_a_low_box_out_of_the_lidars_sight_is_not_forgotten_while_the_robot_waits_beside_it():
+    """A 0.2 m box seen from 2 m (VLP-16 at 0.6 m: its lowest ring passes over the box within 1.5 m), then the
+    robot waits beside it longer than ``point_memory``: the box stays remembered (it cannot be seen again from
+    there); a tall post the LiDAR could see but no longer does is forgotten after ``point_memory``."""
+    view = (0.0, 0.0, P3DX.lidar_mount[2], math.tan(math.radians(15.0)))
+    box = np.column_stack([np.full(20, 2.0), np.linspace(-0.2, 0.2, 20)])
+    post = np.array([[2.0, 1.5]] * 5)
+    first = Source("cloud", np.concatenate([box, post]), 0.0, 20000, 28800,
+                   heights=np.concatenate([np.full(20, 0.2), np.full(5, 1.0)]), view=view)
+    m = _mon(point_memory=10.0, blind_memory=60.0)
+    m.filter(0.0, Command(0.0, 0.0), [first], odom_pose=(0.0, 0.0, 0.0))
+    far = Source("cloud", np.array([[8.0, 3.0]] * 20), 0.0, 20000, 28800, heights=np.full(20, 1.0), view=view)
+    for t in np.arange(1.0, 30.0, 1.0):  # the robot drove up to the box (9 cm gap), then waits
+        far = dataclasses.replace(far, stamp=float(t))
+        out = m.filter(float(t), Command(0.3, 0.0), [far], odom_pose=(1.65, 0.0, 0.0))
+    assert out == Command(0.0, 0.0)  # the box is still there for the monitor
+    mem_xy = m._memory[:, :2]
+    assert np.any(np.hypot(mem_xy[:, 0] - 2.0, mem_xy[:, 1]) < 0.1)
+    assert not np.any(np.hypot(mem_xy[:, 0] - 2.0, mem_xy[:, 1] - 1.5) < 0.1)  # the visible post was forgotten
+    # after blind_memory it goes too
+    short = _mon(point_memory=10.0, blind_memory=15.0)
+    short.filter(0.0, Command(0.0, 0.0), [first], odom_pose=(0.0, 0.0, 0.0))
+    for t in np.arange(1.0, 30.0, 1.0):
+        out = short.filter(float(t), Command(0.3, 0.0), [dataclasses.replace(far, stamp=float(t))],
+                           odom_pose=(1.65, 0.0, 0.0))
+    assert out == Command(0.3, 0.0)

@@ -26,7 +26,10 @@ or with fewer than ``min_valid_returns`` finite returns (a black-out) stops the 
 ``point_memory`` (s): points seen in the last seconds are kept in the odometry frame (5 cm cells, within
 ``memory_range`` of the robot) and checked with the fresh ones — a VLP-16 on a 0.6 m mast stops seeing a
 0.2 m box 1.5 m ahead (below its lowest ring), so without memory it would drive into what it saw a moment
-before. Points inside the footprint cannot be obstacles (the robot would be touching them) and are dropped.
+before. A remembered point the 3D LiDAR cannot see from where the robot is now (below its lowest ring at that
+distance: each point keeps its cell's tallest sighting) is not forgotten by time while it stays out of sight
+(``blind_memory`` caps it): a robot held beside a low box for longer than ``point_memory`` must not forget it.
+Points inside the footprint cannot be obstacles (the robot would be touching them) and are dropped.
 The approach check moves the footprint along the commanded arc and along the measured one (the twist the
 wheels report), taking the earlier contact: a command that is delayed, saturated or under-delivered by a weak
 wheel does not move the robot the way it says.
@@ -130,7 +133,8 @@ class CollisionMonitorConfig:
     degraded_fraction: float = 0.3
     degraded_linear_limit: float = 0.15  # m/s
     degraded_min_points: int = 1
-    point_memory: float = 10.0  # s (0 = off)
+    point_memory: float = 10.0  # s (0 = off): a point the LiDAR could see but did not, kept this long
+    blind_memory: float = 60.0  # s: a point out of the 3D LiDAR's sight (below its lowest ring), kept this long
     memory_range: float = 3.0  # m
     memory_cell: float = 0.05  # m
     sensor_margin: float = 0.0  # m: range error tolerated (default polygons only)
@@ -171,6 +175,8 @@ class Source:
     valid_returns: int
     rays: int = 0  # rays of the reading (0: unknown); valid_returns / rays below degraded_fraction = degraded
     range_error: tuple[float, float] | None = None  # (k, b) the floor shows: measured = (1 + k)·true + b
+    heights: np.ndarray | None = None  # (N,) each point's height above the floor (None: a planar scan's points)
+    view: tuple[float, float, float, float] | None = None  # the 3D LiDAR's x, y, height, tan(-lowest elevation)
 
 
 def scan_source(scan, mount, name: str = "scan") -> Source | None:
@@ -249,8 +255,11 @@ def cloud_source(sweep, mount, min_z: float, max_z: float, name: str = "cloud", 
     px = c * band[:, 0] - s * band[:, 1] + mount.x
     py = s * band[:, 0] + c * band[:, 1] + mount.y
     err = floor_range_error(sweep.range_image, sweep.elevations, float(mount.z)) if floor_check else None
+    low = float(np.min(sweep.elevations)) if np.size(sweep.elevations) else 0.0
+    view = (float(mount.x), float(mount.y), float(mount.z), math.tan(-low)) if low < 0 else None
+    hz = band[:, 2] + float(mount.z)
     return Source(name, np.column_stack([px, py]), float(sweep.t), int(len(xyz)), int(np.size(sweep.range_image)),
-                  err)
+                  err, hz, view)
 
 
 class CollisionMonitor:
@@ -268,7 +277,7 @@ class CollisionMonitor:
         self.reset()
 
     def reset(self) -> None:
-        self._memory = np.empty((0, 3))  # odometry-frame x, y, time seen
+        self._memory = np.empty((0, 5))  # odometry frame x, y; time seen; height; time vouched for
         self._floor_fits: list[tuple[float, float]] = []
         self._set_margin(self.config.sensor_margin)
         self.stats = {"steps": 0, "stop": 0, "slowdown": 0, "limit": 0, "approach": 0, "failsafe": 0, "rotation": 0,
@@ -347,10 +356,13 @@ class CollisionMonitor:
             degraded |= src.rays > 0 and src.valid_returns < c.degraded_fraction * src.rays
             live.append(src)
         self._floor_check(live)
-        pts = self._points_now(t, live, twist)
-        pts = pts[self._gap(pts) >= -0.01] if len(pts) else pts
+        pts, hz = self._points_now(t, live, twist)
+        if len(pts):
+            keep = self._gap(pts) >= -0.01
+            pts, hz = pts[keep], hz[keep]
         if c.point_memory > 0 and odom_pose is not None:
-            pts = self._remember(t, pts, odom_pose)
+            view = next((s.view for s in live if s.view is not None), None)
+            pts = self._remember(t, pts, hz, odom_pose, view)
         v, w = float(command.v), float(command.omega)
         if v == 0.0 and w == 0.0:
             return command
@@ -424,35 +436,59 @@ class CollisionMonitor:
                 return False
         return True
 
-    def _remember(self, t: float, pts: np.ndarray, odom_pose) -> np.ndarray:
+    def _remember(self, t: float, pts: np.ndarray, hz: np.ndarray, odom_pose, view=None) -> np.ndarray:
         """Add this step's points to the memory (odometry frame) and return them with the remembered ones, in
-        the base frame now."""
+        the base frame now. A remembered point the 3D LiDAR cannot see from here (``view``: its lowest ring
+        passes over the point's height at the point's distance — a low box beside the robot) is not forgotten
+        by time, only after ``blind_memory`` s; one it could see but did not see again goes after
+        ``point_memory`` s. (A robot held beside an ottoman for longer than the memory forgot it and drove on.)"""
         c = self.config
         ox, oy, oth = (float(x) for x in odom_pose)
         cs, sn = math.cos(oth), math.sin(oth)
-        new = np.column_stack([ox + cs * pts[:, 0] - sn * pts[:, 1], oy + sn * pts[:, 0] + cs * pts[:, 1],
-                               np.full(len(pts), t)]) if len(pts) else np.empty((0, 3))
+        n = len(pts)
+        new = (np.column_stack([ox + cs * pts[:, 0] - sn * pts[:, 1], oy + sn * pts[:, 0] + cs * pts[:, 1],
+                                np.full(n, t), hz, np.full(n, t)]) if n else np.empty((0, 5)))
         mem = np.concatenate([new, self._memory]) if len(self._memory) else new
-        d2 = (mem[:, 0] - ox) ** 2 + (mem[:, 1] - oy) ** 2
-        mem = mem[(t - mem[:, 2] <= c.point_memory) & (d2 <= c.memory_range**2)]
+        dx, dy = mem[:, 0] - ox, mem[:, 1] - oy
+        q = np.column_stack([cs * dx + sn * dy, -sn * dx + cs * dy])
+        if view is not None and len(mem):  # out of the LiDAR's sight: vouched for while it stays so
+            mx, my, h, tan_low = view
+            d = np.hypot(q[:, 0] - mx, q[:, 1] - my)
+            hidden = h - d * tan_low > mem[:, 3]
+            mem[hidden, 4] = t
+        keep = (t - mem[:, 4] <= c.point_memory) & (t - mem[:, 2] <= c.blind_memory) & (
+            dx * dx + dy * dy <= c.memory_range**2)
+        mem, q = mem[keep], q[keep]
         if len(mem):
             cell = np.floor(mem[:, :2] / c.memory_cell).astype(np.int64)
             key = (cell[:, 0] << 32) ^ (cell[:, 1] & 0xFFFFFFFF)
-            _, first = np.unique(key, return_index=True)  # newest first: the freshest sighting per cell
-            mem = mem[np.sort(first)]
+            _, first, inv = np.unique(key, return_index=True, return_inverse=True)
+            top = np.full(len(first), -np.inf)
+            np.maximum.at(top, inv, mem[:, 3])  # a cell is as tall as its tallest sighting
+            vouched = np.full(len(first), -np.inf)
+            np.maximum.at(vouched, inv, mem[:, 4])
+            order = np.argsort(first)
+            idx = first[order]  # newest first: the freshest sighting per cell, in memory order
+            mem = mem[idx]
+            mem[:, 3], mem[:, 4] = top[order], vouched[order]
+            q = q[idx]
         self._memory = mem
-        dx, dy = mem[:, 0] - ox, mem[:, 1] - oy
-        out = np.column_stack([cs * dx + sn * dy, -sn * dx + cs * dy])
-        return out[self._gap(out) >= -0.01]
+        return q[self._gap(q) >= -0.01] if len(q) else q
 
-    def _points_now(self, t: float, sources, twist) -> np.ndarray:
+    def _points_now(self, t: float, sources, twist) -> tuple[np.ndarray, np.ndarray]:
+        """This step's points (N, 2) in the base frame now, and their heights above the floor (+inf: a planar
+        scan's points, seen at the scan's height wherever they are)."""
         c = self.config
         v, w = (float(x) for x in twist)
-        out = []
+        out, hs = [], []
         for src in sources:
             p = np.asarray(src.points, dtype=np.float64).reshape(-1, 2)
-            p = p[np.all(np.isfinite(p), axis=1)]
-            p = p[np.einsum("ij,ij->i", p, p) <= c.max_range**2]
+            h = (np.full(len(p), np.inf) if src.heights is None
+                 else np.asarray(src.heights, dtype=np.float64).reshape(-1))
+            ok = np.all(np.isfinite(p), axis=1)
+            p, h = p[ok], h[ok]
+            ok = np.einsum("ij,ij->i", p, p) <= c.max_range**2
+            p, h = p[ok], h[ok]
             age = t - src.stamp
             if c.base_shift_correction and age > 0 and (v != 0.0 or w != 0.0):
                 dx, dy, dth = integrate_arc(0.0, 0.0, 0.0, v, w, age)  # the base now, in the frame at the stamp
@@ -460,4 +496,7 @@ class CollisionMonitor:
                 d = p - np.array([dx, dy])
                 p = np.column_stack([cs * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + cs * d[:, 1]])
             out.append(p)
-        return np.concatenate(out) if out else np.empty((0, 2))
+            hs.append(h)
+        if not out:
+            return np.empty((0, 2)), np.empty(0)
+        return np.concatenate(out), np.concatenate(hs)
