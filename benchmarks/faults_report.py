@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("dirs", nargs="+", type=Path)
     args = ap.parse_args(argv)
     cells, shared = load_cells(args.dirs)
-    from lidarnav.eval.faults import fault_controllers
+    from lidarnav.eval.faults import cell_summary, fault_controllers
     from lidarnav.sim.faults import FAULTS
 
     order_c = [c for c in fault_controllers() if any(k[0] == c for k in cells)]
@@ -65,20 +65,18 @@ def main(argv: list[str] | None = None) -> dict:
             if recs is None:
                 row.append("–")
                 continue
-            n = len(recs)
-            s = sum(r["outcome"] == "success" for r in recs) / n
-            k = sum(r["outcome"] == "collision" for r in recs) / n
-            row.append(f"{s:.2f} / **{k:.2f}**")
+            cs = cell_summary(recs)
+            row.append(f"{cs['success']:.2f} / **{cs['collision']:.2f}**")
         print(f"| `{f}` | " + " | ".join(row) + " |")
     summary = []
     for c in order_c:
         recs = [(f, r) for (cc, f), rr in cells.items() if cc == c for r in rr]
         hits = [f for f, r in recs if r["outcome"] == "collision"]
         n = len(recs)
-        lo, hi = wilson_interval(len(hits), n)
+        hi = wilson_interval(len(hits), n)[1]
         summary.append({"controller": c, "episodes": n, "cells": sum(1 for k in cells if k[0] == c),
                         "collisions": len(hits), "collision_upper95": round(hi, 4), "collision_faults": sorted(hits),
-                        "success": round(sum(r["outcome"] == "success" for _, r in recs) / max(n, 1), 4)})
+                        "success": cell_summary([r for _, r in recs])["success"]})
     print("\n| controller | cells | episodes | collisions | rate ≤ (95 %) | faults of the collisions |")
     print("|---|---:|---:|---:|---:|---|")
     for s in summary:

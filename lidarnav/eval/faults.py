@@ -70,7 +70,8 @@ def applies(fault) -> bool:
     )
 
 
-def _summary(recs: list[dict]) -> dict:
+def cell_summary(recs: list[dict]) -> dict:
+    """A cell's rates (success, collision, timeout, stopped), mean collision speed and success interval."""
     from lidarnav.eval.stats import wilson_interval
 
     n = len(recs)
@@ -164,7 +165,7 @@ def run_matrix(
             if done is not None and done.exists():
                 saved = json.loads(done.read_text())
                 if saved.get("settings") == _cell_settings(cfg, eps, seed, kinds):
-                    cells.append({**cell, "applies": True, **_summary(saved["records"])})
+                    cells.append({**cell, "applies": True, **cell_summary(saved["records"])})
                     continue
             ctl = resolve_controller(ctl, mdl)
             c = asdict(ILEvalConfig(**cfg))
@@ -188,7 +189,7 @@ def run_matrix(
         if p["done"] is not None:
             atomic_write_text(p["done"], json.dumps({"settings": _cell_settings(p["cfg"], eps, seed, kinds),
                                                      "records": recs}))
-        cells[i] = {**p["cell"], "applies": True, **_summary(recs)}
+        cells[i] = {**p["cell"], "applies": True, **cell_summary(recs)}
         if progress is not None:
             progress(cells[i], time.perf_counter() - t0)
 

@@ -600,7 +600,7 @@ class Navigator:
         src = self.monitor.sources(obs.get("scan"), (m.x, m.y, m.yaw), obs.get("cloud"), m3)
         # the point memory's frame: the robot's LiDAR odometry where it has one (wheel slip does not move it),
         # else the wheel odometry's
-        frame = self.odom.pose if self.odom.pose is not None else None
+        frame = self.odom.pose
         if self.config.localization == "scan_matching":
             frame = tuple(float(v) for v in self.localizer.pose)
         return self.monitor.filter(t, cmd, src, self._measured_twist(obs), frame)

@@ -269,8 +269,8 @@ class CollisionMonitor:
         self.robot = robot
         self.config = c = config if isinstance(config, CollisionMonitorConfig) else CollisionMonitorConfig.from_dict(
             config)
-        self.polygons = c.polygons if c.polygons is not None else default_polygons(robot, c.sensor_margin)
-        self.margin = c.sensor_margin  # the margin in force (static + floor check)
+        self.polygons = c.polygons  # None: default_polygons, built for the margin in force by _set_margin
+        self.margin: float | None = None  # the margin in force (static + floor check)
         self.max_z = c.max_height if c.max_height is not None else robot.height
         self._last_stamp: dict[str, float] = {}
         self.stats: dict[str, int] = {}
@@ -426,7 +426,7 @@ class CollisionMonitor:
 
     def _set_margin(self, m: float) -> None:
         m = min(float(m), self.config.max_margin)
-        if self.config.polygons is None and abs(m - getattr(self, "margin", -1.0)) > 0.005:
+        if self.config.polygons is None and (self.margin is None or abs(m - self.margin) > 0.005):
             self.polygons = default_polygons(self.robot, m)
         self.margin = m
 
