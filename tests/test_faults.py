@@ -195,3 +195,17 @@ def test_state_for_wheel_under_delivery_is_what_odometry_reads():
         obs = sim.step(Command(0.3, 0.0)).observation
     st: RobotState = sim.state
     assert math.hypot(obs["odom"].pose[0] - st.x, obs["odom"].pose[1] - st.y) < 0.02
+
+
+def test_every_fault_controller_builds():
+    """``--controller all`` takes every name of fault_controllers(): each must load (the shipped fusion networks
+    are corridor followers without a goal and are not among them)."""
+    from lidarnav.eval.faults import fault_controllers
+    from lidarnav.eval.il_eval import ILEvalConfig, build_controller, resolve_controller
+
+    names = fault_controllers()
+    assert not any(n.startswith("fusion-") for n in names)
+    robot = ILEvalConfig().robot
+    for name, (kind, model) in names.items():
+        if kind != "classic":
+            assert build_controller(resolve_controller(kind, model), model, robot) is not None, name

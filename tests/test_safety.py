@@ -152,14 +152,19 @@ def test_closed_loop_monitor_stops_a_blind_controller(latency):
 def test_sensor_margin_covers_a_lidar_that_reads_long():
     """A LiDAR reading 0.10 m long (the matrix's ``lidar_bias``) with 0.3 s of command latency: without a margin
     the stop box is used up by the bias and the robot hits the wall; a margin above the bias stops it short."""
-    hit, _ = _ram_wall(_mon(sensor_margin=0.0), 0.3, lidar_fault="lidar_bias")
+    hit, _ = _ram_wall(_mon(sensor_margin=0.0, unchecked_margin=0.0), 0.3, lidar_fault="lidar_bias")
     assert hit
-    hit, gap = _ram_wall(_mon(sensor_margin=0.12), 0.3, lidar_fault="lidar_bias")
+    hit, gap = _ram_wall(_mon(sensor_margin=0.12, unchecked_margin=0.0), 0.3, lidar_fault="lidar_bias")
     assert not hit and gap > 0.03
-    hit, gap_clean = _ram_wall(_mon(sensor_margin=0.12), 0.3)
+    hit, gap_clean = _ram_wall(_mon(sensor_margin=0.12, unchecked_margin=0.0), 0.3)
     assert not hit and gap_clean > gap + 0.05  # an honest sensor stops it the bias farther away
+    # a planar scanner cannot measure its error: by default the monitor assumes up to unchecked_margin
+    hit, gap_default = _ram_wall(_mon(), 0.3, lidar_fault="lidar_bias")
+    assert not hit and gap_default == pytest.approx(gap, abs=0.03)
     with pytest.raises(ConfigError, match="sensor_margin"):
         _mon(sensor_margin=-0.1)
+    with pytest.raises(ConfigError, match="unchecked_margin"):
+        _mon(unchecked_margin=float("nan"))
 
 
 def _sweep(fault_name: str, start=(2.0, 2.0, 0.3)):
@@ -191,6 +196,7 @@ def test_floor_range_error_reads_the_calibration_off_the_floor(name, k, b):
 def test_floor_check_raises_the_margin_only_for_a_lidar_that_reads_long(name, grows):
     lid, sw = _sweep(name)
     m = _mon(sensor_margin=0.04)
+    assert m.margin == 0.12  # nothing measured yet: unchecked_margin
     for i in range(3):
         m.filter(0.1 * i, Command(0.3, 0.0), m.sources(sweep=sw, sweep_mount=lid.mount), odom_pose=(0, 0, 0))
     approach = next(p for p in m.polygons if p.action_type == "approach")
@@ -200,6 +206,9 @@ def test_floor_check_raises_the_margin_only_for_a_lidar_that_reads_long(name, gr
     else:
         assert m.margin == 0.04 and m.stats["calibration"] == 0
     off = _mon(sensor_margin=0.04, floor_check=False)
+    off.filter(0.0, Command(0.3, 0.0), off.sources(sweep=sw, sweep_mount=lid.mount), odom_pose=(0, 0, 0))
+    assert off.margin == 0.12  # not measured: the unchecked margin holds
+    off = _mon(sensor_margin=0.04, floor_check=False, unchecked_margin=0.0)
     off.filter(0.0, Command(0.3, 0.0), off.sources(sweep=sw, sweep_mount=lid.mount), odom_pose=(0, 0, 0))
     assert off.margin == 0.04
 
@@ -328,3 +337,17 @@ def test_a_low_box_out_of_the_lidars_sight_is_not_forgotten_while_the_robot_wait
         out = short.filter(float(t), Command(0.3, 0.0), [dataclasses.replace(far, stamp=float(t))],
                            odom_pose=(1.65, 0.0, 0.0))
     assert out == Command(0.3, 0.0)
+
+
+@pytest.mark.parametrize("gap,v_out", [(0.03, 0.0), (0.05, 0.0), (0.20, None)])
+def test_approach_stops_a_robot_already_within_its_padding(gap, v_out):
+    """A point already inside the approach padding and brought closer by the command is a contact now: stop,
+    not one step's share of the speed (0.5 · 0.05 / 1.2 m/s), which crept on into a glass wall on seed 804."""
+    cfg = CollisionMonitorConfig(polygons=(PolygonConfig("A", "approach", footprint_padding=0.06),))
+    out = CollisionMonitor(P3DX, cfg).filter(0.0, Command(0.5, 0.0), [_wall(P3DX.radius + gap)])
+    if v_out is None:
+        assert 0.0 < out.v < 0.5  # farther than the padding: the approach rule slows it
+    else:
+        assert out.v == v_out
+    back = CollisionMonitor(P3DX, cfg).filter(0.0, Command(-0.2, 0.0), [_wall(P3DX.radius + gap)])
+    assert back == Command(-0.2, 0.0)  # moving away is always free

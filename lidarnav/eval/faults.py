@@ -39,7 +39,7 @@ _NOT_NAVIGATOR = ("pid-wheel",)
 
 def fault_controllers() -> dict[str, tuple[str, str | None]]:
     """name -> (il_eval controller, model): ``classic-dwa``, ``classic-pure-pursuit``, ..., then each shipped
-    learned model."""
+    goal-reaching learned model (paper 000's)."""
     import lidarnav.learning.il_controller  # noqa: F401  (registers the learned controllers)
     import lidarnav.planning.dwa  # noqa: F401
     import lidarnav.planning.pure_pursuit  # noqa: F401
@@ -50,9 +50,13 @@ def fault_controllers() -> dict[str, tuple[str, str | None]]:
         if name.startswith("il-") or name in _NOT_NAVIGATOR:
             continue
         out[f"classic-{name}"] = ("classic", name)
-    weights = Path(__file__).resolve().parent.parent / "learning" / "weights"
-    for p in sorted(weights.glob("*.pt")):
-        out[p.stem] = ("auto", p.stem)
+    from lidarnav.learning.il_controller import SHIPPED_MODELS, WEIGHTS_DIR
+
+    # the shipped goal-reaching models only: the fusion networks (paper 002) steer along corridors at a set speed
+    # and take no goal, so they are judged on their own laps, not in these start/goal episodes
+    for name in sorted(SHIPPED_MODELS):
+        if (WEIGHTS_DIR / SHIPPED_MODELS[name]).is_file():
+            out[name] = ("auto", name)
     return out
 
 

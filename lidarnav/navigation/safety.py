@@ -41,7 +41,9 @@ are no returns.
 Range errors: a LiDAR that reads long (a calibration bias, a scale error, a dirty window) puts every obstacle
 farther than it is, and remembered points seen from far away carry the most of it; the stop boxes and the
 approach padding would be used up by the error. ``sensor_margin`` (m) is added to both (the datasheet accuracy
-of the ranges), and with ``floor_check`` the 3D LiDAR's own floor returns measure the error online
+of the ranges); while nothing measures the error (a robot with only a planar scanner cannot see its floor) the
+margin is ``unchecked_margin`` (0.12 m: a calibration or window error up to 10 cm, the fault matrix's
+``lidar_bias``, plus headroom), and with ``floor_check`` the 3D LiDAR's own floor returns measure the error online
 (:func:`floor_range_error`: a flat floor at the mount's height below reads ``h / sin(-elevation)`` in each
 downward ring), and the margin grows by what they show reads long (median over ``floor_check_sweeps`` sweeps, up
 to ``max_margin``). Reading short is safe and is not corrected; a robot on a slope may read its floor "long"
@@ -138,6 +140,7 @@ class CollisionMonitorConfig:
     memory_range: float = 3.0  # m
     memory_cell: float = 0.05  # m
     sensor_margin: float = 0.0  # m: range error tolerated (default polygons only)
+    unchecked_margin: float = 0.12  # m: the margin while no floor fit measures the error (a 2D-only robot)
     floor_check: bool = True  # raise the margin by the long-reading error the 3D LiDAR shows on the floor
     floor_check_sweeps: int = 10  # median over this many sweeps' floor fits
     max_margin: float = 0.3  # m: the margin (static + floor check) never exceeds this
@@ -148,8 +151,12 @@ class CollisionMonitorConfig:
             raise ConfigError("CollisionMonitorConfig needs source_timeout > 0, max_range > 0, min_valid_returns >= 0")
         if not (math.isfinite(self.sensor_margin) and 0.0 <= self.sensor_margin <= 0.5):
             raise ConfigError(f"CollisionMonitorConfig.sensor_margin must be in [0, 0.5] m, got {self.sensor_margin!r}")
-        if not (self.max_margin >= self.sensor_margin and self.floor_check_sweeps >= 1):
-            raise ConfigError("CollisionMonitorConfig needs max_margin >= sensor_margin and floor_check_sweeps >= 1")
+        if not (math.isfinite(self.unchecked_margin) and 0.0 <= self.unchecked_margin <= 0.5):
+            raise ConfigError(
+                f"CollisionMonitorConfig.unchecked_margin must be in [0, 0.5] m, got {self.unchecked_margin!r}")
+        if not (self.max_margin >= max(self.sensor_margin, self.unchecked_margin) and self.floor_check_sweeps >= 1):
+            raise ConfigError("CollisionMonitorConfig needs max_margin >= sensor_margin, unchecked_margin and "
+                              "floor_check_sweeps >= 1")
 
     @classmethod
     def from_dict(cls, d: dict | None) -> CollisionMonitorConfig:
@@ -279,7 +286,7 @@ class CollisionMonitor:
     def reset(self) -> None:
         self._memory = np.empty((0, 5))  # odometry frame x, y; time seen; height; time vouched for
         self._floor_fits: list[tuple[float, float]] = []
-        self._set_margin(self.config.sensor_margin)
+        self._set_margin(max(self.config.sensor_margin, self.config.unchecked_margin))  # nothing measured yet
         self.stats = {"steps": 0, "stop": 0, "slowdown": 0, "limit": 0, "approach": 0, "failsafe": 0, "rotation": 0,
                       "degraded": 0, "calibration": 0}
 
@@ -322,7 +329,7 @@ class CollisionMonitor:
     def _contact_time(self, poly: PolygonConfig, pts: np.ndarray, v: float, w: float) -> float:
         """Seconds until the footprint moved along (v, ω) comes within ``footprint_padding`` of min_points points
         (of a custom polygon: holds them); inf if not within the horizon. A point already within the padding
-        counts only while the motion brings it closer (the robot may always move away)."""
+        counts only while the motion brings it closer (the robot may always move away), and then from T = 0."""
         if len(pts) == 0:
             return math.inf
         n = int(math.ceil(poly.time_before_collision / poly.simulation_time_step))
@@ -334,6 +341,9 @@ class CollisionMonitor:
         if poly.points is None:
             g = self._gap(q)
             hit = (g <= poly.footprint_padding) & (g < g[:1] - 1e-3)
+            # already within the padding and brought closer by the first step: in contact now (T = 0), or the
+            # approach rule would creep on at one step's fraction of the speed until it touched
+            hit[0] = (g[0] <= poly.footprint_padding) & hit[1]
         else:
             hit = self._inside(poly, q)
         hits = np.count_nonzero(hit, axis=1) >= poly.min_points
@@ -410,10 +420,14 @@ class CollisionMonitor:
     def _floor_check(self, live: list[Source]) -> None:
         """Margin = sensor_margin + the most a remembered or fresh point may read long, by the median of the
         last ``floor_check_sweeps`` floor fits: max(0, b, k·R + b), R the memory's range (points are seen from
-        up to there). Reading short is safe and is not corrected."""
+        up to there). Reading short is safe and is not corrected. Without any fit (a 2D-only robot, floor_check
+        off, a floor never seen) the margin is max(sensor_margin, unchecked_margin)."""
         c = self.config
-        fits = [s.range_error for s in live if s.range_error is not None]
-        if not c.floor_check or not fits:
+        fits = [s.range_error for s in live if s.range_error is not None] if c.floor_check else []
+        if not fits and not self._floor_fits:  # the error is not measured (yet): assume up to unchecked_margin
+            self._set_margin(max(c.sensor_margin, c.unchecked_margin))
+            return
+        if not fits:
             return
         self._floor_fits = (self._floor_fits + fits)[-max(1, int(c.floor_check_sweeps)):]
         k, b = (float(v) for v in np.median(np.asarray(self._floor_fits), axis=0))
