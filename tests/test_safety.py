@@ -158,8 +158,8 @@ def test_sensor_margin_covers_a_lidar_that_reads_long():
     assert not hit and gap > 0.03
     hit, gap_clean = _ram_wall(_mon(sensor_margin=0.12, unchecked_margin=0.0), 0.3)
     assert not hit and gap_clean > gap + 0.05  # an honest sensor stops it the bias farther away
-    # a planar scanner cannot measure its error: by default the monitor assumes up to unchecked_margin
-    hit, gap_default = _ram_wall(_mon(), 0.3, lidar_fault="lidar_bias")
+    # a planar scanner cannot measure its error: unchecked_margin is what the monitor then assumes
+    hit, gap_default = _ram_wall(_mon(unchecked_margin=0.12), 0.3, lidar_fault="lidar_bias")
     assert not hit and gap_default == pytest.approx(gap, abs=0.03)
     with pytest.raises(ConfigError, match="sensor_margin"):
         _mon(sensor_margin=-0.1)
@@ -195,7 +195,7 @@ def test_floor_range_error_reads_the_calibration_off_the_floor(name, k, b):
 @pytest.mark.parametrize("name,grows", [("none", False), ("lidar_bias", True), ("lidar_scale", True)])
 def test_floor_check_raises_the_margin_only_for_a_lidar_that_reads_long(name, grows):
     lid, sw = _sweep(name)
-    m = _mon(sensor_margin=0.04)
+    m = _mon(sensor_margin=0.04, unchecked_margin=0.12)
     assert m.margin == 0.12  # nothing measured yet: unchecked_margin
     for i in range(3):
         m.filter(0.1 * i, Command(0.3, 0.0), m.sources(sweep=sw, sweep_mount=lid.mount), odom_pose=(0, 0, 0))
@@ -205,7 +205,7 @@ def test_floor_check_raises_the_margin_only_for_a_lidar_that_reads_long(name, gr
         assert approach.footprint_padding == pytest.approx(0.06 + m.margin)
     else:
         assert m.margin == 0.04 and m.stats["calibration"] == 0
-    off = _mon(sensor_margin=0.04, floor_check=False)
+    off = _mon(sensor_margin=0.04, floor_check=False, unchecked_margin=0.12)
     off.filter(0.0, Command(0.3, 0.0), off.sources(sweep=sw, sweep_mount=lid.mount), odom_pose=(0, 0, 0))
     assert off.margin == 0.12  # not measured: the unchecked margin holds
     off = _mon(sensor_margin=0.04, floor_check=False, unchecked_margin=0.0)

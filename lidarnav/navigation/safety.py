@@ -42,8 +42,9 @@ Range errors: a LiDAR that reads long (a calibration bias, a scale error, a dirt
 farther than it is, and remembered points seen from far away carry the most of it; the stop boxes and the
 approach padding would be used up by the error. ``sensor_margin`` (m) is added to both (the datasheet accuracy
 of the ranges); while nothing measures the error (a robot with only a planar scanner cannot see its floor) the
-margin is ``unchecked_margin`` (0.12 m: a calibration or window error up to 10 cm, the fault matrix's
-``lidar_bias``, plus headroom), and with ``floor_check`` the 3D LiDAR's own floor returns measure the error online
+margin is ``unchecked_margin`` (default 0: 0.12 m covers the fault matrix's 10 cm ``lidar_bias`` but cost the
+classic navigator 15 points of success without faults, 0.84 against 0.99, in 100 paired episodes), and with
+``floor_check`` the 3D LiDAR's own floor returns measure the error online
 (:func:`floor_range_error`: a flat floor at the mount's height below reads ``h / sin(-elevation)`` in each
 downward ring), and the margin grows by what they show reads long (median over ``floor_check_sweeps`` sweeps, up
 to ``max_margin``). Reading short is safe and is not corrected; a robot on a slope may read its floor "long"
@@ -140,7 +141,7 @@ class CollisionMonitorConfig:
     memory_range: float = 3.0  # m
     memory_cell: float = 0.05  # m
     sensor_margin: float = 0.0  # m: range error tolerated (default polygons only)
-    unchecked_margin: float = 0.12  # m: the margin while no floor fit measures the error (a 2D-only robot)
+    unchecked_margin: float = 0.0  # m: the margin while no floor fit measures the error (a 2D-only robot)
     floor_check: bool = True  # raise the margin by the long-reading error the 3D LiDAR shows on the floor
     floor_check_sweeps: int = 10  # median over this many sweeps' floor fits
     max_margin: float = 0.3  # m: the margin (static + floor check) never exceeds this
