@@ -152,15 +152,18 @@ def test_closed_loop_monitor_stops_a_blind_controller(latency):
 def test_sensor_margin_covers_a_lidar_that_reads_long():
     """A LiDAR reading 0.10 m long (the matrix's ``lidar_bias``) with 0.3 s of command latency: without a margin
     the stop box is used up by the bias and the robot hits the wall; a margin above the bias stops it short."""
-    hit, _ = _ram_wall(_mon(sensor_margin=0.0, unchecked_margin=0.0), 0.3, lidar_fault="lidar_bias")
+    hit, _ = _ram_wall(_mon(sensor_margin=0.0, wall_check=False), 0.3, lidar_fault="lidar_bias")
     assert hit
-    hit, gap = _ram_wall(_mon(sensor_margin=0.12, unchecked_margin=0.0), 0.3, lidar_fault="lidar_bias")
+    hit, gap = _ram_wall(_mon(sensor_margin=0.12, wall_check=False), 0.3, lidar_fault="lidar_bias")
     assert not hit and gap > 0.03
-    hit, gap_clean = _ram_wall(_mon(sensor_margin=0.12, unchecked_margin=0.0), 0.3)
+    hit, gap_clean = _ram_wall(_mon(sensor_margin=0.12, wall_check=False), 0.3)
     assert not hit and gap_clean > gap + 0.05  # an honest sensor stops it the bias farther away
     # a planar scanner cannot measure its error: unchecked_margin is what the monitor then assumes
-    hit, gap_default = _ram_wall(_mon(unchecked_margin=0.12), 0.3, lidar_fault="lidar_bias")
+    hit, gap_default = _ram_wall(_mon(unchecked_margin=0.12, wall_check=False), 0.3, lidar_fault="lidar_bias")
     assert not hit and gap_default == pytest.approx(gap, abs=0.03)
+    # by default the wall ahead measures the bias (a long-reading scan bends a straight wall) and stops it short
+    hit, gap_wall = _ram_wall(_mon(), 0.3, lidar_fault="lidar_bias")
+    assert not hit and gap_wall > 0.03
     with pytest.raises(ConfigError, match="sensor_margin"):
         _mon(sensor_margin=-0.1)
     with pytest.raises(ConfigError, match="unchecked_margin"):
@@ -351,3 +354,25 @@ def test_approach_stops_a_robot_already_within_its_padding(gap, v_out):
         assert out.v == v_out
     back = CollisionMonitor(P3DX, cfg).filter(0.0, Command(-0.2, 0.0), [_wall(P3DX.radius + gap)])
     assert back == Command(-0.2, 0.0)  # moving away is always free
+
+
+@pytest.mark.parametrize("bias", [0.0, 0.1, -0.05, 0.15])
+@pytest.mark.parametrize("turn", [0.0, 0.7])
+def test_wall_range_bias_on_a_straight_wall(bias, turn):
+    """A wall 2 m away seen over ±60° with 1 cm noise: the bias is recovered to 2 cm, whatever the wall's angle."""
+    from lidarnav.navigation.safety import wall_range_bias
+
+    rng = np.random.default_rng(3)
+    phi = np.radians(np.arange(-60.0, 61.0, 1.0))
+    r = 2.0 / np.cos(phi) + bias + rng.normal(0.0, 0.01, phi.size)
+    assert wall_range_bias(r, phi + turn) == pytest.approx(bias, abs=0.02)
+
+
+def test_wall_range_bias_refuses_what_it_cannot_see():
+    from lidarnav.navigation.safety import wall_range_bias
+
+    phi = np.radians(np.arange(-60.0, 61.0, 1.0))
+    assert wall_range_bias(np.full(phi.size, 2.0), phi) is None  # a round room: no straight wall
+    assert wall_range_bias(np.full(phi.size, np.inf), phi) is None  # the open: no returns
+    narrow = np.radians(np.arange(0.0, 15.0, 0.5))  # a wall seen over 15 degrees only
+    assert wall_range_bias(2.0 / np.cos(narrow) + 0.1, narrow) is None

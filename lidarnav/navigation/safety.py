@@ -43,8 +43,9 @@ farther than it is, and remembered points seen from far away carry the most of i
 approach padding would be used up by the error. ``sensor_margin`` (m) is added to both (the datasheet accuracy
 of the ranges); while nothing measures the error (a robot with only a planar scanner cannot see its floor) the
 margin is ``unchecked_margin`` (default 0: 0.12 m covers the fault matrix's 10 cm ``lidar_bias`` but cost the
-classic navigator 15 points of success without faults, 0.84 against 0.99, in 100 paired episodes), and with
-``floor_check`` the 3D LiDAR's own floor returns measure the error online
+classic navigator 15 points of success without faults, 0.84 against 0.99, in 100 paired episodes). With
+``wall_check`` a planar scan measures its own bias on straight walls (:func:`wall_range_bias`: a bias bends
+them), and with ``floor_check`` the 3D LiDAR's own floor returns measure the error online
 (:func:`floor_range_error`: a flat floor at the mount's height below reads ``h / sin(-elevation)`` in each
 downward ring), and the margin grows by what they show reads long (median over ``floor_check_sweeps`` sweeps, up
 to ``max_margin``). Reading short is safe and is not corrected; a robot on a slope may read its floor "long"
@@ -144,6 +145,7 @@ class CollisionMonitorConfig:
     unchecked_margin: float = 0.0  # m: the margin while no floor fit measures the error (a 2D-only robot)
     floor_check: bool = True  # raise the margin by the long-reading error the 3D LiDAR shows on the floor
     floor_check_sweeps: int = 10  # median over this many sweeps' floor fits
+    wall_check: bool = True  # a planar scan's straight walls measure its range bias (wall_range_bias)
     max_margin: float = 0.3  # m: the margin (static + floor check) never exceeds this
     extra: dict = field(default_factory=dict)
 
@@ -187,15 +189,107 @@ class Source:
     view: tuple[float, float, float, float] | None = None  # the 3D LiDAR's x, y, height, tan(-lowest elevation)
 
 
-def scan_source(scan, mount, name: str = "scan") -> Source | None:
-    """A Source from a LaserScan and the LiDAR's (x, y, yaw) on the base; None when there is no scan."""
+def scan_source(scan, mount, name: str = "scan", wall_check: bool = False) -> Source | None:
+    """A Source from a LaserScan and the LiDAR's (x, y, yaw) on the base; None when there is no scan. With
+    ``wall_check`` the bias its straight walls show (:func:`wall_range_bias`) rides along as ``range_error``."""
     if scan is None:
         return None
     from lidarnav.planning.dwa import scan_points_base
 
     r = np.asarray(scan.ranges)
     valid = int(np.count_nonzero(np.isfinite(r)))
-    return Source(name, scan_points_base(scan, mount), float(scan.t), valid, int(r.size))
+    err = None
+    if wall_check:
+        b = wall_range_bias(scan.ranges, scan.angles)
+        err = (0.0, b) if b is not None else None
+    return Source(name, scan_points_base(scan, mount), float(scan.t), valid, int(r.size), range_error=err)
+
+
+def _split_straight(x: np.ndarray, y: np.ndarray, lo: int, hi: int, tol: float, out: list) -> None:
+    """Split points lo..hi-1 (in beam order) at the farthest from their chord until each piece is within tol."""
+    if hi - lo < 3:
+        return
+    dx, dy = x[hi - 1] - x[lo], y[hi - 1] - y[lo]
+    n = math.hypot(dx, dy)
+    if n < 1e-9:
+        return
+    d = np.abs(dx * (y[lo:hi] - y[lo]) - dy * (x[lo:hi] - x[lo])) / n
+    k = int(np.argmax(d))
+    if d[k] <= tol:
+        out.append((lo, hi))
+        return
+    _split_straight(x, y, lo, lo + k + 1, tol, out)
+    _split_straight(x, y, lo + k, hi, tol, out)
+
+
+def wall_range_bias(ranges, angles, min_points: int = 25, min_span_deg: float = 25.0, max_range: float = 8.0,
+                    tol: float = 0.10, jump: float = 0.15, max_sigma: float = 0.02) -> float | None:
+    """The range bias a planar scan shows on its straight walls: ``b`` with measured = true + b (m).
+
+    A flat wall at distance p along its normal n reads p / cos(φ) + b on the beam φ from the normal, so with a bias
+    its points bend away from the sensor by b·cos(φ) (a wall seen over ±30° bows 1.3 cm per 10 cm of bias); a
+    scale error keeps it straight and is not seen. The scan is cut into runs of neighbouring returns, each run split
+    until it is straight within ``tol`` (corners, clutter); on every piece of ``min_points`` returns spanning
+    ``min_span_deg`` the line and the bias are fitted together: for each candidate normal n (a search around the
+    raw points' one) r_i·(n·u_i) = c + b·(n·u_i) is a straight-line fit in (c, b); the least residual wins;
+    pieces whose bias is determined to better than ``max_sigma`` (from the fit's Jacobian and residual) give the
+    median, weighted by 1/σ². None without
+    such a piece (a robot in the open, a cluttered room). Only the robot's own scan: no map, no pose."""
+    r = np.asarray(ranges, dtype=np.float64).reshape(-1)
+    a = np.asarray(angles, dtype=np.float64).reshape(-1)
+    if r.shape != a.shape or r.size < min_points:
+        return None
+    ok = np.isfinite(r) & np.isfinite(a) & (r < max_range) & (r > 0.05)
+    idx = np.flatnonzero(ok)
+    if idx.size < min_points:
+        return None
+    rr, aa = r[idx], a[idx]
+    ux, uy = np.cos(aa), np.sin(aa)
+    x, y = rr * ux, rr * uy
+    cut = np.flatnonzero((np.diff(idx) > 2) | (np.abs(np.diff(rr)) > jump + 0.05 * rr[1:])) + 1
+    bounds = np.concatenate([[0], cut, [idx.size]])
+    pieces: list[tuple[int, int]] = []
+    for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
+        _split_straight(x, y, int(lo), int(hi), tol, pieces)
+    bs, ws = [], []
+    for lo, hi in pieces:
+        if hi - lo < min_points or math.degrees(abs(aa[hi - 1] - aa[lo])) < min_span_deg:
+            continue
+        pr, pa = rr[lo:hi], aa[lo:hi]
+        cx, cy = x[lo:hi] - x[lo:hi].mean(), y[lo:hi] - y[lo:hi].mean()
+        _, v = np.linalg.eigh(np.array([[cx @ cx, cx @ cy], [cx @ cy, cy @ cy]]))
+        psi0 = math.atan2(v[1, 0], v[0, 0])  # the raw points' normal (least spread): the search starts there
+        best = None
+        for psis in (psi0 + np.radians(np.linspace(-15.0, 15.0, 61)), None):
+            if psis is None:
+                psis = best[0] + np.radians(np.linspace(-0.5, 0.5, 21))
+            xv = np.cos(pa[None, :] - psis[:, None])  # (G, N): n·u for each candidate normal
+            yv = pr[None, :] * xv
+            mx, my = xv.mean(axis=1, keepdims=True), yv.mean(axis=1, keepdims=True)
+            vx = ((xv - mx) ** 2).mean(axis=1)
+            slope = ((xv - mx) * (yv - my)).mean(axis=1) / np.maximum(vx, 1e-12)
+            res = (((yv - my) - slope[:, None] * (xv - mx)) ** 2).mean(axis=1)
+            g = int(np.argmin(res))
+            best = (float(psis[g]), float(slope[g]), float(res[g]))
+        psi, b, res_g = best
+        # its precision: the Jacobian of the residual (r_i - b)·cos(φ_i - ψ) - c in (ψ, c, b) — on a wall seen
+        # from one side the tilt of the line absorbs most of the bow, and the bias is poorly determined
+        cph, sph = np.cos(pa - psi), np.sin(pa - psi)
+        jac = np.column_stack([(pr - b) * sph, -np.ones_like(pr), -cph])
+        jtj = jac.T @ jac
+        if np.linalg.cond(jtj) > 1e12:
+            continue
+        var = max(res_g * pr.size / max(pr.size - 3, 1), 0.005 ** 2)
+        sb = math.sqrt(max(var * float(np.linalg.inv(jtj)[2, 2]), 0.0))
+        if sb > max_sigma:
+            continue
+        bs.append(b)
+        ws.append(1.0 / max(sb, 1e-4) ** 2)
+    if not bs:
+        return None
+    order = np.argsort(bs)
+    cw = np.cumsum(np.asarray(ws)[order])
+    return float(np.asarray(bs)[order][int(np.searchsorted(cw, 0.5 * cw[-1]))])
 
 
 def floor_range_error(range_image, elevations, mount_z: float, min_points: int = 40,
@@ -294,7 +388,7 @@ class CollisionMonitor:
     def sources(self, scan=None, scan_mount=(0.0, 0.0, 0.0), sweep=None, sweep_mount=None) -> list[Source | None]:
         out: list[Source | None] = []
         if scan is not None or sweep is None:
-            out.append(scan_source(scan, scan_mount))
+            out.append(scan_source(scan, scan_mount, wall_check=self.config.wall_check))
         if sweep is not None:
             out.append(cloud_source(sweep, sweep_mount, self.config.min_height, self.max_z,
                                     floor_check=self.config.floor_check))
@@ -424,7 +518,7 @@ class CollisionMonitor:
         up to there). Reading short is safe and is not corrected. Without any fit (a 2D-only robot, floor_check
         off, a floor never seen) the margin is max(sensor_margin, unchecked_margin)."""
         c = self.config
-        fits = [s.range_error for s in live if s.range_error is not None] if c.floor_check else []
+        fits = [s.range_error for s in live if s.range_error is not None]  # floor (3D) and wall (2D) checks
         if not fits and not self._floor_fits:  # the error is not measured (yet): assume up to unchecked_margin
             self._set_margin(max(c.sensor_margin, c.unchecked_margin))
             return
