@@ -38,6 +38,9 @@ GRID: dict[str, dict] = {
                      "loop": {"min_inlier_ratio": 0.7, "min_score": 0.55}},
     "adaptive-trim": {"icp": {"outliers_maxPerc": 0.9, "outliers_adaptive": 2.0}, "min_inlier_ratio": 0.4},
     "no-gates": {"min_cluster": 1, "final_check": False, "loop_odom_chi2": 1e12, "pair_chi2": 1e12},
+    # a lower correlative score for loop candidates, the gates behind it (fr-clinic's missed revisits: every
+    # candidate refused by the correlative score)
+    "score0.4": {"loop": {"min_score": 0.4}},
 }
 
 
