@@ -72,18 +72,6 @@ def budget(poses: np.ndarray, rels, times: np.ndarray, worst: int = 8) -> dict:
     }
 
 
-def _parse_set(items: list[str]) -> dict:
-    import yaml
-
-    out: dict = {}
-    for it in items:
-        if "=" not in it:
-            raise SystemExit(f"--set needs key=value, got {it!r}")
-        k, v = it.split("=", 1)
-        out[k] = yaml.safe_load(v)
-    return out
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("log", choices=sorted(LOGS))
@@ -92,6 +80,7 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], help="SlamConfig override key=value (repeatable)")
     ap.add_argument("--json", default=None, help="also write the result here")
     a = ap.parse_args()
+    from lidarnav.eval.cli_eval import parse_sets
     from lidarnav.fileio import atomic_write_text
     from lidarnav.io.laserlog import read_laser_log
     from lidarnav.slam.relations import read_relations
@@ -103,7 +92,7 @@ def main() -> None:
         raise SystemExit(f"{data / log_file} not found (set LIDARNAV_DATA)")
     log = read_laser_log(data / log_file)
     rels = read_relations(data / rel_file, log.times)
-    over = _parse_set(a.set)
+    over = parse_sets(a.set)
     res = run_slam(log, make_config(over))
     odo = np.array([s.odom for s in log.scans], float)
     out = {"log": a.log, "overrides": over, "loops": len(res.loops),

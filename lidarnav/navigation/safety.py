@@ -184,7 +184,7 @@ class Source:
     stamp: float
     valid_returns: int
     rays: int = 0  # rays of the reading (0: unknown); valid_returns / rays below degraded_fraction = degraded
-    range_error: tuple[float, float] | None = None  # (k, b) the floor shows: measured = (1 + k)·true + b
+    range_error: tuple[float, float] | None = None  # (k, b) the floor or walls show: measured = (1 + k)·true + b
     heights: np.ndarray | None = None  # (N,) each point's height above the floor (None: a planar scan's points)
     view: tuple[float, float, float, float] | None = None  # the 3D LiDAR's x, y, height, tan(-lowest elevation)
 
@@ -519,10 +519,7 @@ class CollisionMonitor:
         off, a floor never seen) the margin is max(sensor_margin, unchecked_margin)."""
         c = self.config
         fits = [s.range_error for s in live if s.range_error is not None]  # floor (3D) and wall (2D) checks
-        if not fits and not self._floor_fits:  # the error is not measured (yet): assume up to unchecked_margin
-            self._set_margin(max(c.sensor_margin, c.unchecked_margin))
-            return
-        if not fits:
+        if not fits:  # nothing new: the margin in force stays (reset's unchecked margin until a first fit)
             return
         self._floor_fits = (self._floor_fits + fits)[-max(1, int(c.floor_check_sweeps)):]
         k, b = (float(v) for v in np.median(np.asarray(self._floor_fits), axis=0))
