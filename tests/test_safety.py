@@ -27,7 +27,8 @@ def _wall(x: float, n: int = 60, y0: float = -1.0, y1: float = 1.0) -> Source:
 
 
 def _mon(robot=P3DX, **kw) -> CollisionMonitor:
-    return CollisionMonitor(robot, CollisionMonitorConfig(**kw))
+    """A monitor with the back-up recovery off unless asked (the tests of the zones hold a robot for long)."""
+    return CollisionMonitor(robot, CollisionMonitorConfig(**{"recovery_after": 0.0, **kw}))
 
 
 def test_stop_ahead_but_free_to_back_away_and_turn():
@@ -376,3 +377,59 @@ def test_wall_range_bias_refuses_what_it_cannot_see():
     assert wall_range_bias(np.full(phi.size, np.inf), phi) is None  # the open: no returns
     narrow = np.radians(np.arange(0.0, 15.0, 0.5))  # a wall seen over 15 degrees only
     assert wall_range_bias(2.0 / np.cos(narrow) + 0.1, narrow) is None
+
+
+def _corner(x: float, y0: float, y1: float, stamp: float, n: int = 40) -> Source:
+    """A wall piece ahead of the robot, from y0 to y1 (a corner on one side of its nose)."""
+    return Source("scan", np.column_stack([np.full(n, x), np.linspace(y0, y1, n)]), stamp, 360)
+
+
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_backup_recovery_after_being_held_backs_away_turning_the_nose_from_the_obstacle(side):
+    """Held by a corner on one side of its nose, at rest, for recovery_after s: the monitor backs up, its nose
+    turning away from the corner, until it measured backup_dist; then the controller's command is judged again."""
+    m = _mon(recovery_after=1.0, backup_dist=0.2, backup_speed=0.1, backup_turn=0.8)
+    y0, y1 = sorted((side * 0.05, side * 0.6))
+    x = P3DX.radius + 0.04
+    outs = [m.filter(t, Command(0.3, 0.0), [_corner(x, y0, y1, t)]) for t in np.arange(0.0, 1.05, 0.1)]
+    assert all(o == Command(0.0, 0.0) for o in outs[:-1])  # held, not yet long enough
+    back = outs[-1]
+    assert back.v == pytest.approx(-0.1) and back.omega == pytest.approx(-0.8 * side)  # corner left: nose right
+    assert m.stats["recovery"] == 1
+    t = 1.0
+    while t < 3.5:  # the wheels measure the back-up until it has covered 0.2 m (2 s at 0.1 m/s)
+        t += 0.1
+        out = m.filter(t, Command(0.3, 0.0), [_corner(x + 0.1 * (t - 1.0), y0, y1, t)], twist=(-0.1, back.omega))
+        if out.v >= 0:
+            break
+    assert 2.9 < t < 3.3  # ended once 0.2 m were covered
+    assert m.stats["recovery"] == 1
+
+
+def test_backup_recovery_does_not_back_into_what_is_behind_and_is_off_for_rotations():
+    m = _mon(recovery_after=0.5)
+    x = P3DX.radius + 0.04
+    behind = Source("scan", np.column_stack([np.full(40, -x), np.linspace(-0.5, 0.5, 40)]), 0.0, 360)
+    for t in np.arange(0.0, 2.0, 0.1):
+        front = _corner(x, -0.5, 0.5, t)
+        out = m.filter(t, Command(0.3, 0.0), [front, dataclasses.replace(behind, stamp=t)])
+        assert out.v >= 0.0  # boxed in: the back-up is itself stopped
+    assert out == Command(0.0, 0.0)
+    spin = _mon(recovery_after=0.5)
+    for t in np.arange(0.0, 2.0, 0.1):  # a command that only turns is never "held"
+        out = spin.filter(t, Command(0.0, 0.5), [_corner(x, -0.5, 0.5, t)])
+    assert out == Command(0.0, 0.5) and spin.stats["recovery"] == 0
+
+
+def test_backup_recovery_config_is_checked_and_the_navigator_turns_it_off():
+    with pytest.raises(ConfigError, match="backup_dist"):
+        CollisionMonitorConfig(backup_dist=0.0)
+    assert CollisionMonitorConfig().recovery_after > 0  # on for a controller with no recovery of its own
+    from lidarnav.navigation.navigator import Navigator, NavigatorConfig
+
+    sc = Scene(bounds=(-2.0, -2.0, 2.0, 2.0))
+    sc.add(Solid.rect(1.5, -1.0, 1.7, 1.0, material="wall"))
+    nav = Navigator(sc, "p3dx", NavigatorConfig(safety=True), seed=0)
+    assert nav.monitor.config.recovery_after == 0.0
+    nav = Navigator(sc, "p3dx", NavigatorConfig(safety=True, safety_params={"recovery_after": 2.0}), seed=0)
+    assert nav.monitor.config.recovery_after == 2.0

@@ -266,7 +266,8 @@ class Navigator:
         if c.safety:
             from lidarnav.navigation.safety import CollisionMonitor
 
-            self.monitor = CollisionMonitor(r, c.safety_params)
+            # the navigator has recoveries of its own (they pass the monitor too): no monitor back-up unless asked
+            self.monitor = CollisionMonitor(r, {"recovery_after": 0.0, **c.safety_params})
         band = (scene.ground_z + 0.02, scene.ground_z + r.height)
         # the inscribed band of the global costmap: the robot's inscribed radius, or plan_radius when set (a
         # rectangular robot driven by a circular-footprint controller plans with its bounding radius)

@@ -147,6 +147,13 @@ class CollisionMonitorConfig:
     floor_check_sweeps: int = 10  # median over this many sweeps' floor fits
     wall_check: bool = True  # a planar scan's straight walls measure its range bias (wall_range_bias)
     max_margin: float = 0.3  # m: the margin (static + floor check) never exceeds this
+    # the back-up recovery (Nav2's BackUp behaviour), for a controller with no recovery of its own: after the
+    # monitor has held its motion recovery_after s with the robot at rest, back up backup_dist at backup_speed
+    recovery_after: float = 1.0  # s (0 = off; the classic navigator has its own recoveries and turns it off)
+    backup_dist: float = 0.25  # m
+    backup_speed: float = 0.1  # m/s
+    backup_turn: float = 1.0  # rad/s while backing, the nose turning away from the point that held it
+    time_allowance: float = 5.0  # s: a back-up that has not covered backup_dist by then ends
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -157,6 +164,10 @@ class CollisionMonitorConfig:
         if not (math.isfinite(self.unchecked_margin) and 0.0 <= self.unchecked_margin <= 0.5):
             raise ConfigError(
                 f"CollisionMonitorConfig.unchecked_margin must be in [0, 0.5] m, got {self.unchecked_margin!r}")
+        if not (self.recovery_after >= 0 and self.backup_dist > 0 and self.backup_speed > 0
+                and self.time_allowance > 0):
+            raise ConfigError("CollisionMonitorConfig needs recovery_after >= 0 and backup_dist, backup_speed, "
+                              "time_allowance > 0")
         if not (self.max_margin >= max(self.sensor_margin, self.unchecked_margin) and self.floor_check_sweeps >= 1):
             raise ConfigError("CollisionMonitorConfig needs max_margin >= sensor_margin, unchecked_margin and "
                               "floor_check_sweeps >= 1")
@@ -383,7 +394,9 @@ class CollisionMonitor:
         self._floor_fits: list[tuple[float, float]] = []
         self._set_margin(max(self.config.sensor_margin, self.config.unchecked_margin))  # nothing measured yet
         self.stats = {"steps": 0, "stop": 0, "slowdown": 0, "limit": 0, "approach": 0, "failsafe": 0, "rotation": 0,
-                      "degraded": 0, "calibration": 0}
+                      "degraded": 0, "calibration": 0, "recovery": 0}
+        self._held_since: float | None = None  # since when the monitor holds the command's motion at rest
+        self._backup: dict | None = None  # the back-up in progress: direction, distance covered, start, last t
 
     def sources(self, scan=None, scan_mount=(0.0, 0.0, 0.0), sweep=None, sweep_mount=None) -> list[Source | None]:
         out: list[Source | None] = []
@@ -468,10 +481,52 @@ class CollisionMonitor:
         if c.point_memory > 0 and odom_pose is not None:
             view = next((s.view for s in live if s.view is not None), None)
             pts = self._remember(t, pts, hz, odom_pose, view)
+        mv, mw = (float(x) for x in twist)
+        if c.recovery_after > 0:
+            out = self._recover(t, command, pts, mv, mw, degraded)
+            if out is not None:
+                return out
+        out, held = self._judge(command, pts, mv, mw, degraded)
+        if c.recovery_after > 0:
+            self._held_since = (self._held_since if self._held_since is not None else t) if held else None
+        return out
+
+    def _recover(self, t: float, command: Command, pts: np.ndarray, mv: float, mw: float, degraded: bool):
+        """The back-up recovery's command (judged by the polygons like any other), or None while none runs.
+        It starts once the motion has been held ``recovery_after`` s, backs away from the held direction and
+        ends after ``backup_dist`` (measured speed integrated), ``time_allowance``, or when it is stopped itself."""
+        c = self.config
+        b = self._backup
+        if b is None:
+            if self._held_since is None or t - self._held_since < c.recovery_after - 1e-9:
+                return None
+            self.stats["recovery"] += 1
+            d = -1.0 if command.v >= 0 else 1.0
+            turn = 0.0
+            ahead = pts[pts[:, 0] * -d > 0] if len(pts) else pts
+            if len(ahead) and c.backup_turn > 0:  # turn the nose away from the nearest point it was held by
+                near = ahead[int(np.argmin(self._gap(ahead)))]
+                turn = c.backup_turn * (1.0 if near[1] < 0 else -1.0) * (-d)
+            b = self._backup = {"dir": d, "turn": turn, "done": 0.0, "t0": t, "t": t}
+        b["done"] += abs(mv) * max(0.0, t - b["t"])
+        b["t"] = t
+        if b["done"] < c.backup_dist and t - b["t0"] < c.time_allowance:
+            for w in ((b["turn"], 0.0) if b["turn"] else (0.0,)):
+                out, held = self._judge(Command(b["dir"] * c.backup_speed, w), pts, mv, mw, degraded)
+                if not held:
+                    return out
+        self._backup = None
+        self._held_since = None
+        return None
+
+    def _judge(self, command: Command, pts: np.ndarray, mv: float, mw: float, degraded: bool):
+        """The polygons' verdict on ``command``: (the command out, whether its linear motion is held — stopped
+        or scaled below 0.02 m/s — while the robot is at rest)."""
+        c = self.config
         v, w = float(command.v), float(command.omega)
         if v == 0.0 and w == 0.0:
-            return command
-        mv, mw = (float(x) for x in twist)
+            return command, False
+        held = v != 0.0 and abs(mv) < 0.02  # and (below) the linear speed out < 0.02 m/s
         scale = 1.0
         lin_lim, ang_lim = math.inf, math.inf
         if degraded:
@@ -505,12 +560,12 @@ class CollisionMonitor:
         if stopped or scale <= 0.0:
             if c.allow_rotation and w != 0.0 and abs(mv) < 0.02 and self._rotation_free(pts, w):
                 self.stats["rotation"] += 1
-                return Command(0.0, w)
-            return Command(0.0, 0.0)
+                return Command(0.0, w), held
+            return Command(0.0, 0.0), held
         v, w = v * scale, w * scale
         v = min(max(v, -lin_lim), lin_lim)
         w = min(max(w, -ang_lim), ang_lim)
-        return Command(v, w)
+        return Command(v, w), held and abs(v) < 0.02
 
     def _floor_check(self, live: list[Source]) -> None:
         """Margin = sensor_margin + the most a remembered or fresh point may read long, by the median of the
