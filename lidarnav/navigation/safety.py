@@ -38,6 +38,16 @@ command while it still rolls lets latency and motor lag carry it on) and turning
 horizon, the rotation passes (a robot held at a wall can still turn away; Nav2 has no such rule). NaN readings
 are no returns.
 
+Back-up recovery (Nav2's BackUp behaviour, which in Nav2 lives in the behaviour tree, not in the monitor): a
+learned controller has no recovery of its own, and one held by a stop zone keeps pushing the same way until its
+episode ends at rest. After its linear motion has been held ``recovery_after`` s (stopped or scaled below 0.02 m/s)
+with the robot at rest, the monitor backs up ``backup_dist`` (the measured speed integrated) at ``backup_speed``,
+turning its nose away from the nearest point it was held by at ``backup_turn`` (straight if that turn is held),
+for at most ``time_allowance``; the back-up is judged by the polygons like any command (a rear stop box ends it),
+then the controller drives again. On seed 806's 100 paired il-cnn-scan episodes without faults five ended held at
+rest in offices; with the back-up 4 of those 5 (replayed) reached their goal. The classic navigator has its own
+recoveries (rotate, back up, clear, re-plan) and runs its monitor with ``recovery_after = 0``.
+
 Range errors: a LiDAR that reads long (a calibration bias, a scale error, a dirty window) puts every obstacle
 farther than it is, and remembered points seen from far away carry the most of it; the stop boxes and the
 approach padding would be used up by the error. ``sensor_margin`` (m) is added to both (the datasheet accuracy
