@@ -433,3 +433,23 @@ def test_backup_recovery_config_is_checked_and_the_navigator_turns_it_off():
     assert nav.monitor.config.recovery_after == 0.0
     nav = Navigator(sc, "p3dx", NavigatorConfig(safety=True, safety_params={"recovery_after": 2.0}), seed=0)
     assert nav.monitor.config.recovery_after == 2.0
+
+
+def test_navigator_safety_cloud_feeds_the_monitor_only_and_its_floor_check_sees_a_range_bias():
+    """safety_cloud: the VLP-16 reaches the monitor (floor check: a 10 cm bias raises the margin) and nothing else
+    (no "cloud" observation for the map or the controller); without it a planar-only monitor has no floor fit."""
+    from lidarnav.navigation.navigator import Navigator, NavigatorConfig
+    from lidarnav.planning.base import Goal
+
+    sc = Scene(bounds=(-3.0, -3.0, 6.0, 3.0))
+    for x0, y0, x1, y1 in ((5.0, -2.0, 5.2, 2.0), (-1.5, 2.0, 5.2, 2.2), (-1.5, -2.2, 5.2, -2.0)):
+        sc.add(Solid.rect(x0, y0, x1, y1, material="wall"))
+    margins = {}
+    for cloud in (True, False):
+        nav = Navigator(sc, "p3dx", NavigatorConfig(safety=True, safety_cloud=cloud, fault="lidar_bias",
+                                                    time_limit=2.0, safety_params={"wall_check": False}), seed=3)
+        assert ("safety_cloud" in nav.sim.sensors) is cloud and "cloud" not in nav.sim.sensors
+        nav.run((0.0, 0.0, 0.0), Goal(3.0, 0.0))
+        margins[cloud] = nav.monitor.margin
+    assert margins[True] >= 0.07  # the floor shows the 0.10 m bias
+    assert margins[False] == 0.0

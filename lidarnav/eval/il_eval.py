@@ -35,7 +35,9 @@ the wheels measure. The episode ends
 **Classic**: the :class:`Navigator` (A* + DWA, the demonstrator's settings from :class:`ExpertConfig`) on the same
 episode, same localisation, realism and time limit, on the map it builds from its scans (``classic_map="sensed"``;
 ``"true"``, ``--privileged-map``, plans on the true world as the earlier figures did); success again means a final
-error ≤ 0.4 m without a collision.
+error ≤ 0.4 m without a collision. With ``safety`` its collision monitor reads the robot's VLP-16 as well as the
+planar scan (``NavigatorConfig.safety_cloud``: the sweep feeds the monitor only), so its floor check measures a
+range error as the learned controllers' monitor does.
 
 Results: per-episode records and :func:`summarise` — rates with Wilson 95 % intervals, mean goal error (all
 episodes, and successes only), mean path length of the successes, a per-kind breakdown, the world seeds used.

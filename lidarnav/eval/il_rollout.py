@@ -256,6 +256,7 @@ def _run_classic(ep: Episode, scene, cfg: ILEvalConfig) -> dict:
         fault=cfg.fault,
         safety=cfg.safety,
         safety_params=dict(cfg.safety_params),
+        safety_cloud=cfg.safety,  # the robot's VLP-16 (the learned controllers drive from it) feeds the monitor too
     )
     nav = Navigator(scene, cfg.robot, nc, seed=int(ep.world_seed) % (2**31))
     res = nav.run(ep.start, Goal(ep.goal[0], ep.goal[1]))

@@ -134,6 +134,9 @@ class NavigatorConfig:
     # the collision monitor (lidarnav.navigation.safety) between every command (recoveries too) and the motors
     safety: bool = False
     safety_params: dict = field(default_factory=dict)  # CollisionMonitorConfig fields
+    # the monitor also reads the robot's 3D LiDAR (the preset's VLP-16) even when lidar3d is off: its floor check
+    # measures the range error a planar scanner cannot; the sweep feeds nothing else (map, controller unchanged)
+    safety_cloud: bool = False
 
     def __post_init__(self) -> None:
         if self.localization not in NAV_LOCALIZATION_MODES:
@@ -243,6 +246,15 @@ class Navigator:
                 faults=f.lidar,
             )
             sensors["cloud"] = self.lidar3d
+        elif c.safety and c.safety_cloud:  # the same VLP-16, read for the monitor only
+            from lidarnav.sensors.lidar import Lidar3D, Lidar3DConfig
+
+            self.lidar3d = Lidar3D(
+                Lidar3DConfig(mount=Mount(r.lidar_mount[0], r.lidar_mount[1], r.lidar_mount[2], 0.0), seed=seed + 3,
+                              **{"noise_std": 0.01, **c.lidar3d_params}),
+                faults=f.lidar,
+            )
+            sensors["safety_cloud"] = self.lidar3d
         self.camera = None
         if c.depth_camera:
             from lidarnav.sensors.depth import DepthCamera, DepthCameraConfig
@@ -254,7 +266,7 @@ class Navigator:
                 seed=seed + 4, **dp))
             sensors["depth"] = self.camera
         self.obstacles3d = None
-        if self.lidar3d is not None and (c.ground_segmentation or c.depth_camera):
+        if c.lidar3d and (c.ground_segmentation or c.depth_camera):
             from lidarnav.navigation.obstacles3d import Obstacles3D
 
             self.obstacles3d = Obstacles3D(self.lidar3d.mount, (c.obstacle_band_low, r.height), camera=self.camera,
@@ -598,7 +610,8 @@ class Navigator:
         """The collision monitor's verdict on ``cmd`` from the raw scan (and 3D sweep) of this step."""
         m = self.lidar.mount
         m3 = self.lidar3d.mount if self.lidar3d is not None else None
-        src = self.monitor.sources(obs.get("scan"), (m.x, m.y, m.yaw), obs.get("cloud"), m3)
+        cloud = obs.get("cloud") if self.config.lidar3d else obs.get("safety_cloud")
+        src = self.monitor.sources(obs.get("scan"), (m.x, m.y, m.yaw), cloud, m3)
         # the point memory's frame: the robot's LiDAR odometry where it has one (wheel slip does not move it),
         # else the wheel odometry's
         frame = self.odom.pose
