@@ -200,12 +200,18 @@ def test_state_for_wheel_under_delivery_is_what_odometry_reads():
 def test_every_fault_controller_builds():
     """``--controller all`` takes every name of fault_controllers(): each must load (the shipped fusion networks
     are corridor followers without a goal and are not among them)."""
+    import lidarnav.learning.fusion.controller  # noqa: F401  (registers fusion-* controllers, as the CLI does)
     from lidarnav.eval.faults import fault_controllers
     from lidarnav.eval.il_eval import ILEvalConfig, build_controller, resolve_controller
+    from lidarnav.planning.base import make_controller
+    from lidarnav.robot import preset
 
     names = fault_controllers()
-    assert not any(n.startswith("fusion-") for n in names)
+    assert not any("fusion" in n for n in names)
+    assert {"classic-dwa", "classic-pure-pursuit"} <= set(names)
     robot = ILEvalConfig().robot
     for name, (kind, model) in names.items():
-        if kind != "classic":
+        if kind == "classic":  # a local planner of the navigator
+            assert make_controller(model, robot=preset(robot)) is not None, name
+        else:
             assert build_controller(resolve_controller(kind, model), model, robot) is not None, name

@@ -46,8 +46,10 @@ def fault_controllers() -> dict[str, tuple[str, str | None]]:
     from lidarnav.planning.base import CONTROLLERS
 
     out: dict[str, tuple[str, str | None]] = {}
-    for name in CONTROLLERS:
-        if name.startswith("il-") or name in _NOT_NAVIGATOR:
+    for name, make in CONTROLLERS.items():
+        # the navigator's local planners only (lidarnav.planning): learned controllers registered by a module
+        # imported earlier (the fusion networks, il-*) are not local planners for a global path
+        if not getattr(make, "__module__", "").startswith("lidarnav.planning.") or name in _NOT_NAVIGATOR:
             continue
         out[f"classic-{name}"] = ("classic", name)
     from lidarnav.learning.il_controller import SHIPPED_MODELS, WEIGHTS_DIR
