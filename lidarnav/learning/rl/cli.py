@@ -86,7 +86,7 @@ def eval_rl(
 
 @eval_app.command("explore")
 def eval_explore(
-    controller: str = typer.Option("td3-idle", "--controller", help="td3-idle | td3 | dwa-idle | classic"),
+    controller: str = typer.Option("td3-idle", "--controller", help="td3-idle | td3 | dwa-idle | classic | frontier"),
     kinds: str = typer.Option("maze,office,hall", "--kinds", help="comma-separated world kinds"),
     episodes: int = typer.Option(200, "--episodes", min=1),
     seed: int = typer.Option(0, "--seed", min=0, max=999, help="evaluation seed S: worlds 10^9 + S*10^6 + i"),
@@ -95,19 +95,20 @@ def eval_explore(
     robot: str = typer.Option("p3dx", "--robot"),
     localization: str = typer.Option("scan_matching", "--localization", help="scan_matching | odometry | ground_truth"),
     ideal: bool = typer.Option(False, "--ideal", help="no realism layer"),
+    lidar3d: bool = typer.Option(False, "--lidar3d", help="the VLP-16 into the map, ground removed (street worlds)"),
     records: Path | None = typer.Option(None, "--records", help="resumable JSON-lines record file"),
     ray: bool = typer.Option(False, "--ray", help="run the episodes as Ray tasks on a local Ray of --workers CPUs"),
     ray_address: str | None = typer.Option(None, "--ray-address", help="run them on this Ray cluster"),
     json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
 ) -> None:
     """Far goals in unknown worlds (sensed map, estimated pose); the last line is
-    {"episodes", "success", "collision", "timeout", "mean_path_m"}."""
+    {"episodes", "success", "collision", "timeout", "mean_path_m", "mean_time_s", "mean_coverage"}."""
     from lidarnav.learning.rl.explore import evaluate_explore, summarise_explore
 
     try:
         ks = tuple(k.strip() for k in kinds.split(",") if k.strip())
         summary, recs = evaluate_explore(controller, ks, episodes, seed, workers, model, robot, not ideal,
-                                         localization, records, progress=not json_only,
+                                         localization, records, lidar3d=lidar3d, progress=not json_only,
                                          backend="ray" if (ray or ray_address) else "local",
                                          ray_address=ray_address)  # fmt: skip
     except LidarnavError as e:
@@ -120,7 +121,8 @@ def eval_explore(
                 why = sorted({r["reason"] for r in rk if not r["success"]})
                 fails = ", ".join(why) or "-"
                 typer.echo(f"{controller} {k}: {s['episodes']} episodes, success {s['success']}, collision "
-                           f"{s['collision']}, mean path {s['mean_path_m']} m; failures: {fails}")  # fmt: skip
+                           f"{s['collision']}, mean path {s['mean_path_m']} m, coverage {s['mean_coverage']}; "
+                           f"failures: {fails}")  # fmt: skip
     typer.echo(json.dumps(summary))
 
 

@@ -12,7 +12,16 @@ Controllers (``--controller``):
   sensed map) picks the next waypoint every re-planning period (1 s); the ``td3`` controller drives to it;
 - ``td3``: the ``td3`` controller straight to the far goal (no map, no waypoints: local minima show here);
 - ``dwa-idle``: the same IDLE waypoints, driven by DWA;
-- ``classic``: the classic navigator (A* + DWA) on the **true** map (privileged: a comparison, not a robot).
+- ``classic``: the classic navigator (A* + DWA) on the **true** map (privileged: a comparison, not a robot);
+- ``frontier``: nearest-frontier exploration (Yamauchi 1997: :class:`~lidarnav.navigation.frontier.FrontierNavigator`,
+  A* to the nearest frontier of the sensed map until the map knows a way to the goal, then to the goal; DWA) —
+  the exploration baseline of paper 001 (issue 20).
+
+Coverage (the judge's, :class:`~lidarnav.navigation.frontier.CoverageRecorder`): the share of the true traversable
+cells reachable from the start that the robot's map knows, sampled every second; each record has ``coverage``
+(at the end), ``coverage_series`` [[t, coverage], ...] and the area judged (``coverage_area_m2``); None for
+``classic``, which has no map of its own. ``lidar3d`` adds the VLP-16 to the map with the line-fit ground
+segmentation (street worlds: a planar scanner at 0.2 m does not see a kerb).
 
 IDLE and the straight ``td3`` take the navigator's place of the global planner: the "plan" handed to the
 controller is the segment from the pose estimate to the waypoint (or the goal), so progress checks, recoveries,
@@ -34,7 +43,7 @@ from lidarnav.errors import ConfigError
 
 __all__ = ["EXPLORE_CONTROLLERS", "IdleNavigator", "evaluate_explore", "explore_task", "summarise_explore"]
 
-EXPLORE_CONTROLLERS = ("td3-idle", "td3", "dwa-idle", "classic")
+EXPLORE_CONTROLLERS = ("td3-idle", "td3", "dwa-idle", "classic", "frontier")
 # s without progress before a recovery, for all four. The navigator measures progress as the decrease of the distance
 # left along its plan since the best so far; with IDLE the plan ends at the current waypoint, so a switch to a farther
 # waypoint counts as no progress until the robot is closer to it than it ever was to the last one. The navigator's
@@ -117,8 +126,14 @@ def explore_task(spec: dict) -> dict:
     ctl = spec["controller"]
     common = {"realism": spec["realism"], "time_limit": limit, "localization": spec["localization"],
               "progress_timeout": spec["progress_timeout"]}  # fmt: skip
+    if spec.get("lidar3d"):
+        common.update(lidar3d=True, ground_segmentation=True)
     if ctl == "classic":
         nav = Navigator(scene, robot, NavigatorConfig(controller="dwa", map="true", **common), spec["seed"])
+    elif ctl == "frontier":
+        from lidarnav.navigation.frontier import FrontierNavigator
+
+        nav = FrontierNavigator(scene, robot, NavigatorConfig(controller="dwa", **common), spec["seed"])
     else:
         if ctl == "dwa-idle":
             cfg = NavigatorConfig(controller="dwa", **common)
@@ -128,14 +143,25 @@ def explore_task(spec: dict) -> dict:
             cfg = NavigatorConfig(controller="td3", controller_params=params, **common)
         nav = IdleNavigator(scene, robot, cfg, spec["seed"], waypoints="goal" if ctl == "td3" else "idle")
     start = (*scene.start.center, scene.start_yaw or 0.0)
+    cov = None
+    if ctl != "classic":  # the judge's coverage of the robot's own map (nothing flows back)
+        from lidarnav.navigation.frontier import CoverageRecorder, record_coverage
+
+        cov = CoverageRecorder(scene, robot, start[:2])
+        record_coverage(nav, cov)
     res = nav.run(start, Goal(*scene.goal.center))
+    if cov is not None:
+        cov.sample(res.time_s, nav.sensed, force=True)
     tr = res.trajectory
     end = tr[-1, 1:3].round(3).tolist() if len(tr) else list(start[:2])  # rows [t, x, y, θ, v, ω]
     out = {k: v for k, v in res.to_dict().items() if k in (
         "success", "reason", "time_s", "path_length_m", "goal_error_m", "min_clearance_m", "collided", "recoveries",
         "estimate_error_m", "control_ms_mean")}  # fmt: skip
     out.update(route_m=round(route, 3), time_limit_s=round(limit, 2), end_xy=end,
-               waypoints=len(getattr(nav, "waypoint_log", [])))  # fmt: skip
+               waypoints=len(getattr(nav, "waypoint_log", getattr(nav, "target_log", []))),
+               coverage=cov.final if cov is not None else None,
+               coverage_series=[list(v) for v in cov.series] if cov is not None else None,
+               coverage_area_m2=round(cov.area_m2, 1) if cov is not None else None)  # fmt: skip
     return out
 
 
@@ -159,12 +185,14 @@ def summarise_explore(records: list[dict]) -> dict:
         "timeout": round(oc.count("timeout") / n, 4),  # every end that is neither: time limit, no progress
         "mean_path_m": round(float(np.mean(paths)), 3) if paths else None,
         "mean_time_s": round(float(np.mean(times)), 3) if times else None,
+        "mean_coverage": (round(float(np.mean(covs)), 4) if (covs := [r["coverage"] for r in records
+                                                                      if r.get("coverage") is not None]) else None),
     }
 
 
 def evaluate_explore(controller: str, kinds: tuple[str, ...], episodes: int, seed: int, workers: int = 1,
                      model: str = "td3-nav", robot: str = "p3dx", realism: bool = True,
-                     localization: str = "scan_matching", record_file=None,
+                     localization: str = "scan_matching", record_file=None, lidar3d: bool = False,
                      progress: bool = True, backend: str = "local",
                      ray_address: str | None = None) -> tuple[dict, list[dict]]:  # fmt: skip
     from lidarnav.eval.runner import run_tasks
@@ -190,6 +218,8 @@ def evaluate_explore(controller: str, kinds: tuple[str, ...], episodes: int, see
         spec = {"key": f"explore/{controller}/{kind}/{ws}", "controller": controller, "kind": kind, "world_seed": ws}
         spec.update(seed=int(seed) * 1000 + i, robot=robot, realism=bool(realism), localization=localization,
                     progress_timeout=PROGRESS_TIMEOUT)  # fmt: skip
+        if lidar3d:  # only when asked: the task keys (and resumed records) of earlier runs stay valid
+            spec["lidar3d"] = True
         specs.append({**spec, "model": model if sha else None, "weights_sha256": sha,
                       "max_waypoint_distance": MAX_WAYPOINT if sha else None})  # fmt: skip
     recs = run_tasks(specs, explore_task, backend=backend, workers=workers, ray_address=ray_address,
