@@ -444,6 +444,16 @@ class CollisionMonitor:
             return np.hypot(q[..., 0], q[..., 1]) - r.radius
         return np.maximum(np.abs(q[..., 0]) - 0.5 * r.length, np.abs(q[..., 1]) - 0.5 * r.width)
 
+    def _reach(self, poly: PolygonConfig) -> float:
+        """The farthest a point can be from the base and still be touched by the polygon (padded footprint)."""
+        r = self.robot
+        if poly.points is not None:
+            return float(np.max(np.hypot(*np.asarray(poly.points, dtype=np.float64).T)))
+        pad = poly.footprint_padding
+        if r.footprint == "circle":
+            return r.radius + pad
+        return math.hypot(0.5 * r.length + pad, 0.5 * r.width + pad)
+
     def _contact_time(self, poly: PolygonConfig, pts: np.ndarray, v: float, w: float) -> float:
         """Seconds until the footprint moved along (v, ω) comes within ``footprint_padding`` of min_points points
         (of a custom polygon: holds them); inf if not within the horizon. A point already within the padding
@@ -452,6 +462,12 @@ class CollisionMonitor:
             return math.inf
         n = int(math.ceil(poly.time_before_collision / poly.simulation_time_step))
         ts = np.arange(0, n + 1) * poly.simulation_time_step
+        # a point farther than the footprint's padded reach plus the distance travelled cannot be touched within
+        # the horizon: leave it out (the same verdict, less work)
+        reach = abs(v) * float(ts[-1]) + self._reach(poly) + 1e-6
+        pts = pts[np.einsum("ij,ij->i", pts, pts) <= reach * reach]
+        if len(pts) == 0:
+            return math.inf
         poses = np.array([integrate_arc(0.0, 0.0, 0.0, v, w, t) for t in ts])
         d = pts[None, :, :] - poses[:, None, :2]
         c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
