@@ -62,6 +62,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "lidarnav.eval.cli_patrol",
     "lidarnav.eval.cli_obstacles",
     "lidarnav.eval.cli_detection",
+    "lidarnav.eval.cli_mrm",
     "lidarnav.learning.rl.cli",
     "lidarnav.eval.cli_fusion",
     "lidarnav.eval.cli_optim",

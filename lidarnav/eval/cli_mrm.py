@@ -1,0 +1,56 @@
+"""``lidarnav eval 3dmrm``: paper 001's explore-and-reach mission per decider (issue 20).
+
+Example::
+
+    lidarnav eval 3dmrm --decider frontier --kinds street --episodes 20 --seed 1 --workers 2 --json
+
+See :mod:`lidarnav.eval.mrm`. The last line printed is one JSON object with ``episodes``, ``success``,
+``collision``, ``decision_accuracy``, ``frontier_f1``, ``obstacle_f1``, ``coverage`` (and more).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from lidarnav.errors import LidarnavError
+from lidarnav.eval.cli_eval import eval_app
+
+
+@eval_app.command("3dmrm")
+def mrm(
+    decider: str = typer.Option("frontier", "--decider", help="normal | search | avoid | oracle | frontier"),
+    kinds: str = typer.Option("street", "--kinds", help="comma-separated world kinds"),
+    episodes: int = typer.Option(10, "--episodes", help="episodes per kind"),
+    seed: int = typer.Option(0, "--seed", min=0, max=999, help="evaluation seed S: worlds 10^9 + S*10^6 + i"),
+    workers: int = typer.Option(1, "--workers", help="worker processes"),
+    planar: bool = typer.Option(False, "--planar", help="map from the planar scan only (no VLP-16)"),
+    ideal: bool = typer.Option(False, "--ideal", help="no realism layer"),
+    localization: str = typer.Option("scan_matching", "--localization", help="scan_matching | odometry | ground_truth"),
+    records: Path = typer.Option(None, "--records", help="resumable JSON-lines record file"),
+    ray: bool = typer.Option(False, "--ray", help="run the episodes as Ray tasks on a local Ray of --workers CPUs"),
+    ray_address: str | None = typer.Option(None, "--ray-address", help="run them on this Ray cluster"),
+    json_only: bool = typer.Option(False, "--json", help="print only the JSON summary"),
+) -> None:
+    """Explore an unknown world and reach its goal; success, collision, coverage, map F1, decision accuracy."""
+    from lidarnav.eval.mrm import evaluate_mrm
+
+    try:
+        summary, recs = evaluate_mrm(
+            decider, tuple(k.strip() for k in kinds.split(",") if k.strip()), episodes, seed, workers,
+            realism=not ideal, localization=localization, lidar3d=not planar, record_file=records,
+            progress=not json_only, backend="ray" if (ray or ray_address) else "local", ray_address=ray_address,
+        )  # fmt: skip
+    except LidarnavError as e:
+        typer.secho(f"error: {e}", fg="red", err=True)
+        raise typer.Exit(2) from None
+    if not json_only:
+        typer.echo(f"3dmrm {decider}{' (privileged: the oracle sees the true world)' if summary['privileged'] else ''}"
+                   f", kinds {summary['kinds']}, {summary['episodes']} episodes (seed {seed}); map "
+                   f"{summary['map']}, {localization}, realism {'off' if ideal else 'on'}")  # fmt: skip
+        for r in recs:
+            typer.echo(f"  {r['kind']} {r['world_seed']}: {r['outcome']} ({r['reason']}), {r['time_s']} s, coverage "
+                       f"{r['coverage']}, decisions {r['decisions']} accuracy {r['decision_accuracy']}")  # fmt: skip
+    typer.echo(json.dumps(summary))

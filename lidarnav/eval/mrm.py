@@ -1,0 +1,169 @@
+"""``lidarnav eval 3dmrm``: paper 001's mission — explore an unknown world and reach a goal — judged per decider.
+
+Each episode: a generated world (``street`` by default: the Toronto-3D stand-in) from its start region to its goal
+region; the robot knows only its sensors (the map it builds — planar scan and, with ``lidar3d``, the VLP-16 with the
+line-fit ground segmentation — its scan-matching pose, the realism layer). What drives it (``decider``):
+
+- ``normal`` | ``search`` | ``avoid``: one behaviour of :mod:`lidarnav.navigation.behaviours` all the way;
+- ``oracle``: the labeller :func:`~lidarnav.navigation.behaviours.oracle_label` as decider — it looks at the true
+  world, so this is a privileged upper bound, not a robot;
+- ``frontier``: the classic frontier-exploration baseline (:class:`~lidarnav.navigation.frontier.FrontierNavigator`:
+  nearest frontier + A* + DWA until the map knows a way to the goal).
+
+Judged on the true world: success (the navigator's own arrival check, true position within tolerance), collision,
+path length, time; coverage (:class:`~lidarnav.navigation.frontier.CoverageRecorder`: the share of the true
+reachable area the robot's map knows, every second, and ``coverage_at`` fixed times); the final map's obstacle and
+frontier precision / recall / F1 against a noise-free map of the same drive at the true poses
+(:mod:`lidarnav.eval.map_detection`, Table 1's first two columns); and the **decision accuracy**: at every decision
+the oracle's label is recorded beside the decider's choice (for the frontier baseline, whose target rule is
+``search`` until the goal is known and ``normal`` after, those are its choices), and the accuracy is the share of
+decisions equal to the label (Table 1's third column). Summary means are over episodes.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from lidarnav.errors import ConfigError
+
+__all__ = ["DECIDERS", "evaluate_mrm", "mrm_task", "summarise_mrm"]
+
+DECIDERS = ("normal", "search", "avoid", "oracle", "frontier")
+COVERAGE_AT = (30.0, 60.0, 120.0, 240.0)  # s: coverage reported at these times of every run
+
+
+def _time_limit(scene, robot) -> float:
+    from lidarnav.learning.rl.explore import _route_length
+
+    return 60.0 + 3.0 * _route_length(scene, robot) / 0.5
+
+
+def mrm_task(spec: dict) -> dict:
+    """Runner task: one episode of one decider (module-level, pickled by reference)."""
+    from lidarnav.eval.map_detection import PRF, DetectionConfig, score_maps, truth_map
+    from lidarnav.navigation.behaviours import BehaviourConfig, BehaviourNavigator, decision_features, oracle_label
+    from lidarnav.navigation.frontier import CoverageRecorder, FrontierNavigator, record_coverage
+    from lidarnav.navigation.navigator import NavigatorConfig
+    from lidarnav.planning.base import Goal
+    from lidarnav.robot import preset
+    from lidarnav.world.generators import generate
+
+    t0 = time.perf_counter()
+    scene = generate(spec["kind"], int(spec["world_seed"]))
+    robot = preset(spec["robot"])
+    limit = _time_limit(scene, robot)
+    extra = {"lidar3d": True, "ground_segmentation": True} if spec["lidar3d"] else {}
+    cfg = NavigatorConfig(controller="dwa", realism=spec["realism"], localization=spec["localization"],
+                          time_limit=limit, progress_timeout=30.0, **extra)  # fmt: skip
+    bc = BehaviourConfig(**spec.get("behaviour", {}))
+    decider = spec["decider"]
+    labels: list[tuple[str, str]] = []  # (choice, oracle label) per decision
+    if decider == "frontier":
+        nav = FrontierNavigator(scene, robot, cfg, int(spec["seed"]), frontier=bc.frontier)
+        plan = nav.plan
+        state = {"next": 0.0}
+
+        def plan_and_label(start_xy, goal):  # the judge labels the baseline's choices at the same period
+            res = plan(start_xy, goal)
+            t = float(nav.sim.state.t)
+            if t >= state["next"] - 1e-9 and nav.target_log:
+                choice = "search" if nav.target_log[-1][3] == "frontier" else "normal"
+                labels.append((choice, oracle_label(nav, decision_features(nav, goal, bc), bc)))
+                state["next"] = t + bc.decision_period
+            return res
+
+        nav.plan = plan_and_label
+    else:
+        holder: dict = {}
+
+        def decide(f):
+            label = oracle_label(holder["nav"], f, bc)
+            choice = label if decider == "oracle" else decider
+            labels.append((choice, label))
+            return choice
+
+        nav = BehaviourNavigator(scene, robot, cfg, int(spec["seed"]), decider=decide, behaviour=bc)
+        holder["nav"] = nav
+    start = (*scene.start.center, scene.start_yaw or 0.0)
+    cov = CoverageRecorder(scene, robot, start[:2])
+    record_coverage(nav, cov)
+    res = nav.run(start, Goal(*scene.goal.center))
+    cov.sample(res.time_s, nav.sensed, force=True)
+    dc = DetectionConfig()
+    xs, ys = (start[0], scene.goal.center[0]), (start[1], scene.goal.center[1])
+    truth = truth_map(scene, res.trajectory, nav.lidar, nav.sensed.config, (min(xs), min(ys), max(xs), max(ys)))
+    s = score_maps(nav.sensed, truth, dc)
+    outcome = "success" if res.success else ("collision" if res.collided else "timeout")
+    acc = float(np.mean([a == b for a, b in labels])) if labels else None
+    counts = {b: sum(a == b for a, _ in labels) for b in ("normal", "search", "avoid")}
+    return {
+        "outcome": outcome, "success": bool(res.success), "reason": res.reason, "kind": spec["kind"],
+        "world_seed": int(spec["world_seed"]), "decider": decider, "time_s": round(res.time_s, 2),
+        "time_limit_s": round(limit, 1), "path_length_m": round(res.path_length_m, 2),
+        "goal_error_m": round(res.goal_error_m, 3), "estimate_error_m": round(res.estimate_error_m, 3),
+        "coverage": cov.final, "coverage_at": {f"{t:g}": cov.at(t) for t in COVERAGE_AT},
+        "coverage_series": [list(v) for v in cov.series], "coverage_area_m2": round(cov.area_m2, 1),
+        "decisions": len(labels), "decision_accuracy": None if acc is None else round(acc, 4),
+        "choices": counts, "labels": {b: sum(lb == b for _, lb in labels) for b in ("normal", "search", "avoid")},
+        **{f"{k}_{m}": (None if s[k][m] is None else round(s[k][m], 4)) for k in ("obstacle", "frontier")
+           for m in PRF},
+        "wall_s": round(time.perf_counter() - t0, 2),
+    }  # fmt: skip
+
+
+def _mean(recs: list[dict], key: str):
+    v = [r[key] for r in recs if r.get(key) is not None]
+    return round(float(np.mean(v)), 4) if v else None
+
+
+def summarise_mrm(recs: list[dict]) -> dict:
+    n = len(recs)
+    if n == 0:
+        return {"episodes": 0}
+    succ = [r for r in recs if r["outcome"] == "success"]
+    return {
+        "episodes": n,
+        "success": round(sum(r["outcome"] == "success" for r in recs) / n, 4),
+        "collision": round(sum(r["outcome"] == "collision" for r in recs) / n, 4),
+        "decision_accuracy": _mean(recs, "decision_accuracy"),
+        "frontier_f1": _mean(recs, "frontier_f1"),
+        "obstacle_f1": _mean(recs, "obstacle_f1"),
+        "coverage": _mean(recs, "coverage"),
+        "coverage_at": {k: round(float(np.mean([r["coverage_at"][k] for r in recs])), 4)
+                        for k in recs[0]["coverage_at"]},
+        "mean_path_m": round(float(np.mean([r["path_length_m"] for r in succ])), 2) if succ else None,
+        "mean_time_s": round(float(np.mean([r["time_s"] for r in succ])), 2) if succ else None,
+    }  # fmt: skip
+
+
+def evaluate_mrm(decider: str, kinds: tuple[str, ...] = ("street",), episodes: int = 10, seed: int = 0,
+                 workers: int = 1, robot: str = "p3dx", realism: bool = True, localization: str = "scan_matching",
+                 lidar3d: bool = True, record_file=None, progress: bool = True, backend: str = "local",
+                 ray_address: str | None = None) -> tuple[dict, list[dict]]:  # fmt: skip
+    """(summary, records) of ``episodes`` per kind on unseen worlds (evaluation seeds >= 10^9 of ``seed``)."""
+    from lidarnav.eval.runner import run_tasks
+    from lidarnav.learning.collect import eval_world_seed
+    from lidarnav.world.generators import GENERATORS
+
+    if decider not in DECIDERS:
+        raise ConfigError(f"eval 3dmrm: --decider must be one of {', '.join(DECIDERS)}, got {decider!r}")
+    bad = [k for k in kinds if k not in GENERATORS]
+    if bad or not kinds:
+        raise ConfigError(f"eval 3dmrm: unknown or no world kinds {bad or list(kinds)}; known: {sorted(GENERATORS)}")
+    if not (isinstance(episodes, int) and episodes >= 1):
+        raise ConfigError(f"eval 3dmrm: episodes must be an integer >= 1, got {episodes!r}")
+    specs = [{"key": f"3dmrm/{decider}/{k}/{eval_world_seed(seed, i)}", "decider": decider, "kind": k,
+              "world_seed": eval_world_seed(seed, i), "seed": int(seed) * 1000 + i, "robot": robot,
+              "realism": bool(realism), "localization": localization, "lidar3d": bool(lidar3d)}
+             for k in kinds for i in range(episodes)]  # fmt: skip
+    recs = run_tasks(specs, mrm_task, backend=backend, workers=workers, ray_address=ray_address,
+                     record_file=record_file, progress=progress, desc=f"3dmrm {decider}",
+                     header={"eval": "3dmrm", "version": 1})  # fmt: skip
+    summary = summarise_mrm(recs)
+    summary.update(decider=decider, kinds=list(kinds), seed=int(seed),
+                   map="sensed (the robot's own)" + (", VLP-16 with ground segmentation" if lidar3d else ""),
+                   localization=localization, realism=bool(realism),
+                   privileged=decider == "oracle")  # fmt: skip
+    return summary, recs
