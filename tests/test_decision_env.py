@@ -74,3 +74,34 @@ def test_sb3_dqn_learns_on_it_for_a_few_decisions():
 def test_reward_config_checks(kw):
     with pytest.raises(ConfigError):
         DecisionRewardConfig(**kw)
+
+
+def test_train_decision_writes_weights_the_dqn_decider_loads(tmp_path):
+    """A tiny run: the files, the provenance, a resume that refuses a missing run, and ``eval 3dmrm --decider
+    dqn`` driving with the trained Q-network (decision accuracy against the oracle recorded)."""
+    from lidarnav.errors import CheckpointError
+    from lidarnav.eval.mrm import evaluate_mrm
+    from lidarnav.learning.rl.decision_dqn import QDecider, load_qnet, train_decision
+
+    out = tmp_path / "dqn"
+    prov = train_decision(out, timesteps=12, kinds=("office",), seed=3, lidar3d=False, hidden=(16, 16),
+                          command="test", echo=lambda *_: None)
+    for f in ("model.zip", "decision.pt", "provenance.json"):
+        assert (out / f).is_file()
+    assert prov["env_steps"] >= 12 and prov["seed"] == 3
+    net, meta = load_qnet(out)
+    assert meta["hidden"] == [16, 16] and meta["obs_dim"] == 8 + 16 + 3
+    QDecider(out / "decision.pt")
+    with pytest.raises(CheckpointError, match="already holds"):
+        (out / "log.csv").write_text("episode\n")
+        train_decision(out, timesteps=12, kinds=("office",), lidar3d=False, echo=lambda *_: None)
+    with pytest.raises(CheckpointError, match="does not exist"):
+        train_decision(tmp_path / "none", timesteps=12, kinds=("office",), lidar3d=False, resume=True)
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not torch")
+    with pytest.raises(CheckpointError, match="not a readable"):
+        load_qnet(bad)
+    s, recs = evaluate_mrm("dqn", ("office",), 1, seed=2, lidar3d=False, progress=False, model=out)
+    assert s["episodes"] == 1 and recs[0]["decisions"] >= 1 and recs[0]["decision_accuracy"] is not None
+    with pytest.raises(ConfigError, match="needs --model"):
+        evaluate_mrm("dqn", ("office",), 1, lidar3d=False, progress=False)

@@ -1,4 +1,4 @@
-"""``lidarnav eval 3dmrm``: paper 001's explore-and-reach mission per decider (issue 20).
+"""``lidarnav eval 3dmrm`` and ``lidarnav train decision``: paper 001's explore-and-reach mission (issue 20).
 
 Example::
 
@@ -17,11 +17,38 @@ import typer
 
 from lidarnav.errors import LidarnavError
 from lidarnav.eval.cli_eval import eval_app
+from lidarnav.learning.cli_learning import train_app
+
+
+@train_app.command("decision")
+def train_decision_cmd(
+    out: Path = typer.Option(..., "--out", help="run directory (model.zip, decision.pt, provenance.json, log.csv)"),
+    timesteps: int = typer.Option(3000, "--timesteps", help="decisions in all (a resumed run counts its own)"),
+    kinds: str = typer.Option("street", "--kinds", help="comma-separated world kinds (training seeds < 10^9)"),
+    seed: int = typer.Option(0, "--seed", min=0, max=999),
+    planar: bool = typer.Option(False, "--planar", help="map from the planar scan only (no VLP-16)"),
+    resume: bool = typer.Option(False, "--resume", help="continue the run in --out"),
+    json_only: bool = typer.Option(False, "--json", help="print only the provenance JSON"),
+) -> None:
+    """Paper 001's deep-Q decision maker (SB3 DQN on the decision environment); the last line is the provenance."""
+    import sys
+
+    from lidarnav.learning.rl.decision_dqn import train_decision
+
+    try:
+        prov = train_decision(out, timesteps, tuple(k.strip() for k in kinds.split(",") if k.strip()), seed,
+                              lidar3d=not planar, resume=resume, command=" ".join(["lidarnav", *sys.argv[1:]]),
+                              echo=(lambda *_: None) if json_only else typer.echo)  # fmt: skip
+    except LidarnavError as e:
+        typer.secho(f"error: {e}", fg="red", err=True)
+        raise typer.Exit(2) from None
+    typer.echo(json.dumps(prov))
 
 
 @eval_app.command("3dmrm")
 def mrm(
-    decider: str = typer.Option("frontier", "--decider", help="normal | search | avoid | oracle | frontier"),
+    decider: str = typer.Option("frontier", "--decider", help="normal | search | avoid | oracle | frontier | dqn"),
+    model: Path = typer.Option(None, "--model", help="--decider dqn: a train decision run's decision.pt (or its dir)"),
     kinds: str = typer.Option("street", "--kinds", help="comma-separated world kinds"),
     episodes: int = typer.Option(10, "--episodes", help="episodes per kind"),
     seed: int = typer.Option(0, "--seed", min=0, max=999, help="evaluation seed S: worlds 10^9 + S*10^6 + i"),
@@ -42,6 +69,7 @@ def mrm(
             decider, tuple(k.strip() for k in kinds.split(",") if k.strip()), episodes, seed, workers,
             realism=not ideal, localization=localization, lidar3d=not planar, record_file=records,
             progress=not json_only, backend="ray" if (ray or ray_address) else "local", ray_address=ray_address,
+            model=model,
         )  # fmt: skip
     except LidarnavError as e:
         typer.secho(f"error: {e}", fg="red", err=True)

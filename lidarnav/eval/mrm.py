@@ -7,6 +7,8 @@ line-fit ground segmentation — its scan-matching pose, the realism layer). Wha
 - ``normal`` | ``search`` | ``avoid``: one behaviour of :mod:`lidarnav.navigation.behaviours` all the way;
 - ``oracle``: the labeller :func:`~lidarnav.navigation.behaviours.oracle_label` as decider — it looks at the true
   world, so this is a privileged upper bound, not a robot;
+- ``dqn``: the deep-Q decision maker (:mod:`lidarnav.learning.rl.decision_dqn`, ``model``: its ``decision.pt``) on
+  the robot's own features;
 - ``frontier``: the classic frontier-exploration baseline (:class:`~lidarnav.navigation.frontier.FrontierNavigator`:
   nearest frontier + A* + DWA until the map knows a way to the goal).
 
@@ -30,7 +32,7 @@ from lidarnav.errors import ConfigError
 
 __all__ = ["DECIDERS", "evaluate_mrm", "mrm_task", "summarise_mrm"]
 
-DECIDERS = ("normal", "search", "avoid", "oracle", "frontier")
+DECIDERS = ("normal", "search", "avoid", "oracle", "frontier", "dqn")
 COVERAGE_AT = (30.0, 60.0, 120.0, 240.0)  # s: coverage reported at these times of every run
 
 
@@ -78,9 +80,15 @@ def mrm_task(spec: dict) -> dict:
     else:
         holder: dict = {}
 
+        learned = None
+        if decider == "dqn":
+            from lidarnav.learning.rl.decision_dqn import QDecider
+
+            learned = QDecider(spec["model"])
+
         def decide(f):
             label = oracle_label(holder["nav"], f, bc)
-            choice = label if decider == "oracle" else decider
+            choice = label if decider == "oracle" else (learned(f) if learned is not None else decider)
             labels.append((choice, label))
             return choice
 
@@ -141,7 +149,7 @@ def summarise_mrm(recs: list[dict]) -> dict:
 def evaluate_mrm(decider: str, kinds: tuple[str, ...] = ("street",), episodes: int = 10, seed: int = 0,
                  workers: int = 1, robot: str = "p3dx", realism: bool = True, localization: str = "scan_matching",
                  lidar3d: bool = True, record_file=None, progress: bool = True, backend: str = "local",
-                 ray_address: str | None = None) -> tuple[dict, list[dict]]:  # fmt: skip
+                 ray_address: str | None = None, model=None) -> tuple[dict, list[dict]]:  # fmt: skip
     """(summary, records) of ``episodes`` per kind on unseen worlds (evaluation seeds >= 10^9 of ``seed``)."""
     from lidarnav.eval.runner import run_tasks
     from lidarnav.learning.collect import eval_world_seed
@@ -154,7 +162,19 @@ def evaluate_mrm(decider: str, kinds: tuple[str, ...] = ("street",), episodes: i
         raise ConfigError(f"eval 3dmrm: unknown or no world kinds {bad or list(kinds)}; known: {sorted(GENERATORS)}")
     if not (isinstance(episodes, int) and episodes >= 1):
         raise ConfigError(f"eval 3dmrm: episodes must be an integer >= 1, got {episodes!r}")
-    specs = [{"key": f"3dmrm/{decider}/{k}/{eval_world_seed(seed, i)}", "decider": decider, "kind": k,
+    extra: dict = {}
+    if decider == "dqn":
+        if model is None:
+            raise ConfigError("eval 3dmrm --decider dqn needs --model (a train decision run's decision.pt)")
+        from pathlib import Path
+
+        from lidarnav.learning.dataset import file_sha256
+        from lidarnav.learning.rl.decision_dqn import QDecider
+
+        p = Path(model) / "decision.pt" if Path(model).is_dir() else Path(model)
+        QDecider(p)  # a wrong file fails before any episode runs
+        extra = {"model": str(p), "weights_sha256": file_sha256(p)}
+    specs = [{"key": f"3dmrm/{decider}/{k}/{eval_world_seed(seed, i)}", "decider": decider, "kind": k, **extra,
               "world_seed": eval_world_seed(seed, i), "seed": int(seed) * 1000 + i, "robot": robot,
               "realism": bool(realism), "localization": localization, "lidar3d": bool(lidar3d)}
              for k in kinds for i in range(episodes)]  # fmt: skip
