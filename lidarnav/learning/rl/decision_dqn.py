@@ -166,17 +166,23 @@ def train_decision(out, timesteps: int = 3000, kinds=("street",), seed: int = 0,
                      f"{'success' if row['success'] else row['reason']}, coverage {row['coverage']}")  # fmt: skip
                 state["episodes"] += 1
                 state["ret"] = 0.0
+                checkpoint()  # after every mission: a run cut short resumes from here (replay buffer not kept)
             return True
+
+    def checkpoint() -> dict:
+        tmp = out / "model.tmp.zip"
+        model.save(tmp)
+        tmp.replace(zip_path)  # atomic: a kill mid-save leaves the last checkpoint
+        meta = {"obs_dim": int(env.observation_space.shape[0]), "n_actions": int(env.action_space.n),
+                "hidden": list(hidden), "env_steps": int(model.num_timesteps), "config": cfg}  # fmt: skip
+        save_qnet(out / "decision.pt", model, meta)
+        prov = {"command": command, "config": cfg, "seed": seed, "env_steps": int(model.num_timesteps),
+                "episodes": state["episodes"], "worlds": "training seeds world_seed(seed, i, 'train') < 1e9",
+                "wall_s": round(time.perf_counter() - t0, 1)}  # fmt: skip
+        atomic_write_text(prov_path, json.dumps(prov, indent=2))
+        return prov
 
     remaining = max(0, timesteps - int(model.num_timesteps))
     model.learn(total_timesteps=remaining, callback=_Log(), reset_num_timesteps=False)
     env.close()
-    model.save(zip_path)
-    meta = {"obs_dim": int(env.observation_space.shape[0]), "n_actions": int(env.action_space.n),
-            "hidden": list(hidden), "env_steps": int(model.num_timesteps), "config": cfg}  # fmt: skip
-    save_qnet(out / "decision.pt", model, meta)
-    prov = {"command": command, "config": cfg, "seed": seed, "env_steps": int(model.num_timesteps),
-            "episodes": state["episodes"], "worlds": "training seeds world_seed(seed, i, 'train') < 1e9",
-            "wall_s": round(time.perf_counter() - t0, 1)}  # fmt: skip
-    atomic_write_text(prov_path, json.dumps(prov, indent=2))
-    return prov
+    return checkpoint()
