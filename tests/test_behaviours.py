@@ -146,3 +146,41 @@ def test_eval_3dmrm_cli_prints_the_interface_json():
         assert k in s
     assert s["episodes"] == 1 and 0.0 <= s["decision_accuracy"] <= 1.0 and 0.0 < s["coverage"] <= 1.0
     assert s["privileged"] is False
+
+
+def test_supervised_baselines_train_on_traced_missions_and_decide(tmp_path):
+    """eval 3dmrm --split train --trace collects (features, oracle label) per decision; each of dnn / rnn / lstm
+    trains on them, reports held-out accuracy / RMSE / loss, and decides from a feature vector (the recurrent
+    ones carrying their state through a mission)."""
+    from lidarnav.errors import CheckpointError
+    from lidarnav.eval.mrm import evaluate_mrm
+    from lidarnav.learning.decision_sup import ARCHS, SupervisedDecider, load_missions, train_supervised
+    from lidarnav.navigation.behaviours import DecisionFeatures
+
+    _, train = evaluate_mrm("normal", ("office",), 1, seed=5, lidar3d=False, progress=False, split="train",
+                            trace=True, explore_eps=0.5)
+    r = train[0]
+    assert r["world_seed"] < 10**9 and len(r["trace"]) == r["decisions"] >= 3
+    assert any(c != "normal" for _, _, c in r["trace"])  # the random share took other behaviours
+    tp = tmp_path / "train.jsonl"
+    tp.write_text(json.dumps(r) + "\n")
+    (x, y), = load_missions([tp])
+    assert x.shape == (r["decisions"], 8 + 16 + 3) and set(y.tolist()) <= {0, 1, 2}
+    f = DecisionFeatures(0.0, 5.0, 0.3, 0.2, 0.0, 1.5, (0.1,) * 8, (0.5,) * 8, False, 2.0, "normal")
+    for arch in ARCHS:
+        prov = train_supervised(arch, [tp], [tp], tmp_path / arch, epochs=2, seed=0)
+        m = prov["val_metrics"]
+        assert m["decisions"] == len(y) and 0.0 <= m["accuracy"] <= 1.0 and 0.0 <= m["rmse"] <= 1.0 and m["loss"] > 0
+        d = SupervisedDecider(tmp_path / arch)
+        assert d(f) in BEHAVIOURS
+        assert (d._state is None) == (arch == "dnn")
+        d.reset()
+        assert d._state is None
+    s, recs = evaluate_mrm("dnn", ("office",), 1, seed=2, lidar3d=False, progress=False, model=tmp_path / "dnn")
+    assert s["episodes"] == 1 and recs[0]["decisions"] >= 1 and recs[0]["decision_accuracy"] is not None
+    with pytest.raises(CheckpointError):
+        evaluate_mrm("lstm", ("office",), 1, lidar3d=False, progress=False, model=tmp_path / "none")
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text('{"trace": [[[1.0], "fly", "normal"]]}\n')
+    with pytest.raises(ConfigError, match="malformed"):
+        load_missions([bad])

@@ -45,10 +45,38 @@ def train_decision_cmd(
     typer.echo(json.dumps(prov))
 
 
+@train_app.command("decision-sup")
+def train_decision_sup_cmd(
+    arch: str = typer.Option("dnn", "--arch", help="dnn | rnn | lstm"),
+    data: list[Path] = typer.Option(..., "--data", help="eval 3dmrm --split train --trace record files"),
+    val: list[Path] = typer.Option(..., "--val", help="held-out record files (other worlds)"),
+    out: Path = typer.Option(..., "--out", help="directory for decider.pt and provenance.json"),
+    epochs: int = typer.Option(30, "--epochs"),
+    seed: int = typer.Option(0, "--seed"),
+) -> None:
+    """Paper 001 Table 2's supervised baselines on the oracle's labels; the last line is the held-out metrics."""
+    import sys
+
+    from lidarnav.learning.decision_sup import train_supervised
+
+    try:
+        prov = train_supervised(arch, data, val, out, epochs=epochs, seed=seed,
+                                command=" ".join(["lidarnav", *sys.argv[1:]]))  # fmt: skip
+    except LidarnavError as e:
+        typer.secho(f"error: {e}", fg="red", err=True)
+        raise typer.Exit(2) from None
+    typer.echo(json.dumps({"arch": arch, **prov["val_metrics"], "train_missions": prov["train_missions"],
+                           "val_missions": prov["val_missions"]}))  # fmt: skip
+
+
 @eval_app.command("3dmrm")
 def mrm(
-    decider: str = typer.Option("frontier", "--decider", help="normal | search | avoid | oracle | frontier | dqn"),
-    model: Path = typer.Option(None, "--model", help="--decider dqn: a train decision run's decision.pt (or its dir)"),
+    decider: str = typer.Option("frontier", "--decider",
+                                help="normal | search | avoid | oracle | frontier | dqn | dnn | rnn | lstm"),
+    model: Path = typer.Option(None, "--model", help="dqn / dnn / rnn / lstm: the trained weights file (or its dir)"),
+    split: str = typer.Option("test", "--split", help="test: unseen worlds; train: training worlds (collection)"),
+    trace: bool = typer.Option(False, "--trace", help="keep each decision's features, oracle label and choice"),
+    explore_eps: float = typer.Option(0.0, "--explore-eps", help="share of decisions replaced by a random one"),
     kinds: str = typer.Option("street", "--kinds", help="comma-separated world kinds"),
     episodes: int = typer.Option(10, "--episodes", help="episodes per kind"),
     seed: int = typer.Option(0, "--seed", min=0, max=999, help="evaluation seed S: worlds 10^9 + S*10^6 + i"),
@@ -69,7 +97,7 @@ def mrm(
             decider, tuple(k.strip() for k in kinds.split(",") if k.strip()), episodes, seed, workers,
             realism=not ideal, localization=localization, lidar3d=not planar, record_file=records,
             progress=not json_only, backend="ray" if (ray or ray_address) else "local", ray_address=ray_address,
-            model=model,
+            model=model, split=split, trace=trace, explore_eps=explore_eps,
         )  # fmt: skip
     except LidarnavError as e:
         typer.secho(f"error: {e}", fg="red", err=True)

@@ -32,7 +32,7 @@ from lidarnav.errors import ConfigError
 
 __all__ = ["DECIDERS", "evaluate_mrm", "mrm_task", "summarise_mrm"]
 
-DECIDERS = ("normal", "search", "avoid", "oracle", "frontier", "dqn")
+DECIDERS = ("normal", "search", "avoid", "oracle", "frontier", "dqn", "dnn", "rnn", "lstm")
 COVERAGE_AT = (30.0, 60.0, 120.0, 240.0)  # s: coverage reported at these times of every run
 
 
@@ -45,7 +45,13 @@ def _time_limit(scene, robot) -> float:
 def mrm_task(spec: dict) -> dict:
     """Runner task: one episode of one decider (module-level, pickled by reference)."""
     from lidarnav.eval.map_detection import PRF, DetectionConfig, score_maps, truth_map
-    from lidarnav.navigation.behaviours import BehaviourConfig, BehaviourNavigator, decision_features, oracle_label
+    from lidarnav.navigation.behaviours import (
+        BEHAVIOURS,
+        BehaviourConfig,
+        BehaviourNavigator,
+        decision_features,
+        oracle_label,
+    )
     from lidarnav.navigation.frontier import CoverageRecorder, FrontierNavigator, record_coverage
     from lidarnav.navigation.navigator import NavigatorConfig
     from lidarnav.planning.base import Goal
@@ -62,6 +68,7 @@ def mrm_task(spec: dict) -> dict:
     bc = BehaviourConfig(**spec.get("behaviour", {}))
     decider = spec["decider"]
     labels: list[tuple[str, str]] = []  # (choice, oracle label) per decision
+    trace: list | None = [] if spec.get("trace") else None  # [features vector, oracle label, choice] per decision
     if decider == "frontier":
         nav = FrontierNavigator(scene, robot, cfg, int(spec["seed"]), frontier=bc.frontier)
         plan = nav.plan
@@ -86,10 +93,21 @@ def mrm_task(spec: dict) -> dict:
 
             learned = QDecider(spec["model"])
 
+        eps = float(spec.get("explore_eps", 0.0))
+        rng = np.random.default_rng(int(spec["seed"]))
+        if learned is None and decider in ("dnn", "rnn", "lstm"):
+            from lidarnav.learning.decision_sup import SupervisedDecider
+
+            learned = SupervisedDecider(spec["model"])
+
         def decide(f):
             label = oracle_label(holder["nav"], f, bc)
             choice = label if decider == "oracle" else (learned(f) if learned is not None else decider)
+            if eps > 0 and rng.random() < eps:  # data collection: a random behaviour now and then (more states)
+                choice = str(rng.choice(BEHAVIOURS))
             labels.append((choice, label))
+            if trace is not None:
+                trace.append([[round(float(x), 4) for x in f.vector()], label, choice])
             return choice
 
         nav = BehaviourNavigator(scene, robot, cfg, int(spec["seed"]), decider=decide, behaviour=bc)
@@ -117,6 +135,7 @@ def mrm_task(spec: dict) -> dict:
         "choices": counts, "labels": {b: sum(lb == b for _, lb in labels) for b in ("normal", "search", "avoid")},
         **{f"{k}_{m}": (None if s[k][m] is None else round(s[k][m], 4)) for k in ("obstacle", "frontier")
            for m in PRF},
+        **({"trace": trace} if trace is not None else {}),
         "wall_s": round(time.perf_counter() - t0, 2),
     }  # fmt: skip
 
@@ -149,8 +168,12 @@ def summarise_mrm(recs: list[dict]) -> dict:
 def evaluate_mrm(decider: str, kinds: tuple[str, ...] = ("street",), episodes: int = 10, seed: int = 0,
                  workers: int = 1, robot: str = "p3dx", realism: bool = True, localization: str = "scan_matching",
                  lidar3d: bool = True, record_file=None, progress: bool = True, backend: str = "local",
-                 ray_address: str | None = None, model=None) -> tuple[dict, list[dict]]:  # fmt: skip
-    """(summary, records) of ``episodes`` per kind on unseen worlds (evaluation seeds >= 10^9 of ``seed``)."""
+                 ray_address: str | None = None, model=None, split: str = "test", trace: bool = False,
+                 explore_eps: float = 0.0) -> tuple[dict, list[dict]]:  # fmt: skip
+    """(summary, records) of ``episodes`` per kind on unseen worlds (evaluation seeds >= 10^9 of ``seed``), or with
+    ``split="train"`` on training worlds (< 10^9: data collection for the supervised baselines). ``trace``: each
+    record keeps its decisions' feature vectors, oracle labels and choices; ``explore_eps``: the share of decisions
+    replaced by a random behaviour (seeded), to visit more states while collecting."""
     from lidarnav.eval.runner import run_tasks
     from lidarnav.learning.collect import eval_world_seed
     from lidarnav.world.generators import GENERATORS
@@ -163,19 +186,36 @@ def evaluate_mrm(decider: str, kinds: tuple[str, ...] = ("street",), episodes: i
     if not (isinstance(episodes, int) and episodes >= 1):
         raise ConfigError(f"eval 3dmrm: episodes must be an integer >= 1, got {episodes!r}")
     extra: dict = {}
-    if decider == "dqn":
+    if split not in ("train", "test"):
+        raise ConfigError(f"eval 3dmrm: split must be train or test, got {split!r}")
+    if not (0.0 <= float(explore_eps) <= 1.0):
+        raise ConfigError(f"eval 3dmrm: explore_eps must be in [0, 1], got {explore_eps!r}")
+    if decider in ("dqn", "dnn", "rnn", "lstm"):
         if model is None:
-            raise ConfigError("eval 3dmrm --decider dqn needs --model (a train decision run's decision.pt)")
+            raise ConfigError(f"eval 3dmrm --decider {decider} needs --model (its trained weights file)")
         from pathlib import Path
 
         from lidarnav.learning.dataset import file_sha256
-        from lidarnav.learning.rl.decision_dqn import QDecider
 
-        p = Path(model) / "decision.pt" if Path(model).is_dir() else Path(model)
-        QDecider(p)  # a wrong file fails before any episode runs
+        if decider == "dqn":
+            from lidarnav.learning.rl.decision_dqn import QDecider as load
+        else:
+            from lidarnav.learning.decision_sup import SupervisedDecider as load
+        name = "decision.pt" if decider == "dqn" else "decider.pt"
+        p = Path(model) / name if Path(model).is_dir() else Path(model)
+        load(p)  # a wrong file fails before any episode runs
         extra = {"model": str(p), "weights_sha256": file_sha256(p)}
-    specs = [{"key": f"3dmrm/{decider}/{k}/{eval_world_seed(seed, i)}", "decider": decider, "kind": k, **extra,
-              "world_seed": eval_world_seed(seed, i), "seed": int(seed) * 1000 + i, "robot": robot,
+    if trace:
+        extra["trace"] = True
+    if explore_eps:
+        extra["explore_eps"] = float(explore_eps)
+    from lidarnav.learning.collect import world_seed
+
+    def ws(i: int) -> int:
+        return eval_world_seed(seed, i) if split == "test" else world_seed(seed, i, "train")
+
+    specs = [{"key": f"3dmrm/{decider}/{k}/{ws(i)}", "decider": decider, "kind": k, **extra,
+              "world_seed": ws(i), "seed": int(seed) * 1000 + i, "robot": robot,
               "realism": bool(realism), "localization": localization, "lidar3d": bool(lidar3d)}
              for k in kinds for i in range(episodes)]  # fmt: skip
     recs = run_tasks(specs, mrm_task, backend=backend, workers=workers, ray_address=ray_address,
