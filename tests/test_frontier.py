@@ -159,3 +159,17 @@ def test_eval_explore_frontier_records_coverage_and_classic_has_none():
     assert r["waypoints"] >= 1
     _, recs = evaluate_explore("classic", ("office",), 1, seed=3, progress=False)
     assert recs[0]["coverage"] is None and recs[0]["coverage_series"] is None
+
+
+def test_planar_layer_leaves_the_voxel_layer_out():
+    from lidarnav.eval.map_detection import planar_layer
+    from lidarnav.navigation.costmap_layers import SensedMap
+
+    m = SensedMap(bounds=(0.0, 0.0, 4.0, 4.0))
+    m.update((0.5, 2.0, 0.0), np.array([2.0]), np.array([0.0]), range_max=10.0)  # one planar return at x = 2.5
+    low = m.obstacles.copy()
+    m._low[0, 10:12, 10:12] = 5.0  # a voxel-layer obstacle elsewhere
+    assert m.obstacles.sum() > low.sum()
+    v = planar_layer(m)
+    np.testing.assert_array_equal(v.obstacles, low)
+    assert v.unknown.sum() >= m.unknown.sum()

@@ -31,7 +31,8 @@ from scipy import ndimage
 
 from lidarnav.errors import ConfigError
 
-__all__ = ["DetectionConfig", "evaluate", "evaluate_episode", "frontier_mask", "prf", "score_maps", "truth_map"]
+__all__ = ["DetectionConfig", "evaluate", "evaluate_episode", "frontier_mask", "planar_layer", "prf", "score_maps",
+           "truth_map"]
 
 PRF = ("precision", "recall", "f1")
 
@@ -143,6 +144,17 @@ def _on_lattice(a, b) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, f
         unk[oy - y0 : oy - y0 + h, ox - x0 : ox - x0 + w] = m.unknown
         out += [obs, unk]
     return out[0], out[1], out[2], out[3], res
+
+
+def planar_layer(sensed):
+    """The planar layer alone of a SensedMap (its planar-scan obstacles and unknown cells; the VLP-16's voxel
+    layer left out), as score_maps reads it: the truth map is made of planar scans, so only that layer compares."""
+    from types import SimpleNamespace
+
+    c = sensed.config
+    data = sensed.grid.data
+    thresh = math.log(c.occupied_thresh / (1.0 - c.occupied_thresh))
+    return SimpleNamespace(config=c, grid=sensed.grid, obstacles=data > thresh, unknown=data == 0.0)
 
 
 def score_maps(robot_map, truth, config: DetectionConfig | None = None) -> dict:

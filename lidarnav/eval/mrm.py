@@ -14,10 +14,11 @@ line-fit ground segmentation — its scan-matching pose, the realism layer). Wha
 
 Judged on the true world: success (the navigator's own arrival check, true position within tolerance), collision,
 path length, time; coverage (:class:`~lidarnav.navigation.frontier.CoverageRecorder`: the share of the true
-reachable area the robot's map knows, every second, and ``coverage_at`` fixed times); the final map's obstacle and
-frontier precision / recall / F1 against a noise-free map of the same drive at the true poses
-(:mod:`lidarnav.eval.map_detection`, Table 1's first two columns); and the **decision accuracy**: at every decision
-the oracle's label is recorded beside the decider's choice (for the frontier baseline, whose target rule is
+reachable area the robot's map knows, every second, and ``coverage_at`` fixed times — after the mission ends the
+map stays as it was); the final map's obstacle and frontier precision / recall / F1 against a noise-free map of the
+same drive at the true poses (:mod:`lidarnav.eval.map_detection`, Table 1's first two columns; its planar layer —
+the truth is made of planar scans, so the VLP-16's voxel layer is not judged); and the **decision accuracy**: at every
+decision the oracle's label is recorded beside the decider's choice (for the frontier baseline, whose target rule is
 ``search`` until the goal is known and ``normal`` after, those are its choices), and the accuracy is the share of
 decisions equal to the label (Table 1's third column). Summary means are over episodes.
 """
@@ -44,7 +45,7 @@ def _time_limit(scene, robot) -> float:
 
 def mrm_task(spec: dict) -> dict:
     """Runner task: one episode of one decider (module-level, pickled by reference)."""
-    from lidarnav.eval.map_detection import PRF, DetectionConfig, score_maps, truth_map
+    from lidarnav.eval.map_detection import PRF, DetectionConfig, planar_layer, score_maps, truth_map
     from lidarnav.navigation.behaviours import (
         BEHAVIOURS,
         BehaviourConfig,
@@ -120,7 +121,7 @@ def mrm_task(spec: dict) -> dict:
     dc = DetectionConfig()
     xs, ys = (start[0], scene.goal.center[0]), (start[1], scene.goal.center[1])
     truth = truth_map(scene, res.trajectory, nav.lidar, nav.sensed.config, (min(xs), min(ys), max(xs), max(ys)))
-    s = score_maps(nav.sensed, truth, dc)
+    s = score_maps(planar_layer(nav.sensed), truth, dc)  # the truth is planar: the planar layer is judged
     outcome = "success" if res.success else ("collision" if res.collided else "timeout")
     acc = float(np.mean([a == b for a, b in labels])) if labels else None
     counts = {b: sum(a == b for a, _ in labels) for b in ("normal", "search", "avoid")}
