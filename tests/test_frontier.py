@@ -173,3 +173,4 @@ def test_planar_layer_leaves_the_voxel_layer_out():
     v = planar_layer(m)
     np.testing.assert_array_equal(v.obstacles, low)
     assert v.unknown.sum() >= m.unknown.sum()
+

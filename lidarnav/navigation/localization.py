@@ -4,6 +4,16 @@ Modes:
 
 - ``ground_truth`` — the true pose (an oracle: unit tests, experts; never the default of an evaluation).
 - ``odometry`` — wheel odometry alone: it drifts with slip and calibration error.
+- ``lidar_odometry`` — wheel odometry corrected by the 3D LiDAR's odometry (:class:`~lidarnav.slam.voxel_odometry.
+  VoxelOdometry`, KISS-ICP's recipe: each sweep registered against a voxel map of the sweeps before it), the wheel
+  odometry's motion since the last sweep as the initial guess; the sweep's registered pose, projected to the plane
+  and moved from the LiDAR to the base by the mount, gives the estimate at the sweep's stamp (paper 001's LiDAR
+  odometry: a planar scanner slides along a featureless street, a multi-line one sees kerbs, poles and façades).
+  Each sweep is first deskewed to its stamp with the wheels' twist (per-point times) and its floor removed (points
+  less than ``FLOOR_CLEARANCE`` above a flat floor at the mount's height: the floor's rings are circles about the
+  sensor that move with it, and matched they pull the estimate back to standing still — along a generated street
+  the forward motion read 0.85× the true one with them, 0.99× without). Needs the sweeps (``update(...,
+  sweep=...)``) and the LiDAR's mount; a failed registration leaves the correction.
 - ``scan_matching`` — wheel odometry corrected by scan matching (as laser_scan_matcher / a LiDAR odometry
   front end): each scan is registered by PL-ICP (:mod:`lidarnav.slam.icp2d`) against the last keyframe scan,
   with the odometry as the initial guess. The estimate is kept as a correction ``C`` on top of the raw
@@ -27,7 +37,7 @@ import numpy as np
 from lidarnav.errors import ConfigError
 from lidarnav.geometry import se2_between, se2_compose, se2_inverse
 
-MODES = ("ground_truth", "odometry", "scan_matching")
+MODES = ("ground_truth", "odometry", "scan_matching", "lidar_odometry")
 
 
 def _wrap(a: float) -> float:
@@ -47,6 +57,8 @@ class Localizer:
         keyframe_angle: float = 0.3,
         icp_config=None,
         history_s: float = 1.0,
+        lidar_mount=None,
+        voxel_config=None,
     ) -> None:
         if mode not in MODES:
             raise ConfigError(f"localization must be one of {MODES}, got {mode!r}")
@@ -62,6 +74,15 @@ class Localizer:
         self._keyframe = None
         self._pose = (0.0, 0.0, 0.0)
         self.stats = {"matches": 0, "failed": 0}
+        if mode == "lidar_odometry" and lidar_mount is None:
+            raise ConfigError("localization lidar_odometry needs the 3D LiDAR's mount (x, y, z, yaw) on the base")
+        self.lidar_mount = None if lidar_mount is None else np.array([float(lidar_mount[0]), float(lidar_mount[1]),
+                                                                         float(lidar_mount[3])])  # fmt: skip
+        self._mount_z = 0.0 if lidar_mount is None else float(lidar_mount[2])
+        self.voxel_config = voxel_config
+        self._vo = None
+        self._vo_last: tuple[float, np.ndarray] | None = None  # (stamp, T_anchor_lidar) of the last registered sweep
+        self._anchor = None  # the first sweep's LiDAR pose in the map (SE2)
 
     @property
     def pose(self) -> tuple[float, float, float]:
@@ -73,6 +94,7 @@ class Localizer:
         self._hist.clear()
         self._keyframe = None
         self.stats = {"matches": 0, "failed": 0}
+        self._vo, self._vo_last, self._anchor = None, None, None
         odom = np.asarray(odom_pose, dtype=float)
         # the start is known: the correction maps the odometry's first pose onto it
         start = odom if start_pose is None else np.asarray(start_pose, dtype=float)
@@ -103,9 +125,11 @@ class Localizer:
             raise ConfigError("Localizer(ground_truth) keeps no history; ask the simulator for the past true pose")
         return se2_compose(self._corr, self.odom_at(t))
 
-    def update(self, t: float, odom_pose, scan_points=None, scan_t: float | None = None, oracle_pose=None):
+    def update(self, t: float, odom_pose, scan_points=None, scan_t: float | None = None, oracle_pose=None,
+               sweep=None, sweep_t: float | None = None):
         """Add the odometry reading at ``t`` (and a scan taken at ``scan_t``, default ``t``); returns the estimate.
-        ``oracle_pose``: the true pose, required by and only accepted in the ``ground_truth`` mode."""
+        ``oracle_pose``: the true pose, required by and only accepted in the ``ground_truth`` mode. ``sweep``: the
+        3D LiDAR's points ``(N, 3)`` in its frame (or a PointCloud), taken at ``sweep_t`` (``lidar_odometry``)."""
         if self.mode == "ground_truth":
             if oracle_pose is None:
                 raise ConfigError("Localizer(ground_truth) needs the true pose")
@@ -119,6 +143,8 @@ class Localizer:
             self._hist.popleft()
         if self.mode == "scan_matching" and scan_points is not None:
             self._match(np.asarray(scan_points, dtype=float), float(t if scan_t is None else scan_t))
+        if self.mode == "lidar_odometry" and sweep is not None:
+            self._lidar_odometry(sweep, float(t if sweep_t is None else sweep_t))
         est = se2_compose(self._corr, odom)
         self._pose = (float(est[0]), float(est[1]), _wrap(float(est[2])))
         return self._pose
@@ -146,3 +172,81 @@ class Localizer:
         turned = abs(_wrap(float(est[2] - kf[2])))
         if moved >= self.keyframe_distance or turned >= self.keyframe_angle:
             self._keyframe = (ReferenceScan(pts, self.icp_config), np.asarray(est, dtype=float).copy())
+
+    def _lidar_odometry(self, sweep, ts: float) -> None:
+        from lidarnav.errors import MatchError
+        from lidarnav.slam.voxel_odometry import VoxelOdometry
+
+        m = self.lidar_mount
+        odom_ts = self.odom_at(ts)
+        guess_base = se2_compose(self._corr, odom_ts)
+        sweep = self._deskewed(sweep, ts)
+        sweep = self._above_floor(sweep)
+        if self._vo is None:  # the first sweep anchors the LiDAR odometry's frame at the estimate
+            self._vo = VoxelOdometry(self.voxel_config)
+            self._anchor = se2_compose(guess_base, m)
+            try:
+                step = self._vo.step(sweep)
+            except MatchError:
+                self._vo = None
+                return
+            self._vo_last = (ts, step.pose)
+            return
+        t_prev, T_prev = self._vo_last
+        # the wheels' motion of the LiDAR since the last sweep, on top of its last registered pose
+        d_base = se2_between(self.odom_at(t_prev), odom_ts)
+        d_lidar = se2_compose(se2_compose(se2_inverse(m), d_base), m)
+        guess = T_prev @ _se3_from_se2(d_lidar)
+        self.stats["matches"] += 1
+        try:
+            step = self._vo.step(sweep, guess=guess)
+        except MatchError:  # the wheels' guess stands in as the reference, so the next delta stays short
+            self.stats["failed"] += 1
+            self._vo_last = (ts, guess)
+            return
+        T = step.pose
+        lidar_in_anchor = np.array([T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0])])
+        est = se2_compose(se2_compose(self._anchor, lidar_in_anchor), se2_inverse(m))
+        self._corr = se2_compose(est, se2_inverse(odom_ts))
+        self._vo_last = (ts, T)
+
+
+    def _deskewed(self, sweep, ts: float):
+        """A sweep with per-point times (a PointCloud with a ``t`` field, 0 … one period, its stamp at the end)
+        re-expressed at its stamp with the wheels' twist over the last period (KISS-ICP deskews with a constant
+        velocity the same way); other sweeps as they are."""
+        from lidarnav.perception.deskew import deskew
+        from lidarnav.pointcloud import PointCloud
+
+        if not isinstance(sweep, PointCloud) or "t" not in sweep.fields or len(sweep) == 0:
+            return sweep
+        t = np.asarray(sweep.fields["t"], dtype=float)
+        period = float(t.max()) * len(np.unique(t)) / max(len(np.unique(t)) - 1, 1) if t.size else 0.1
+        period = period if period > 0 else 0.1
+        d = se2_between(self.odom_at(ts - period), self.odom_at(ts))
+        v = math.copysign(math.hypot(float(d[0]), float(d[1])), float(d[0])) / period
+        w = _wrap(float(d[2])) / period
+        mx, my, myaw = (float(x) for x in self.lidar_mount)
+        return deskew(sweep, (v, w), sweep_period=period, mount=(mx, my, self._mount_z, myaw))
+
+
+    def _above_floor(self, sweep):
+        """The sweep's points higher than ``floor_clearance`` above a flat floor at the mount's height below: the
+        floor's rings are circles about the sensor that move with it, and matched against the map they pull the
+        estimate back to standing still (along a street nothing else constrains the motion that strongly)."""
+        from lidarnav.pointcloud import PointCloud
+
+        xyz = sweep.xyz if isinstance(sweep, PointCloud) else np.asarray(sweep, dtype=float)
+        keep = xyz[:, 2] > -self._mount_z + FLOOR_CLEARANCE
+        return xyz[keep]
+
+
+FLOOR_CLEARANCE = 0.15  # m
+
+
+def _se3_from_se2(p) -> np.ndarray:
+    c, s = math.cos(float(p[2])), math.sin(float(p[2]))
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[0, 3], T[1, 3] = float(p[0]), float(p[1])
+    return T

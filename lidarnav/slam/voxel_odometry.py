@@ -395,13 +395,20 @@ class VoxelOdometry:
             )
         return frame, src
 
-    def step(self, sweep) -> VoxelStep:
-        """Register one sweep (``(N, 3)`` array or PointCloud, LiDAR frame); returns its pose and match."""
+    def step(self, sweep, guess: np.ndarray | None = None) -> VoxelStep:
+        """Register one sweep (``(N, 3)`` array or PointCloud, LiDAR frame); returns its pose and match.
+        ``guess``: a 4 × 4 initial ``T_world_lidar`` (e.g. from wheel odometry) instead of the constant-velocity
+        prediction."""
         t0 = time.perf_counter()
         c = self.config
         frame, src = self.preprocess(sweep)
         sigma = self.sigma
-        guess = self.predict()
+        if guess is None:
+            guess = self.predict()
+        else:
+            guess = np.asarray(guess, dtype=np.float64).reshape(4, 4)
+            if not np.isfinite(guess).all():
+                raise MatchError("voxel odometry: the initial guess is not finite")
         it, n_in = 0, 0
         if self.map is None:
             self.map = VoxelHashMap(self.voxel_size, c.max_points_per_voxel)
