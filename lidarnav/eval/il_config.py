@@ -46,6 +46,8 @@ class ILEvalConfig:
     fault: str = "none"  # a registered fault (lidarnav.sim.faults) on the live sensors, actuators or world
     safety: bool = False  # the collision monitor (lidarnav.navigation.safety) between controller and motors
     safety_params: dict = field(default_factory=dict)  # CollisionMonitorConfig fields
+    # with safety: a near-field depth camera on the bumper feeds the monitor (what the VLP-16 cannot see)
+    safety_depth: bool = True
 
     def __post_init__(self) -> None:
         from lidarnav.sim.faults import fault as get_fault

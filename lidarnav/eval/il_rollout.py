@@ -106,10 +106,15 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
     )
     sim = Simulator(scene, r, {}, dt=cfg.dt, goal_tolerance=0.0, realism=real, actuator=flt.actuator)
     monitor = None
+    depth = None
     if cfg.safety:
         from lidarnav.navigation.safety import CollisionMonitor
 
         monitor = CollisionMonitor(r, cfg.safety_params)
+        if cfg.safety_depth:
+            from lidarnav.sensors.depth import DepthCamera
+
+            depth = DepthCamera(safety_depth_config(r, base + 5), faults=flt.camera)
     sim.reset(ep.start)
     odom.reset()
     reading = odom.read(sim.packed, 0, sim.state)
@@ -166,7 +171,13 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
         ms.append((time.perf_counter() - t0) * 1e3)
         if monitor is not None:  # point memory in the LiDAR odometry's frame (wheel slip does not move it)
             frame = pose if cfg.localization == "scan_matching" else odom.pose
-            cmd = monitor.filter(st.t, cmd, monitor.sources(sweep=sweep, sweep_mount=lidar.mount), (mv, mw), frame)
+            srcs = monitor.sources(sweep=sweep, sweep_mount=lidar.mount)
+            if depth is not None:
+                from lidarnav.navigation.safety import depth_source
+
+                srcs.append(depth_source(depth.read(sim.packed, 0, st), depth, monitor.config.min_height,
+                                         monitor.max_z))
+            cmd = monitor.filter(st.t, cmd, srcs, (mv, mw), frame)
         v_before = st.v
         step = sim.step(cmd)
         reading = odom.read(sim.packed, 0, step.state)
@@ -194,6 +205,19 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
         collision_speed_mps=round(collision_speed, 4),
         **({"safety": dict(monitor.stats)} if monitor is not None else {}),
     ), tr
+
+
+def safety_depth_config(robot, seed: int):
+    """The near-field depth camera the learned robots' collision monitor reads (``ILEvalConfig.safety_depth``): a
+    small D435i-like view (64 × 40 rays, 87° × 58°, 0.2–4 m) at the front of the footprint, 0.3 m up, pitched 30°
+    down, so it sees the floor from ~0.2 m ahead — where a VLP-16 on a 0.6 m mast sees nothing lower than ~0.3 m
+    within ~1.1 m (three cold starts beside low furniture collided without it, seed 808)."""
+    from lidarnav.sensors.base import Mount
+    from lidarnav.sensors.depth import DepthCameraConfig
+
+    front = robot.radius if robot.footprint == "circle" else 0.5 * robot.length
+    return DepthCameraConfig(width=64, height=40, min_range=0.2, max_range=4.0, pitch_deg=30.0,
+                             mount=Mount(front - 0.02, 0.0, 0.3, 0.0), seed=seed)  # fmt: skip
 
 
 def _realism(cfg: ILEvalConfig, base: int):

@@ -385,6 +385,20 @@ def cloud_source(sweep, mount, min_z: float, max_z: float, name: str = "cloud", 
                   err, hz, view)
 
 
+def depth_source(frame, camera, min_z: float, max_z: float, name: str = "depth", stride: int = 1) -> Source | None:
+    """A Source from a depth camera's frame (:class:`~lidarnav.sensors.depth.DepthCamera`, base-frame points with
+    z above the floor): its points between ``min_z`` and ``max_z``. A near-field sensor for what a mast-mounted
+    LiDAR cannot see (below its lowest ring); ``rays`` 0, so a view that is mostly beyond range is not "degraded";
+    a frame with fewer than ``min_valid_returns`` depths (a dead camera) trips the fail-safe like any source."""
+    if frame is None:
+        return None
+    d = np.asarray(frame.depth)
+    valid = int(np.count_nonzero(np.isfinite(d) & (d > 0)))
+    pts = camera.points(d, stride) if valid else np.empty((0, 3))
+    pts = pts[(pts[:, 2] >= min_z) & (pts[:, 2] <= max_z)]
+    return Source(name, pts[:, :2].copy(), float(frame.stamp), valid, 0, None, pts[:, 2].copy(), None)
+
+
 class CollisionMonitor:
     """``filter(t, command, sources, twist)`` → the command the motors get. ``stats`` counts the actions."""
 
