@@ -453,3 +453,37 @@ def test_navigator_safety_cloud_feeds_the_monitor_only_and_its_floor_check_sees_
         margins[cloud] = nav.monitor.margin
     assert margins[True] >= 0.07  # the floor shows the 0.10 m bias
     assert margins[False] == 0.0
+
+
+def test_the_near_field_depth_camera_sees_a_low_ottoman_the_vlp16_never_saw():
+    """A cold start 0.3 m behind a 0.3 m ottoman: the VLP-16 on its 0.6 m mast returns nothing from it (below its
+    lowest ring there), so the monitor alone lets the robot drive on; with the bumper depth camera's points it stops.
+    A dead camera (no depth) trips the fail-safe."""
+    from lidarnav.eval.il_rollout import safety_depth_config
+    from lidarnav.navigation.safety import depth_source
+    from lidarnav.sensors.depth import DepthCamera, DepthFrame
+    from lidarnav.sensors.lidar import Lidar3D, Lidar3DConfig
+
+    sc = Scene(bounds=(-2.0, -3.0, 8.0, 3.0))
+    sc.add(Solid.rect(6.0, -3.0, 6.3, 3.0, material="wall"))
+    x_front = P3DX.radius + 0.3
+    sc.add(Solid.rect(x_front, -0.4, x_front + 0.5, 0.4, z_max=0.3, material="furniture"))
+    sim = Simulator(sc, P3DX, {})
+    sim.reset((0.0, 0.0, 0.0))
+    lid = Lidar3D(Lidar3DConfig(mount=Mount(*P3DX.lidar_mount, 0.0), noise_std=0.0, seed=1))
+    sw = lid.read(sim.packed, 0, sim.state)
+    cam = DepthCamera(safety_depth_config(P3DX, 1))
+    fr = cam.read(sim.packed, 0, sim.state)
+    cmd = Command(0.5, 0.0)
+    m = _mon()
+    blind = m.filter(0.0, cmd, m.sources(sweep=sw, sweep_mount=lid.mount), odom_pose=(0.0, 0.0, 0.0))
+    assert blind.v > 0.3  # the LiDAR alone: nothing ahead within reach
+    m2 = _mon()
+    src = depth_source(fr, cam, m2.config.min_height, m2.max_z)
+    assert len(src.points) > 20 and np.all(src.heights <= 0.31)
+    seen = m2.filter(0.0, cmd, [*m2.sources(sweep=sw, sweep_mount=lid.mount), src], odom_pose=(0.0, 0.0, 0.0))
+    assert seen.v < blind.v * 0.5 and m2.stats["slowdown"] >= 1  # slowed for the ottoman 0.3 m ahead
+    dead = depth_source(DepthFrame(np.zeros_like(fr.depth), fr.stamp), cam, m2.config.min_height, m2.max_z)
+    m3 = _mon()
+    assert m3.filter(0.0, cmd, [*m3.sources(sweep=sw, sweep_mount=lid.mount), dead]) == Command(0.0, 0.0)
+    assert m3.stats["failsafe"] == 1
