@@ -37,7 +37,9 @@ episode, same localisation, realism and time limit, on the map it builds from it
 ``"true"``, ``--privileged-map``, plans on the true world as the earlier figures did); success again means a final
 error ≤ 0.4 m without a collision. With ``safety`` its collision monitor reads the robot's VLP-16 as well as the
 planar scan (``NavigatorConfig.safety_cloud``: the sweep feeds the monitor only), so its floor check measures a
-range error as the learned controllers' monitor does.
+range error as the learned controllers' monitor does. The learned robots' monitor also reads a near-field depth
+camera at the bumper (``safety_depth``, on by default with ``safety``; :func:`~lidarnav.eval.il_rollout.
+safety_depth_config`): the VLP-16 on its mast is blind to low furniture within ~1.1 m.
 
 Results: per-episode records and :func:`summarise` — rates with Wilson 95 % intervals, mean goal error (all
 episodes, and successes only), mean path length of the successes, a per-kind breakdown, the world seeds used.

@@ -38,6 +38,11 @@ command while it still rolls lets latency and motor lag carry it on) and turning
 horizon, the rotation passes (a robot held at a wall can still turn away; Nav2 has no such rule). NaN readings
 are no returns.
 
+Near field: a VLP-16 on a 0.6 m mast sees nothing lower than ~0.3 m within ~1.1 m of itself, and a robot that
+starts there (nothing remembered yet) drives into a low ottoman it never saw — three of seed 808's first 96
+il-cnn-compact episodes did. :func:`depth_source` turns a depth camera's frame (a bumper camera looking down at the
+floor ahead) into one more source; the learned robots' episodes carry one (``ILEvalConfig.safety_depth``).
+
 Back-up recovery (Nav2's BackUp behaviour, which in Nav2 lives in the behaviour tree, not in the monitor): a
 learned controller has no recovery of its own, and one held by a stop zone keeps pushing the same way until its
 episode ends at rest. After its linear motion has been held ``recovery_after`` s (stopped or scaled below 0.02 m/s)
