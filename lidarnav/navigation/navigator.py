@@ -229,8 +229,10 @@ class Navigator:
             self.localizer.reset(st.t, odom_pose, oracle, pts, ts)
             if sweep is not None:
                 self.localizer.update(st.t, odom_pose, None, ts, sweep=sweep, sweep_t=sweep_t)
-        else:
+        elif sweep is not None:  # lidar_odometry (the Localizer); MapLocalizer takes no sweeps
             self.localizer.update(st.t, odom_pose, pts, ts, oracle_pose=oracle, sweep=sweep, sweep_t=sweep_t)
+        else:
+            self.localizer.update(st.t, odom_pose, pts, ts, oracle_pose=oracle)
         self.match_stats = dict(self.localizer.stats)
         self._obstacle_points = None
         no_mark = None
