@@ -16,7 +16,7 @@ from pathlib import Path
 import typer
 
 from lidarnav.errors import LidarnavError
-from lidarnav.eval.cli_eval import eval_app
+from lidarnav.eval.cli_eval import _fail, eval_app
 from lidarnav.learning.cli_learning import train_app
 
 
@@ -40,8 +40,7 @@ def train_decision_cmd(
                               lidar3d=not planar, resume=resume, command=" ".join(["lidarnav", *sys.argv[1:]]),
                               echo=(lambda *_: None) if json_only else typer.echo)  # fmt: skip
     except LidarnavError as e:
-        typer.secho(f"error: {e}", fg="red", err=True)
-        raise typer.Exit(2) from None
+        _fail(e)
     typer.echo(json.dumps(prov))
 
 
@@ -63,8 +62,7 @@ def train_decision_sup_cmd(
         prov = train_supervised(arch, data, val, out, epochs=epochs, seed=seed,
                                 command=" ".join(["lidarnav", *sys.argv[1:]]))  # fmt: skip
     except LidarnavError as e:
-        typer.secho(f"error: {e}", fg="red", err=True)
-        raise typer.Exit(2) from None
+        _fail(e)
     typer.echo(json.dumps({"arch": arch, **prov["val_metrics"], "train_missions": prov["train_missions"],
                            "val_missions": prov["val_missions"]}))  # fmt: skip
 
@@ -83,7 +81,8 @@ def mrm(
     workers: int = typer.Option(1, "--workers", help="worker processes"),
     planar: bool = typer.Option(False, "--planar", help="map from the planar scan only (no VLP-16)"),
     ideal: bool = typer.Option(False, "--ideal", help="no realism layer"),
-    localization: str = typer.Option("scan_matching", "--localization", help="scan_matching | odometry | ground_truth"),
+    localization: str = typer.Option("scan_matching", "--localization",
+                                     help="scan_matching | lidar_odometry | odometry | ground_truth"),
     records: Path = typer.Option(None, "--records", help="resumable JSON-lines record file"),
     ray: bool = typer.Option(False, "--ray", help="run the episodes as Ray tasks on a local Ray of --workers CPUs"),
     ray_address: str | None = typer.Option(None, "--ray-address", help="run them on this Ray cluster"),
@@ -100,8 +99,7 @@ def mrm(
             model=model, split=split, trace=trace, explore_eps=explore_eps,
         )  # fmt: skip
     except LidarnavError as e:
-        typer.secho(f"error: {e}", fg="red", err=True)
-        raise typer.Exit(2) from None
+        _fail(e)
     if not json_only:
         typer.echo(f"3dmrm {decider}{' (privileged: the oracle sees the true world)' if summary['privileged'] else ''}"
                    f", kinds {summary['kinds']}, {summary['episodes']} episodes (seed {seed}); map "

@@ -112,6 +112,7 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
 
         monitor = CollisionMonitor(r, cfg.safety_params)
         if cfg.safety_depth:
+            from lidarnav.navigation.safety import depth_source
             from lidarnav.sensors.depth import DepthCamera
 
             depth = DepthCamera(safety_depth_config(r, base + 5), faults=flt.camera)
@@ -173,8 +174,6 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
             frame = pose if cfg.localization == "scan_matching" else odom.pose
             srcs = monitor.sources(sweep=sweep, sweep_mount=lidar.mount)
             if depth is not None:
-                from lidarnav.navigation.safety import depth_source
-
                 srcs.append(depth_source(depth.read(sim.packed, 0, st), depth, monitor.config.min_height,
                                          monitor.max_z))
             cmd = monitor.filter(st.t, cmd, srcs, (mv, mw), frame)

@@ -56,16 +56,9 @@ def frontier_mask(obstacles: np.ndarray, unknown: np.ndarray, min_cells: int = 1
     unknown = np.asarray(unknown, bool)
     if obstacles.shape != unknown.shape:
         raise ConfigError(f"frontier_mask: obstacles {obstacles.shape} and unknown {unknown.shape} differ in shape")
-    from lidarnav.planning.idle import unknown_rim
+    from lidarnav.planning.idle import keep_segments, unknown_rim
 
-    fr = unknown_rim(~obstacles & ~unknown, unknown)
-    if min_cells > 1 and fr.any():
-        labels, n = ndimage.label(fr, structure=np.ones((3, 3), bool))
-        sizes = np.bincount(labels.ravel(), minlength=n + 1)
-        keep = sizes >= min_cells
-        keep[0] = False
-        fr = keep[labels]
-    return fr
+    return keep_segments(unknown_rim(~obstacles & ~unknown, unknown), min_cells)
 
 
 def prf(detected: np.ndarray, truth: np.ndarray, resolution: float, tolerance: float) -> dict:
@@ -151,10 +144,8 @@ def planar_layer(sensed):
     layer left out), as score_maps reads it: the truth map is made of planar scans, so only that layer compares."""
     from types import SimpleNamespace
 
-    c = sensed.config
-    data = sensed.grid.data
-    thresh = math.log(c.occupied_thresh / (1.0 - c.occupied_thresh))
-    return SimpleNamespace(config=c, grid=sensed.grid, obstacles=data > thresh, unknown=data == 0.0)
+    return SimpleNamespace(config=sensed.config, grid=sensed.grid, obstacles=sensed.planar_obstacles,
+                           unknown=sensed.planar_unknown)
 
 
 def score_maps(robot_map, truth, config: DetectionConfig | None = None) -> dict:

@@ -17,7 +17,6 @@ Weights: ``decider.pt`` (our format: tensors, the architecture and the feature l
 
 from __future__ import annotations
 
-import io
 import json
 import math
 from pathlib import Path
@@ -113,8 +112,9 @@ def train_supervised(arch: str, train_paths, val_paths, out, epochs: int = 30, h
     """Train one baseline; writes ``out/decider.pt`` and ``out/provenance.json``; returns the provenance."""
     import torch
 
-    from lidarnav.fileio import atomic_write_bytes, atomic_write_text
+    from lidarnav.fileio import atomic_write_text
     from lidarnav.learning.dataset import file_sha256
+    from lidarnav.learning.tagged_weights import save_tagged
 
     if arch not in ARCHS:
         raise ConfigError(f"train decision-sup: arch must be one of {ARCHS}, got {arch!r}")
@@ -144,10 +144,7 @@ def train_supervised(arch: str, train_paths, val_paths, out, epochs: int = 30, h
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     meta = {"arch": arch, "obs_dim": int(dim), "hidden": int(hidden), "n_actions": 3}
-    buf = io.BytesIO()
-    torch.save({"format": FORMAT, "version": 1, "meta": meta,
-                "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()}}, buf)  # fmt: skip
-    atomic_write_bytes(out / "decider.pt", buf.getvalue())
+    save_tagged(out / "decider.pt", FORMAT, net.state_dict(), meta)
     prov = {"command": command, "arch": arch, "seed": seed, "epochs": epochs, "hidden": hidden, "lr": lr,
             "train": [{"path": str(p), "sha256": file_sha256(p)} for p in train_paths],
             "val": [{"path": str(p), "sha256": file_sha256(p)} for p in val_paths],
@@ -162,29 +159,20 @@ class SupervisedDecider:
     mission (``reset`` between missions: a new decider per episode does it)."""
 
     def __init__(self, path) -> None:
-        import torch
-
-        from lidarnav.navigation.behaviours import BEHAVIOURS, SECTORS
+        from lidarnav.learning.tagged_weights import load_tagged
+        from lidarnav.navigation.behaviours import BEHAVIOURS, FEATURES_DIM
 
         p = Path(path)
         if p.is_dir():
             p = p / "decider.pt"
-        if not p.is_file():
-            raise CheckpointError(f"decider {str(path)!r}: no such file")
-        try:
-            blob = torch.load(p, map_location="cpu", weights_only=True)
-        except Exception as e:  # noqa: BLE001 - any unreadable file is the same error to the user
-            raise CheckpointError(f"{p}: not a readable decider file ({type(e).__name__}: {e})") from None
-        if not isinstance(blob, dict) or blob.get("format") != FORMAT:
-            raise CheckpointError(f"{p}: not a supervised decider file (expected format {FORMAT!r})")
-        meta = blob.get("meta") or {}
-        n = 8 + 2 * SECTORS + len(BEHAVIOURS)
+        sd, meta = load_tagged(p, FORMAT, "supervised decider")
+        n = FEATURES_DIM
         if meta.get("arch") not in ARCHS or int(meta.get("obs_dim", -1)) != n:
             raise CheckpointError(f"{p}: arch {meta.get('arch')!r} / obs_dim {meta.get('obs_dim')!r}; this decision "
                                   f"layer needs one of {ARCHS} with {n} features")  # fmt: skip
         self.net = _net(meta["arch"], n, int(meta["hidden"]), 3)
         try:
-            self.net.load_state_dict(blob.get("state_dict") or {})
+            self.net.load_state_dict(sd)
         except RuntimeError as e:
             raise CheckpointError(f"{p}: tensors do not fit {meta}: {e}") from None
         self.net.eval()

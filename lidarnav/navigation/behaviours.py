@@ -26,15 +26,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lidarnav.errors import ConfigError
-from lidarnav.navigation.frontier import FrontierConfig, _goal_known_reachable, nearest_frontier
+from lidarnav.navigation.frontier import FrontierConfig, _goal_known_reachable, known_distances, nearest_frontier
 from lidarnav.navigation.navigator import Navigator
 from lidarnav.robot import Command
 
-__all__ = ["BEHAVIOURS", "BehaviourConfig", "BehaviourNavigator", "DecisionFeatures", "decision_features",
-           "oracle_label"]
+__all__ = ["BEHAVIOURS", "FEATURES_DIM", "BehaviourConfig", "BehaviourNavigator", "DecisionFeatures",
+           "decision_features", "oracle_label"]
 
 BEHAVIOURS = ("normal", "search", "avoid")
 SECTORS = 8
+FEATURES_DIM = 8 + 2 * SECTORS + len(BEHAVIOURS)  # DecisionFeatures.vector's length
 
 
 @dataclass(frozen=True)
@@ -148,14 +149,19 @@ class BehaviourNavigator(Navigator):
         self._target = None
         return super().run(start, goal, frames, frame_every)
 
-    def features(self, goal) -> DecisionFeatures:
+    def features(self, goal, dist=None) -> DecisionFeatures:
         """The robot's view at this moment (pose estimate, wheels, last scan, its own map)."""
-        return decision_features(self, goal, self.bconfig, self.behaviour, self._last_obs)
+        return decision_features(self, goal, self.bconfig, self.behaviour, self._last_obs, dist)
 
     def plan(self, start_xy, goal):
         t = float(self.sim.state.t)
+        cm = self._current_costmap()
+        # start_xy is the pose estimate (the navigator plans from it): one distance field for the features, the
+        # goal check and the frontier, computed only when one of them is needed
+        dist = None
         if t >= self._next_decision - 1e-9:
-            f = self.features(goal)
+            dist = known_distances(cm, start_xy)
+            f = self.features(goal, dist)
             b = self.decider(f)
             if b not in BEHAVIOURS:
                 raise ConfigError(f"decider returned {b!r}; behaviours are {BEHAVIOURS}")
@@ -163,10 +169,11 @@ class BehaviourNavigator(Navigator):
             self.decisions.append((round(t, 2), b, f))
             self._next_decision = t + self.bconfig.decision_period
             self._apply(b)
-        cm = self._current_costmap()
         target = (goal.x, goal.y)
-        if self.behaviour == "search" and not _goal_known_reachable(cm, start_xy, target):
-            fr = nearest_frontier(cm, start_xy, self.bconfig.frontier, keep=self._target)
+        if self.behaviour == "search" and dist is None:
+            dist = known_distances(cm, start_xy)
+        if self.behaviour == "search" and not _goal_known_reachable(cm, start_xy, target, dist):
+            fr = nearest_frontier(cm, start_xy, self.bconfig.frontier, keep=self._target, dist=dist)
             if fr is not None:
                 target = (fr[0], fr[1])
         self._target = target if target != (goal.x, goal.y) else None
@@ -187,9 +194,10 @@ class BehaviourNavigator(Navigator):
 
 
 def decision_features(nav: Navigator, goal, config: BehaviourConfig, behaviour: str = "normal",
-                      obs: dict | None = None) -> DecisionFeatures:
+                      obs: dict | None = None, dist=None) -> DecisionFeatures:
     """:class:`DecisionFeatures` of any navigator with a sensed map; ``obs`` the latest observation (its
-    odometry reading gives the measured twist)."""
+    odometry reading gives the measured twist); ``dist``: :func:`~lidarnav.navigation.frontier.known_distances`
+    from the pose estimate, when the caller has it."""
     x, y, th = (float(v) for v in nav.pose_estimate())
     v, w = nav._measured_twist(obs or {}) if obs else (0.0, 0.0)
     dx, dy = goal.x - x, goal.y - y
@@ -198,11 +206,12 @@ def decision_features(nav: Navigator, goal, config: BehaviourConfig, behaviour: 
     r = r[np.isfinite(r) & (r > 0)]
     cm = nav._current_costmap()
     occ, unk = _sectors(cm, x, y, th, config.window)
-    f = nearest_frontier(cm, (x, y), config.frontier)
+    dist = known_distances(cm, (x, y)) if dist is None else dist
+    f = nearest_frontier(cm, (x, y), config.frontier, dist=dist)
     return DecisionFeatures(
         t=round(float(nav.sim.state.t), 3), goal_distance=math.hypot(dx, dy), goal_bearing=bearing, v=v, omega=w,
         scan_min=float(r.min()) if r.size else math.inf, occupied=occ, unknown=unk,
-        goal_known=_goal_known_reachable(cm, (x, y), (goal.x, goal.y)),
+        goal_known=_goal_known_reachable(cm, (x, y), (goal.x, goal.y), dist),
         frontier_distance=f[2] if f is not None else math.inf, behaviour=behaviour)
 
 
@@ -218,7 +227,8 @@ def _sectors(cm, x, y, th, win) -> tuple[tuple[float, ...], tuple[float, ...]]:
     if j1 <= j0 or i1 <= i0:
         return tuple(occ), tuple(unk)
     jj, ii = np.meshgrid(np.arange(j0, j1), np.arange(i0, i1))
-    cx, cy = ox + (jj + 0.5) * res - x, oy + (ii + 0.5) * res - y
+    cx, cy = cm.cell_to_world(jj, ii)
+    cx, cy = cx - x, cy - y
     inside = cx * cx + cy * cy <= win * win
     ang = (np.arctan2(cy, cx) - th) % (2 * math.pi)
     sec = np.minimum((ang / (2 * math.pi / SECTORS)).astype(np.int64), SECTORS - 1)

@@ -305,13 +305,22 @@ class SensedMap:
     # -- the costmap -------------------------------------------------------------------------------
     @property
     def obstacles(self) -> np.ndarray:
-        occ = (self.grid.data > self._l_thresh) | (self._low > self._l_thresh).any(axis=0)
+        occ = self.planar_obstacles | (self._low > self._l_thresh).any(axis=0)
         return occ if self._static is None else occ | self._static
 
     @property
+    def planar_obstacles(self) -> np.ndarray:
+        """The planar scans' occupied cells alone (no voxel layer, no static map)."""
+        return self.grid.data > self._l_thresh
+
+    @property
+    def planar_unknown(self) -> np.ndarray:
+        """Cells no planar beam has reached (a float sum of increments is never exactly 0 again)."""
+        return self.grid.data == 0.0
+
+    @property
     def unknown(self) -> np.ndarray:
-        # no beam has reached it (a float sum of increments is never exactly 0 again)
-        unk = (self.grid.data == 0.0) & (self._low == 0.0).all(axis=0)
+        unk = self.planar_unknown & (self._low == 0.0).all(axis=0)
         if self._static is not None:
             unk &= self._static_unknown  # the given map knows its free and occupied cells
         return unk

@@ -29,12 +29,12 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from lidarnav.errors import ConfigError
 from lidarnav.navigation.navigator import Navigator
 
-__all__ = ["CoverageRecorder", "FrontierConfig", "FrontierNavigator", "nearest_frontier", "record_coverage"]
+__all__ = ["CoverageRecorder", "FrontierConfig", "FrontierNavigator", "known_distances", "nearest_frontier",
+           "record_coverage"]
 
 LETHAL_FROM = 253  # Costmap cost: inscribed (253), lethal (254) and unknown (255) cells are not traversable
 
@@ -60,11 +60,8 @@ class FrontierConfig:
 
 def _cell(costmap, x: float, y: float) -> tuple[int, int] | None:
     """(row, col) of world point (x, y) on the costmap, None outside it."""
-    res = float(costmap.resolution)
-    ox, oy = (float(v) for v in costmap.origin)
-    j, i = int(math.floor((x - ox) / res)), int(math.floor((y - oy) / res))
-    h, w = np.asarray(costmap.cost).shape
-    return (i, j) if 0 <= i < h and 0 <= j < w else None
+    ix, iy = costmap.world_to_cell(x, y)
+    return (int(iy), int(ix)) if costmap.in_bounds(ix, iy) else None
 
 
 def _reachable_from(traversable: np.ndarray, cell, res: float, search: float = 0.5) -> np.ndarray | None:
@@ -85,55 +82,48 @@ def _reachable_from(traversable: np.ndarray, cell, res: float, search: float = 0
     return geodesic_distances(traversable, (i, j), res)
 
 
-def nearest_frontier(costmap, xy, config: FrontierConfig | None = None, keep=None):
-    """The frontier target for a robot at ``xy`` on ``costmap`` (a :class:`~lidarnav.planning.costmap.Costmap`
-    that keeps unknown cells at 255): ``(x, y, distance_m)`` or None when no frontier is reachable. ``keep``: the
-    target in force (x, y), kept while still a frontier and within ``switch_ratio`` of the nearest."""
-    from lidarnav.planning.idle import frontier_cells
-
-    c = config or FrontierConfig()
-    cost = np.asarray(costmap.cost)
+def known_distances(costmap, xy) -> np.ndarray | None:
+    """Geodesic distances (m) from the robot at ``xy`` through the known traversable cells of ``costmap`` (None off
+    the map or with no traversable cell near): what :func:`nearest_frontier` and the goal check share."""
     cell = _cell(costmap, *xy)
     if cell is None:
         return None
-    res = float(costmap.resolution)
-    trav = cost < LETHAL_FROM
-    dist = _reachable_from(trav, cell, res)
+    return _reachable_from(np.asarray(costmap.cost) < LETHAL_FROM, cell, float(costmap.resolution))
+
+
+def nearest_frontier(costmap, xy, config: FrontierConfig | None = None, keep=None, dist=None):
+    """The frontier target for a robot at ``xy`` on ``costmap`` (a :class:`~lidarnav.planning.costmap.Costmap`
+    that keeps unknown cells at 255): ``(x, y, distance_m)`` or None when no frontier is reachable. ``keep``: the
+    target in force (x, y), kept while still a frontier and within ``switch_ratio`` of the nearest. ``dist``:
+    :func:`known_distances` from ``xy`` when the caller has it already."""
+    from lidarnav.planning.idle import frontier_cells, keep_segments
+
+    c = config or FrontierConfig()
+    dist = known_distances(costmap, xy) if dist is None else dist
     if dist is None:
         return None
-    fr = frontier_cells(costmap) & np.isfinite(dist)
-    if c.min_frontier_cells > 1 and fr.any():
-        labels, n = ndimage.label(fr, structure=np.ones((3, 3), dtype=bool))
-        sizes = np.bincount(labels.ravel(), minlength=n + 1)
-        ok = sizes >= c.min_frontier_cells
-        ok[0] = False
-        fr = ok[labels]
-    fr &= dist >= c.min_distance
+    fr = keep_segments(frontier_cells(costmap) & np.isfinite(dist), c.min_frontier_cells) & (dist >= c.min_distance)
     if not fr.any():
         return None
     ii, jj = np.nonzero(fr)
     d = dist[ii, jj]
+    wx, wy = costmap.cell_to_world(jj, ii)
     k = int(np.argmin(d))
-    ox, oy = (float(v) for v in costmap.origin)
-    best = (ox + (jj[k] + 0.5) * res, oy + (ii[k] + 0.5) * res, float(d[k]))
+    best = (float(wx[k]), float(wy[k]), float(d[k]))
     if keep is not None:
-        kc = _cell(costmap, *keep)
-        if kc is not None:
-            wx, wy = ox + (jj + 0.5) * res, oy + (ii + 0.5) * res
-            near = np.hypot(wx - keep[0], wy - keep[1]) <= c.keep_radius
-            if near.any():
-                dk = float(d[near].min())
-                if dk <= c.switch_ratio * best[2]:
-                    return (float(keep[0]), float(keep[1]), dk)
+        near = np.hypot(wx - keep[0], wy - keep[1]) <= c.keep_radius
+        if near.any():
+            dk = float(d[near].min())
+            if dk <= c.switch_ratio * best[2]:
+                return (float(keep[0]), float(keep[1]), dk)
     return best
 
 
-def _goal_known_reachable(costmap, xy, goal_xy) -> bool:
-    cost = np.asarray(costmap.cost)
-    cell, gc = _cell(costmap, *xy), _cell(costmap, *goal_xy)
-    if cell is None or gc is None or cost[gc] >= LETHAL_FROM:
+def _goal_known_reachable(costmap, xy, goal_xy, dist=None) -> bool:
+    gc = _cell(costmap, *goal_xy)
+    if gc is None or np.asarray(costmap.cost)[gc] >= LETHAL_FROM:
         return False
-    dist = _reachable_from(cost < LETHAL_FROM, cell, float(costmap.resolution))
+    dist = known_distances(costmap, xy) if dist is None else dist
     return dist is not None and bool(np.isfinite(dist[gc]))
 
 
@@ -158,8 +148,9 @@ class FrontierNavigator(Navigator):
         t0 = time.perf_counter()
         cm = self._current_costmap()
         kind, target = "goal", (goal.x, goal.y)
-        if not _goal_known_reachable(cm, start_xy, target):
-            f = nearest_frontier(cm, start_xy, self.frontier, keep=self._target)
+        dist = known_distances(cm, start_xy)  # one distance field for the goal check and the frontier
+        if not _goal_known_reachable(cm, start_xy, target, dist):
+            f = nearest_frontier(cm, start_xy, self.frontier, keep=self._target, dist=dist)
             if f is not None:
                 kind, target = "frontier", (f[0], f[1])
         self._target = target if kind == "frontier" else None
@@ -183,6 +174,7 @@ class CoverageRecorder:
         if not (resolution > 0 and every > 0):
             raise ConfigError("CoverageRecorder: resolution and every must be > 0")
         band = (scene.ground_z + 0.02, scene.ground_z + robot.height)
+        # the true world, for the judge only: the reachable area the robot's map is scored against
         cm = Costmap.from_scene(scene, resolution, band, robot, inflation_radius=robot.inscribed_radius)
         cell = _cell(cm, *start_xy)
         if cell is None:
@@ -191,8 +183,7 @@ class CoverageRecorder:
         if dist is None:
             raise ConfigError(f"CoverageRecorder: no traversable cell near the start {tuple(start_xy)}")
         ii, jj = np.nonzero(np.isfinite(dist))
-        ox, oy = (float(v) for v in cm.origin)
-        self.points = np.column_stack([ox + (jj + 0.5) * resolution, oy + (ii + 0.5) * resolution])
+        self.points = np.column_stack(cm.cell_to_world(jj, ii))
         self.area_m2 = float(len(self.points) * resolution * resolution)
         self.every = float(every)
         self.series: list[tuple[float, float]] = []
@@ -200,10 +191,8 @@ class CoverageRecorder:
 
     def coverage(self, sensed) -> float:
         """Share of the truth's points whose cell the robot's map ``sensed`` knows (free or occupied)."""
-        g = sensed.grid
-        res = float(g.resolution)
-        j = np.floor((self.points[:, 0] - float(g.origin[0])) / res).astype(np.int64)
-        i = np.floor((self.points[:, 1] - float(g.origin[1])) / res).astype(np.int64)
+        ij = np.floor((self.points - np.asarray(sensed.grid.origin, dtype=float)) / float(sensed.grid.resolution))
+        j, i = ij[:, 0].astype(np.int64), ij[:, 1].astype(np.int64)
         unknown = sensed.unknown
         inside = (i >= 0) & (i < unknown.shape[0]) & (j >= 0) & (j < unknown.shape[1])
         known = np.zeros(len(self.points), dtype=bool)

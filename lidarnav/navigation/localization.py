@@ -179,12 +179,10 @@ class Localizer:
 
         m = self.lidar_mount
         odom_ts = self.odom_at(ts)
-        guess_base = se2_compose(self._corr, odom_ts)
-        sweep = self._deskewed(sweep, ts)
-        sweep = self._above_floor(sweep)
+        sweep = self._above_floor(self._deskewed(sweep, ts))
         if self._vo is None:  # the first sweep anchors the LiDAR odometry's frame at the estimate
             self._vo = VoxelOdometry(self.voxel_config)
-            self._anchor = se2_compose(guess_base, m)
+            self._anchor = se2_compose(se2_compose(self._corr, odom_ts), m)
             try:
                 step = self._vo.step(sweep)
             except MatchError:
@@ -210,7 +208,6 @@ class Localizer:
         self._corr = se2_compose(est, se2_inverse(odom_ts))
         self._vo_last = (ts, T)
 
-
     def _deskewed(self, sweep, ts: float):
         """A sweep with per-point times (a PointCloud with a ``t`` field, 0 … one period, its stamp at the end)
         re-expressed at its stamp with the wheels' twist over the last period (KISS-ICP deskews with a constant
@@ -229,9 +226,8 @@ class Localizer:
         mx, my, myaw = (float(x) for x in self.lidar_mount)
         return deskew(sweep, (v, w), sweep_period=period, mount=(mx, my, self._mount_z, myaw))
 
-
     def _above_floor(self, sweep):
-        """The sweep's points higher than ``floor_clearance`` above a flat floor at the mount's height below: the
+        """The sweep's points higher than ``FLOOR_CLEARANCE`` above a flat floor at the mount's height below: the
         floor's rings are circles about the sensor that move with it, and matched against the map they pull the
         estimate back to standing still (along a street nothing else constrains the motion that strongly)."""
         from lidarnav.pointcloud import PointCloud

@@ -388,6 +388,17 @@ def unknown_rim(free: np.ndarray, unknown: np.ndarray) -> np.ndarray:
     return np.asarray(free, dtype=bool) & near
 
 
+def keep_segments(mask: np.ndarray, min_cells: int) -> np.ndarray:
+    """``mask`` with its 8-connected segments of fewer than ``min_cells`` cells removed."""
+    mask = np.asarray(mask, dtype=bool)
+    if min_cells <= 1 or not mask.any():
+        return mask
+    labels, n = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
+    ok = np.bincount(labels.ravel(), minlength=n + 1) >= min_cells
+    ok[0] = False
+    return ok[labels]
+
+
 def frontier_cells(costmap) -> np.ndarray:
     """(H, W) bool: known cells a robot may occupy (cost < 253) with an unknown (255) 4-neighbour."""
     cost = np.asarray(costmap.cost)

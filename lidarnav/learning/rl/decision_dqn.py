@@ -16,7 +16,6 @@ only to resume a run this user made), ``decision.pt`` (the Q-network's tensors i
 from __future__ import annotations
 
 import csv
-import io
 import json
 import time
 from pathlib import Path
@@ -41,33 +40,19 @@ def _qnet(n_in: int, hidden: tuple[int, ...], n_out: int):
 
 def save_qnet(path, model, meta: dict) -> Path:
     """The SB3 DQN's online Q-network (``policy.q_net.q_net``) as our weights file."""
-    import torch
+    from lidarnav.learning.tagged_weights import save_tagged
 
-    from lidarnav.fileio import atomic_write_bytes
-
-    sd = {k: v.detach().cpu() for k, v in model.policy.q_net.q_net.state_dict().items()}
-    buf = io.BytesIO()
-    torch.save({"format": FORMAT, "version": 1, "state_dict": sd, "meta": meta}, buf)
-    return atomic_write_bytes(Path(path), buf.getvalue())
+    return save_tagged(path, FORMAT, model.policy.q_net.q_net.state_dict(), meta)
 
 
 def load_qnet(path):
     """(Q-network in eval mode, meta); a file of another format or shape is refused, naming what differs."""
-    import torch
+    from lidarnav.learning.tagged_weights import load_tagged
 
     p = Path(path)
     if p.is_dir():
         p = p / "decision.pt"
-    if not p.is_file():
-        raise CheckpointError(f"decision model {str(path)!r}: no such file")
-    try:
-        blob = torch.load(p, map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001 - any unreadable file is the same error to the user
-        raise CheckpointError(f"{p}: not a readable decision weights file ({type(e).__name__}: {e})") from None
-    fmt = blob.get("format") if isinstance(blob, dict) else None
-    if fmt != FORMAT:
-        raise CheckpointError(f"{p}: not a decision Q-network file (format {fmt!r}, expected {FORMAT!r})")
-    meta, sd = blob.get("meta") or {}, blob.get("state_dict") or {}
+    sd, meta = load_tagged(p, FORMAT, "decision Q-network")
     for k in ("obs_dim", "n_actions", "hidden"):
         if k not in meta:
             raise CheckpointError(f"{p}: meta lacks {k!r}")
@@ -85,10 +70,10 @@ class QDecider:
 
     def __init__(self, path) -> None:
         from lidarnav.learning.rl.decision_env import OBS_BOUND
-        from lidarnav.navigation.behaviours import BEHAVIOURS, SECTORS
+        from lidarnav.navigation.behaviours import BEHAVIOURS, FEATURES_DIM
 
         self.net, self.meta = load_qnet(path)
-        n = 8 + 2 * SECTORS + len(BEHAVIOURS)
+        n = FEATURES_DIM
         if int(self.meta["obs_dim"]) != n or int(self.meta["n_actions"]) != len(BEHAVIOURS):
             raise CheckpointError(f"{path}: trained for {self.meta['obs_dim']} features / {self.meta['n_actions']} "
                                   f"actions, this decision layer has {n} / {len(BEHAVIOURS)}")

@@ -65,7 +65,7 @@ class DecisionEnv(gym.Env):
     def __init__(self, kinds=("street",), seed: int = 0, lidar3d: bool = True, realism: bool = True,
                  robot: str = "p3dx", reward: DecisionRewardConfig | dict | None = None,
                  behaviour: dict | None = None, first_world: int = 0) -> None:  # fmt: skip
-        from lidarnav.navigation.behaviours import BEHAVIOURS, SECTORS, BehaviourConfig
+        from lidarnav.navigation.behaviours import BEHAVIOURS, FEATURES_DIM, BehaviourConfig
         from lidarnav.world.generators import GENERATORS
 
         bad = [k for k in kinds if k not in GENERATORS]
@@ -77,8 +77,7 @@ class DecisionEnv(gym.Env):
         self.reward_config = reward if isinstance(reward, DecisionRewardConfig) else DecisionRewardConfig(
             **(reward or {}))
         self.bconfig = BehaviourConfig(**(behaviour or {}))
-        n = 8 + 2 * SECTORS + len(BEHAVIOURS)
-        self.observation_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, (n,), np.float32)
+        self.observation_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, (FEATURES_DIM,), np.float32)
         self.action_space = gym.spaces.Discrete(len(BEHAVIOURS))
         self._behaviours = BEHAVIOURS
         self._world = int(first_world)

@@ -11,7 +11,6 @@ Shipped models live in ``lidarnav/learning/weights/`` (``td3-nav.pt`` + ``td3-na
 
 from __future__ import annotations
 
-import io
 import math
 from pathlib import Path
 
@@ -40,15 +39,10 @@ def task_meta(task) -> dict:
 
 
 def save_actor(path, actor, task, train: dict | None = None) -> Path:
-    import torch
-
-    from lidarnav.fileio import atomic_write_bytes
+    from lidarnav.learning.tagged_weights import save_tagged
 
     meta = {**task_meta(task), "hidden": list(actor.hidden), "train": train or {}}
-    buf = io.BytesIO()
-    sd = {k: v.detach().cpu() for k, v in actor.state_dict().items()}
-    torch.save({"format": FORMAT, "version": 1, "state_dict": sd, "meta": meta}, buf)
-    return atomic_write_bytes(Path(path), buf.getvalue())
+    return save_tagged(path, FORMAT, actor.state_dict(), meta)
 
 
 def resolve_rl_weights(name_or_path) -> Path:
@@ -70,20 +64,11 @@ def resolve_rl_weights(name_or_path) -> Path:
 
 def load_actor(name_or_path, expect: dict | None = None):
     """(ActorNet in eval mode, meta). ``expect``: layout values (LAYOUT_KEYS) the file must have."""
-    import torch
-
     from lidarnav.learning.rl.actor import ActorNet
+    from lidarnav.learning.tagged_weights import load_tagged
 
     p = resolve_rl_weights(name_or_path)
-    try:
-        blob = torch.load(p, map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001 - any unreadable file is the same error to the user
-        raise CheckpointError(f"{p}: not a readable TD3 weights file ({type(e).__name__}: {e})") from None
-    fmt = blob.get("format") if isinstance(blob, dict) else None
-    if fmt != FORMAT:
-        raise CheckpointError(f"{p}: not a TD3 actor file (format {fmt!r}, expected {FORMAT!r})")
-    meta = blob.get("meta") or {}
-    sd = blob.get("state_dict") or {}
+    sd, meta = load_tagged(p, FORMAT, "TD3 actor")
     missing = [k for k in (*LAYOUT_KEYS, "v_max", "omega_max", "hidden") if k not in meta]
     if missing:
         raise CheckpointError(f"{p}: meta lacks {missing}")
