@@ -487,3 +487,47 @@ def test_the_near_field_depth_camera_sees_a_low_ottoman_the_vlp16_never_saw():
     m3 = _mon()
     assert m3.filter(0.0, cmd, [*m3.sources(sweep=sw, sweep_mount=lid.mount), dead]) == Command(0.0, 0.0)
     assert m3.stats["failsafe"] == 1
+
+
+@pytest.mark.parametrize("v,w", [(0.0, 2.5), (0.5, 1.5), (0.5, 0.0)])
+def test_a_turning_robots_sweep_is_moved_point_by_point_to_now(v, w):
+    """A VLP-16 sweep takes 0.1 s: each point is moved from its own capture time, so a robot turning at 2.5 rad/s
+    sees a wall where it is (sweep_period = 0 takes the sweep as one instant: the wall smears by up to 0.25 rad)."""
+    from lidarnav.navigation.safety import cloud_source
+    from lidarnav.robot import RobotState
+    from lidarnav.sensors.lidar import Lidar3D, Lidar3DConfig
+
+    sc = Scene(bounds=(-3.0, -3.0, 3.0, 3.0))
+    sc.add(Solid.rect(1.2, -3.0, 1.5, 3.0, material="wall"))  # the wall's face at x = 1.2
+    lid = Lidar3D(Lidar3DConfig(mount=Mount(*P3DX.lidar_mount, 0.0), noise_std=0.0, seed=1))
+    sim = Simulator(sc, P3DX, {})
+    sim.reset((0.0, 0.0, 0.0))
+    sim.state = RobotState(0.0, 0.0, 0.0, v, w, t=1.0)
+    sweep = lid.read(sim.packed, 0, sim.state)
+    errs = {}
+    for period in (0.1, 0.0):
+        m = _mon(sweep_period=period)
+        src = cloud_source(sweep, lid.mount, m.config.min_height, m.max_z, sweep_period=period)
+        assert (src.lead is None) == (period == 0.0)
+        pts, _ = m._points_now(1.0, [src], (v, w))
+        face = pts[np.abs(pts[:, 1]) < 1.0]  # the wall ahead, in the base frame at t = 1.0 (the pose is 0, 0, 0)
+        errs[period] = float(np.max(np.abs(face[:, 0] - 1.2)))
+    assert errs[0.1] < 0.02
+    if w:
+        assert errs[0.0] > 0.05
+
+
+def test_shift_to_now_is_the_exact_arc_per_point():
+    from lidarnav.navigation.safety import shift_to_now
+    from lidarnav.robot import integrate_arc
+
+    rng = np.random.default_rng(3)
+    p = rng.uniform(-3, 3, (50, 2))
+    age = rng.uniform(0, 0.4, 50)
+    for v, w in ((0.4, 0.0), (0.3, 1.7), (-0.2, -2.5)):
+        out = shift_to_now(p, age, v, w)
+        for i in range(0, 50, 7):
+            dx, dy, dth = integrate_arc(0.0, 0.0, 0.0, v, w, float(age[i]))
+            cs, sn = math.cos(dth), math.sin(dth)
+            ex, ey = p[i, 0] - dx, p[i, 1] - dy
+            np.testing.assert_allclose(out[i], [cs * ex + sn * ey, -sn * ex + cs * ey], atol=1e-12)

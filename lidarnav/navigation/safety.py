@@ -22,7 +22,10 @@ VelocityPolygon does by velocity ranges), so a stop zone ahead does not hold a r
 
 Fail-safe: a source whose newest reading is older than ``source_timeout`` (a frozen or dead driver), missing,
 or with fewer than ``min_valid_returns`` finite returns (a black-out) stops the robot until fresh data comes.
-``base_shift_correction`` moves each source's points from its stamp to now with the measured twist.
+``base_shift_correction`` moves each source's points from its stamp to now with the measured twist — each 3D
+point from its own capture time (a VLP-16 sweep takes ``sweep_period``; the sweep's ``t`` field): a robot turning
+at 2.5 rad/s sees a wall 1.5 m away 0.37 m off over one uncorrected sweep, and the point memory kept such ghosts
+for up to ``blind_memory`` (seed 806's hall episode 50 was held 7 s by one with nothing within 0.3 m of it).
 ``point_memory`` (s): points seen in the last seconds are kept in the odometry frame (5 cm cells, within
 ``memory_range`` of the robot) and checked with the fresh ones — a VLP-16 on a 0.6 m mast stops seeing a
 0.2 m box 1.5 m ahead (below its lowest ring), so without memory it would drive into what it saw a moment
@@ -148,6 +151,7 @@ class CollisionMonitorConfig:
     max_height: float | None = None  # m above the floor; None: the robot's height
     max_range: float = 4.0  # m: farther points cannot matter within the horizon
     min_valid_returns: int = 10
+    sweep_period: float = 0.1  # s: the 3D LiDAR's sweep time (its points' capture times; 0 = one instant)
     allow_rotation: bool = True
     degraded_fraction: float = 0.3
     degraded_linear_limit: float = 0.15  # m/s
@@ -183,6 +187,8 @@ class CollisionMonitorConfig:
                 and self.time_allowance > 0):
             raise ConfigError("CollisionMonitorConfig needs recovery_after >= 0 and backup_dist, backup_speed, "
                               "time_allowance > 0")
+        if not (math.isfinite(self.sweep_period) and 0.0 <= self.sweep_period <= 1.0):
+            raise ConfigError(f"CollisionMonitorConfig.sweep_period must be in [0, 1] s, got {self.sweep_period!r}")
         if not (self.max_margin >= max(self.sensor_margin, self.unchecked_margin) and self.floor_check_sweeps >= 1):
             raise ConfigError("CollisionMonitorConfig needs max_margin >= sensor_margin, unchecked_margin and "
                               "floor_check_sweeps >= 1")
@@ -213,6 +219,21 @@ class Source:
     range_error: tuple[float, float] | None = None  # (k, b) the floor or walls show: measured = (1 + k)·true + b
     heights: np.ndarray | None = None  # (N,) each point's height above the floor (None: a planar scan's points)
     view: tuple[float, float, float, float] | None = None  # the 3D LiDAR's x, y, height, tan(-lowest elevation)
+    lead: np.ndarray | None = None  # (N,) s each point was captured before ``stamp`` (None: all at the stamp)
+
+
+def shift_to_now(p: np.ndarray, age, v: float, w: float) -> np.ndarray:
+    """Base-frame points (N, 2) seen ``age`` s ago (scalar or (N,)) in the base frame now, the base having moved
+    along the constant twist (v, ω) since (the exact arc, as :func:`lidarnav.robot.integrate_arc`)."""
+    a = np.broadcast_to(np.asarray(age, dtype=np.float64), (len(p),))
+    dth = w * a
+    if abs(w) < 1e-9:
+        dx, dy = v * a, np.zeros_like(a)
+    else:
+        dx, dy = (v / w) * np.sin(dth), (v / w) * (1.0 - np.cos(dth))
+    cs, sn = np.cos(dth), np.sin(dth)
+    ex, ey = p[:, 0] - dx, p[:, 1] - dy
+    return np.column_stack([cs * ex + sn * ey, -sn * ex + cs * ey])
 
 
 def scan_source(scan, mount, name: str = "scan", wall_check: bool = False) -> Source | None:
@@ -368,17 +389,22 @@ def floor_range_error(range_image, elevations, mount_z: float, min_points: int =
     return 0.0, float(np.average(y, weights=w))
 
 
-def cloud_source(sweep, mount, min_z: float, max_z: float, name: str = "cloud", floor_check: bool = True
-                 ) -> Source | None:
+def cloud_source(sweep, mount, min_z: float, max_z: float, name: str = "cloud", floor_check: bool = True,
+                 sweep_period: float = 0.1) -> Source | None:
     """A Source from a Lidar3D sweep: its points between ``min_z`` and ``max_z`` above the floor (the mount's
     ``z`` is its height), in the base frame. ``mount`` is a :class:`~lidarnav.sensors.base.Mount`. With
-    ``floor_check`` the sweep's :func:`floor_range_error` rides along."""
+    ``floor_check`` the sweep's :func:`floor_range_error` rides along. A cloud with a per-point ``t`` field (s
+    from the sweep's start; the sweep ends at its stamp, as :func:`lidarnav.perception.deskew.deskew` takes it)
+    gives each point's ``lead`` = ``sweep_period`` − t, so the monitor can move it from its capture time."""
     if sweep is None:
         return None
     xyz = np.asarray(sweep.cloud.xyz)
     z = xyz[:, 2] + np.float32(mount.z)
-    band = xyz[(z >= min_z) & (z <= max_z)].astype(np.float64)  # NaN heights compare False: dropped
-    band = band[np.isfinite(band[:, 0]) & np.isfinite(band[:, 1])]
+    keep = (z >= min_z) & (z <= max_z)  # NaN heights compare False: dropped
+    keep &= np.isfinite(xyz[:, 0]) & np.isfinite(xyz[:, 1])
+    band = xyz[keep].astype(np.float64)
+    tt = sweep.cloud.fields.get("t") if sweep_period > 0 else None
+    lead = None if tt is None else np.clip(sweep_period - np.asarray(tt, dtype=np.float64)[keep], 0.0, sweep_period)
     c, s = math.cos(mount.yaw), math.sin(mount.yaw)
     px = c * band[:, 0] - s * band[:, 1] + mount.x
     py = s * band[:, 0] + c * band[:, 1] + mount.y
@@ -387,7 +413,7 @@ def cloud_source(sweep, mount, min_z: float, max_z: float, name: str = "cloud", 
     view = (float(mount.x), float(mount.y), float(mount.z), math.tan(-low)) if low < 0 else None
     hz = band[:, 2] + float(mount.z)
     return Source(name, np.column_stack([px, py]), float(sweep.t), int(len(xyz)), int(np.size(sweep.range_image)),
-                  err, hz, view)
+                  err, hz, view, lead)
 
 
 def depth_source(frame, camera, min_z: float, max_z: float, name: str = "depth", stride: int = 1) -> Source | None:
@@ -433,7 +459,7 @@ class CollisionMonitor:
             out.append(scan_source(scan, scan_mount, wall_check=self.config.wall_check))
         if sweep is not None:
             out.append(cloud_source(sweep, sweep_mount, self.config.min_height, self.max_z,
-                                    floor_check=self.config.floor_check))
+                                    floor_check=self.config.floor_check, sweep_period=self.config.sweep_period))
         return out
 
     # -- geometry ---------------------------------------------------------------------------------
@@ -691,16 +717,15 @@ class CollisionMonitor:
             p = np.asarray(src.points, dtype=np.float64).reshape(-1, 2)
             h = (np.full(len(p), np.inf) if src.heights is None
                  else np.asarray(src.heights, dtype=np.float64).reshape(-1))
-            ok = np.all(np.isfinite(p), axis=1)
-            p, h = p[ok], h[ok]
+            ok0 = np.all(np.isfinite(p), axis=1)
+            p, h = p[ok0], h[ok0]
             ok = np.einsum("ij,ij->i", p, p) <= c.max_range**2
             p, h = p[ok], h[ok]
             age = t - src.stamp
-            if c.base_shift_correction and age > 0 and (v != 0.0 or w != 0.0):
-                dx, dy, dth = integrate_arc(0.0, 0.0, 0.0, v, w, age)  # the base now, in the frame at the stamp
-                cs, sn = math.cos(dth), math.sin(dth)
-                d = p - np.array([dx, dy])
-                p = np.column_stack([cs * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + cs * d[:, 1]])
+            if src.lead is not None and len(p):
+                age = age + np.asarray(src.lead, dtype=np.float64).reshape(-1)[ok0][ok]
+            if c.base_shift_correction and np.any(age > 0) and (v != 0.0 or w != 0.0):
+                p = shift_to_now(p, np.maximum(age, 0.0), v, w)
             out.append(p)
             hs.append(h)
         if not out:
