@@ -105,3 +105,103 @@ def test_train_decision_writes_weights_the_dqn_decider_loads(tmp_path):
     assert s["episodes"] == 1 and recs[0]["decisions"] >= 1 and recs[0]["decision_accuracy"] is not None
     with pytest.raises(ConfigError, match="needs --model"):
         evaluate_mrm("dqn", ("office",), 1, lidar3d=False, progress=False)
+
+
+def test_margin_loss_is_dqfds():
+    import torch
+
+    from lidarnav.learning.rl.decision_dqn import margin_loss
+
+    q = torch.tensor([[1.0, 0.5, 0.0], [0.0, 2.0, 1.5]])
+    # row 0: demonstrated 0 leads by 0.5 < margin 0.8 -> max(1, 0.5 + 0.8, 0.8) - 1 = 0.3; row 1: demonstrated 2
+    # -> max(0.8, 2.8, 1.5) - 1.5 = 1.3
+    assert float(margin_loss(q, torch.tensor([0, 2]), 0.8)) == pytest.approx((0.3 + 1.3) / 2)
+    assert float(margin_loss(torch.tensor([[3.0, 0.0, 1.0]]), torch.tensor([0]), 0.8)) == 0.0
+
+
+def test_pretrain_fits_the_demonstrations():
+    import torch.nn as nn
+
+    from lidarnav.learning.rl.decision_dqn import pretrain_qnet
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(600, 5)).astype(np.float32)
+    y = np.where(x[:, 0] > 0.5, 2, np.where(x[:, 1] > 0, 1, 0))
+    net = nn.Sequential(nn.Linear(5, 32), nn.ReLU(), nn.Linear(32, 3))
+    untrained = pretrain_qnet(net, x, y, epochs=0)["agreement"]
+    fit = pretrain_qnet(net, x, y, epochs=60, seed=1)
+    assert fit["agreement"] >= 0.95 > untrained + 0.2
+    with pytest.raises(ConfigError, match="margin"):
+        pretrain_qnet(net, x, y, margin=0.0)
+
+
+def _demo_file(path, n_missions=3, steps=20, seed=0):
+    import json
+
+    from lidarnav.navigation.behaviours import BEHAVIOURS, FEATURES_DIM
+
+    rng = np.random.default_rng(seed)
+    with open(path, "w") as fh:
+        for _ in range(n_missions):
+            tr = []
+            for _ in range(steps):
+                f = rng.normal(size=FEATURES_DIM).round(4).tolist()
+                tr.append([f, BEHAVIOURS[int(f[0] > 0) + int(f[1] > 1)], "normal"])
+            fh.write(json.dumps({"task": "t", "trace": tr}) + "\n")
+    return path
+
+
+def test_train_decision_with_demonstrations_is_dqfd_and_resumes_only_with_the_same_ones(tmp_path):
+    from lidarnav.errors import CheckpointError
+    from lidarnav.learning.rl.decision_dqn import train_decision
+
+    demos = [_demo_file(tmp_path / "demo.jsonl")]
+    out = tmp_path / "dqfd"
+    prov = train_decision(out, timesteps=10, kinds=("office",), seed=1, lidar3d=False, hidden=(16, 16),
+                          echo=lambda *_: None, demos=demos, pretrain_epochs=30)
+    dq = prov["config"]["dqfd"]
+    assert dq["decisions"] == 60 and dq["pretrain"]["agreement"] > 0.6 and prov["config"]["demos"]
+    assert prov["config"]["dqn"]["exploration_initial_eps"] == 0.1
+    with pytest.raises(CheckpointError, match="same --demos"):
+        train_decision(out, timesteps=12, kinds=("office",), seed=1, lidar3d=False, hidden=(16, 16),
+                       echo=lambda *_: None, resume=True)
+    prov2 = train_decision(out, timesteps=14, kinds=("office",), seed=1, lidar3d=False, hidden=(16, 16),
+                           echo=lambda *_: None, resume=True, demos=demos)
+    assert prov2["env_steps"] >= 14 and prov2["config"]["dqfd"]["pretrain"] == dq["pretrain"]
+    with pytest.raises(ConfigError, match="lidar_odometry"):
+        DecisionEnv(kinds=("office",), lidar3d=False, localization="lidar_odometry")
+
+
+def test_dqfd_update_carries_the_margin_loss_on_the_demonstrations():
+    """With no reward at all, only the demonstrations' margin loss in each TD update can teach the greedy policy
+    the demonstrated actions: after a few hundred updates it agrees with them (without it: chance)."""
+    import gymnasium as gym
+    import torch
+
+    from lidarnav.learning.rl.decision_dqn import _demo_dqn
+
+    class Blank(gym.Env):
+        observation_space = gym.spaces.Box(-5, 5, (4,), np.float32)
+        action_space = gym.spaces.Discrete(3)
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            return self.observation_space.sample(), {}
+
+        def step(self, action):
+            return self.observation_space.sample(), 0.0, False, False, {}
+
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(400, 4)).astype(np.float32)
+    y = (x[:, 0] > 0).astype(np.int64) + (x[:, 1] > 0.8).astype(np.int64)
+    agree = {}
+    for w in (1.0, 0.0):
+        m = _demo_dqn()("MlpPolicy", Blank(), learning_starts=10, train_freq=1, gradient_steps=4, batch_size=32,
+                        seed=0, device="cpu",
+                        policy_kwargs={"net_arch": [32]}, learning_rate=3e-3)
+        m.demo_x, m.demo_y, m.demo_weight = x, y, w
+        m.learn(total_timesteps=300)
+        with torch.no_grad():
+            agree[w] = float((m.q_net(torch.from_numpy(x)).argmax(dim=1).numpy() == y).mean())
+    assert agree[1.0] >= 0.9 and agree[0.0] < 0.75

@@ -28,9 +28,14 @@ def train_decision_cmd(
     seed: int = typer.Option(0, "--seed", min=0, max=999),
     planar: bool = typer.Option(False, "--planar", help="map from the planar scan only (no VLP-16)"),
     resume: bool = typer.Option(False, "--resume", help="continue the run in --out"),
+    localization: str = typer.Option("scan_matching", "--localization", help="scan_matching | lidar_odometry | ..."),
+    demos: list[Path] = typer.Option(None, "--demos", help="eval 3dmrm --split train --trace files: DQfD"),
+    pretrain_epochs: int = typer.Option(200, "--pretrain-epochs", help="DQfD: margin-loss epochs before training"),
+    demo_weight: float = typer.Option(1.0, "--demo-weight", help="DQfD: the margin loss's weight in each update"),
     json_only: bool = typer.Option(False, "--json", help="print only the provenance JSON"),
 ) -> None:
-    """Paper 001's deep-Q decision maker (SB3 DQN on the decision environment); the last line is the provenance."""
+    """Paper 001's deep-Q decision maker (SB3 DQN on the decision environment; with --demos DQfD); the last line
+    is the provenance."""
     import sys
 
     from lidarnav.learning.rl.decision_dqn import train_decision
@@ -38,7 +43,9 @@ def train_decision_cmd(
     try:
         prov = train_decision(out, timesteps, tuple(k.strip() for k in kinds.split(",") if k.strip()), seed,
                               lidar3d=not planar, resume=resume, command=" ".join(["lidarnav", *sys.argv[1:]]),
-                              echo=(lambda *_: None) if json_only else typer.echo)  # fmt: skip
+                              echo=(lambda *_: None) if json_only else typer.echo, localization=localization,
+                              demos=demos or None, pretrain_epochs=pretrain_epochs,
+                              demo_weight=demo_weight)  # fmt: skip
     except LidarnavError as e:
         _fail(e)
     typer.echo(json.dumps(prov))

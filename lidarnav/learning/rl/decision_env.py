@@ -2,8 +2,9 @@
 
 One episode = one mission of :class:`~lidarnav.navigation.behaviours.BehaviourNavigator` in a generated training
 world (world seeds ``world_seed(seed, i, "train")`` < 10⁹: never an evaluation world) from its start to its goal,
-the robot on its own map (planar scan, and the VLP-16 with ground segmentation when ``lidar3d``), scan-matching
-pose, realism layer. The action (``Discrete(3)``: ``normal``, ``search``, ``avoid``) holds until the next decision,
+the robot on its own map (planar scan, and the VLP-16 with ground segmentation when ``lidar3d``), its estimated
+pose (``localization``: scan matching by default; ``lidar_odometry``, the VLP-16's, is what the street missions
+use), realism layer. The action (``Discrete(3)``: ``normal``, ``search``, ``avoid``) holds until the next decision,
 ``decision_period`` s later; the observation is :meth:`DecisionFeatures.vector` — the robot's own view only.
 
 The reward is the simulator's (training may use what the robot does not know; the policy does not see it), per
@@ -64,7 +65,8 @@ class DecisionEnv(gym.Env):
 
     def __init__(self, kinds=("street",), seed: int = 0, lidar3d: bool = True, realism: bool = True,
                  robot: str = "p3dx", reward: DecisionRewardConfig | dict | None = None,
-                 behaviour: dict | None = None, first_world: int = 0) -> None:  # fmt: skip
+                 behaviour: dict | None = None, first_world: int = 0,
+                 localization: str = "scan_matching") -> None:  # fmt: skip
         from lidarnav.navigation.behaviours import BEHAVIOURS, FEATURES_DIM, BehaviourConfig
         from lidarnav.world.generators import GENERATORS
 
@@ -74,6 +76,9 @@ class DecisionEnv(gym.Env):
         self.kinds = tuple(kinds)
         self.seed_ = int(seed)
         self.lidar3d, self.realism, self.robot_name = bool(lidar3d), bool(realism), robot
+        if localization == "lidar_odometry" and not lidar3d:
+            raise ConfigError("DecisionEnv: localization 'lidar_odometry' needs the VLP-16 (lidar3d)")
+        self.localization = str(localization)
         self.reward_config = reward if isinstance(reward, DecisionRewardConfig) else DecisionRewardConfig(
             **(reward or {}))
         self.bconfig = BehaviourConfig(**(behaviour or {}))
@@ -147,8 +152,8 @@ class DecisionEnv(gym.Env):
         from lidarnav.eval.mrm import _time_limit
 
         extra = {"lidar3d": True, "ground_segmentation": True} if self.lidar3d else {}
-        cfg = NavigatorConfig(controller="dwa", realism=self.realism, time_limit=_time_limit(scene, robot),
-                              progress_timeout=30.0, **extra)  # fmt: skip
+        cfg = NavigatorConfig(controller="dwa", realism=self.realism, localization=self.localization,
+                              time_limit=_time_limit(scene, robot), progress_timeout=30.0, **extra)  # fmt: skip
         self.nav = BehaviourNavigator(scene, robot, cfg, self.world_seed % (2**31), decider=self._decide,
                                       behaviour=self.bconfig)  # fmt: skip
         start = (*scene.start.center, scene.start_yaw or 0.0)
