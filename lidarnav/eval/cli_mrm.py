@@ -115,3 +115,27 @@ def mrm(
             typer.echo(f"  {r['kind']} {r['world_seed']}: {r['outcome']} ({r['reason']}), {r['time_s']} s, coverage "
                        f"{r['coverage']}, decisions {r['decisions']} accuracy {r['decision_accuracy']}")  # fmt: skip
     typer.echo(json.dumps(summary))
+
+
+@eval_app.command("decisions")
+def decisions_cmd(
+    data: list[Path] = typer.Option(..., "--data", help="held-out eval 3dmrm --split train --trace record files"),
+    model: list[Path] = typer.Option(..., "--model", help="a DQN run's or supervised decider's directory / file"),
+    json_only: bool = typer.Option(False, "--json", help="print only the JSON result"),
+) -> None:
+    """Trained deciders on the same held-out decisions: accuracy against the oracle, RMSE, loss, paired McNemar."""
+    from lidarnav.learning.decision_eval import score_decisions
+
+    try:
+        res = score_decisions(model, data)
+    except LidarnavError as e:
+        _fail(e)
+    if not json_only:
+        typer.echo(f"{res['decisions']} held-out decisions in {res['missions']} missions, labels {res['labels']}; "
+                   f"majority '{res['majority']['label']}' {res['majority']['accuracy']:.4f}")  # fmt: skip
+        for m, r in res["models"].items():
+            typer.echo(f"  {r['kind']:5s} {m}: accuracy {r['accuracy']:.4f}  rmse {r['rmse']:.4f}  loss {r['loss']:.4f}"
+                       f"  per label {r['per_label_accuracy']}")  # fmt: skip
+        for pr in res["paired"]:
+            typer.echo(f"  {pr['a']} vs {pr['b']}: only {pr['only_a']} / {pr['only_b']}, McNemar p = {pr['p']}")
+    typer.echo(json.dumps(res))
