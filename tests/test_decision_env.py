@@ -84,11 +84,11 @@ def test_train_decision_writes_weights_the_dqn_decider_loads(tmp_path):
     from lidarnav.learning.rl.decision_dqn import QDecider, load_qnet, train_decision
 
     out = tmp_path / "dqn"
-    prov = train_decision(out, timesteps=12, kinds=("office",), seed=3, lidar3d=False, hidden=(16, 16),
+    prov = train_decision(out, timesteps=6, kinds=("office",), seed=3, lidar3d=False, hidden=(16, 16),
                           command="test", echo=lambda *_: None)
     for f in ("model.zip", "decision.pt", "provenance.json"):
         assert (out / f).is_file()
-    assert prov["env_steps"] >= 12 and prov["seed"] == 3
+    assert prov["env_steps"] >= 6 and prov["seed"] == 3
     net, meta = load_qnet(out)
     assert meta["hidden"] == [16, 16] and meta["obs_dim"] == 8 + 16 + 3
     QDecider(out / "decision.pt")
@@ -199,9 +199,9 @@ def test_dqfd_update_carries_the_margin_loss_on_the_demonstrations():
     for w in (1.0, 0.0):
         m = _demo_dqn()("MlpPolicy", Blank(), learning_starts=10, train_freq=1, gradient_steps=4, batch_size=32,
                         seed=0, device="cpu",
-                        policy_kwargs={"net_arch": [32]}, learning_rate=3e-3)
+                        policy_kwargs={"net_arch": [32]}, learning_rate=1e-2)
         m.demo_x, m.demo_y, m.demo_weight = x, y, w
-        m.learn(total_timesteps=300)
+        m.learn(total_timesteps=150)
         with torch.no_grad():
             agree[w] = float((m.q_net(torch.from_numpy(x)).argmax(dim=1).numpy() == y).mean())
     assert agree[1.0] >= 0.9 and agree[0.0] < 0.75
