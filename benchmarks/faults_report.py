@@ -1,12 +1,14 @@
 """One table from one or more ``lidarnav eval faults --out DIR`` runs (e.g. the controllers split over processes).
 
-    python benchmarks/faults_report.py DIR [DIR ...] [--json]
+    python benchmarks/faults_report.py DIR [DIR ...] [--off OFFDIR ...]
 
 Each DIR's finished cells (``DIR/cells/C__F.json``, written as each cell completes, so a run still going or cut
 short counts what it finished) are read; the runs must share seed, episodes and safety (checked). Prints a markdown
 table success / **collision** per fault × controller, then per controller the pooled collisions over every cell
 with the Wilson 95 % upper bound (0 collisions in n episodes is not "never": it bounds the rate below 3.7 / n) and
-the collisions' faults; the last line is one JSON object.
+the collisions' faults; the last line is one JSON object. ``--off``: the runs without the monitor on the same
+episodes (same seed, episodes and kinds, checked): the monitor's price on each controller's ``none`` cell, paired
+episode by episode (the same world, start and goal, checked), with the discordant counts and McNemar's exact p.
 """
 
 from __future__ import annotations
@@ -43,9 +45,33 @@ def load_cells(dirs: list[Path]) -> tuple[dict, dict]:
     return cells, shared or {}
 
 
+def paired_price(on: list[dict], off: list[dict]) -> dict:
+    """The monitor's price on one cell: success with and without it over the episodes both runs finished."""
+    from lidarnav.eval.il_compare import mcnemar_p
+
+    a, b = {r["episode"]: r for r in on}, {r["episode"]: r for r in off}
+    common = sorted(set(a) & set(b))
+    for e in common:
+        if any(a[e][k] != b[e][k] for k in ("world_seed", "start", "goal")):
+            raise SystemExit(f"episode {e}: the runs with and without the monitor drove different episodes")
+    n = len(common)
+    s_on = sum(bool(a[e]["success"]) for e in common)
+    s_off = sum(bool(b[e]["success"]) for e in common)
+    only_on = sum(bool(a[e]["success"]) and not b[e]["success"] for e in common)
+    only_off = sum(bool(b[e]["success"]) and not a[e]["success"] for e in common)
+    return {"episodes": n, "success_on": round(s_on / n, 4) if n else None,
+            "success_off": round(s_off / n, 4) if n else None,
+            "price_points": round(100.0 * (s_off - s_on) / n, 2) if n else None, "only_on": only_on,
+            "only_off": only_off, "p": round(mcnemar_p(only_on, only_off), 4),
+            "collisions_on": sum(a[e]["outcome"] == "collision" for e in common),
+            "collisions_off": sum(b[e]["outcome"] == "collision" for e in common)}  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dirs", nargs="+", type=Path)
+    ap.add_argument("--off", nargs="+", type=Path, default=None,
+                    help="runs without the monitor on the same episodes: the price on their `none` cells")
     args = ap.parse_args(argv)
     cells, shared = load_cells(args.dirs)
     from lidarnav.eval.faults import cell_summary, fault_controllers
@@ -87,6 +113,25 @@ def main(argv: list[str] | None = None) -> dict:
     out = {"settings": shared, "controllers": summary, "episodes": total, "collisions": hits,
            "collision_upper95": round(wilson_interval(hits, total)[1], 5) if total else None}
     print(f"\nall: {hits} collisions in {total} episodes (95 % upper bound {out['collision_upper95']})")
+    if args.off:
+        off_cells, off_shared = load_cells(args.off)
+        same = ("seed", "episodes", "kinds")
+        if any(off_shared.get(k) != shared.get(k) for k in same):
+            raise SystemExit(f"--off runs {[off_shared.get(k) for k in same]} are not the same episodes as "
+                             f"{[shared.get(k) for k in same]} (seed, episodes, kinds)")
+        price = []
+        for c in order_c:
+            if (c, "none") in cells and (c, "none") in off_cells:
+                price.append({"controller": c, **paired_price(cells[(c, "none")], off_cells[(c, "none")])})
+        print("\nthe monitor's price without faults (paired episodes):\n")
+        print("| controller | paired episodes | success, monitor on | off | price (points) | only on / only off | "
+              "McNemar p | collisions on / off |")
+        print("|---|---:|---:|---:|---:|---|---:|---|")
+        for p in price:
+            print(f"| {p['controller']} | {p['episodes']} | {p['success_on']:.2f} | {p['success_off']:.2f} | "
+                  f"{p['price_points']:+.1f} | {p['only_on']} / {p['only_off']} | {p['p']:.2f} | "
+                  f"{p['collisions_on']} / {p['collisions_off']} |")
+        out["price"] = price
     print(json.dumps(out))
     return out
 

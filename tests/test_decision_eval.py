@@ -9,7 +9,8 @@ import pytest
 from typer.testing import CliRunner
 
 from lidarnav.errors import CheckpointError
-from lidarnav.learning.decision_eval import mcnemar_p, score_decisions
+from lidarnav.eval.il_compare import mcnemar_p
+from lidarnav.learning.decision_eval import score_decisions
 from lidarnav.navigation.behaviours import BEHAVIOURS, FEATURES_DIM
 
 
@@ -62,12 +63,6 @@ def test_models_are_paired_on_the_same_decisions(tmp_path):
     (pr,) = res["paired"]
     assert pr["p"] == pytest.approx(mcnemar_p(pr["only_a"], pr["only_b"]))
     assert 0 <= res["majority"]["accuracy"] <= 1
-
-
-def test_mcnemar_exact_values():
-    assert mcnemar_p(0, 0) == 1.0
-    assert mcnemar_p(0, 3) == pytest.approx(0.25)
-    assert mcnemar_p(1, 9) == pytest.approx(2 * 11 / 1024)
 
 
 def test_bad_models_and_the_cli(tmp_path):

@@ -15,23 +15,13 @@ per-label accuracy. ``majority``: always the commonest label of the data, for sc
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
 from lidarnav.errors import CheckpointError, ConfigError
 
-__all__ = ["mcnemar_p", "model_outputs", "score_decisions"]
-
-
-def mcnemar_p(only_a: int, only_b: int) -> float:
-    """Two-sided exact McNemar p-value for ``only_a`` / ``only_b`` discordant pairs."""
-    n = int(only_a) + int(only_b)
-    if n == 0:
-        return 1.0
-    k = min(only_a, only_b)
-    return min(1.0, 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n)
+__all__ = ["model_outputs", "score_decisions"]
 
 
 def _load(path):
@@ -100,6 +90,7 @@ def score_decisions(models, data) -> dict:
     """Every model on every held-out decision of ``data``; see the module docstring."""
     import torch
 
+    from lidarnav.eval.il_compare import mcnemar_p
     from lidarnav.learning.decision_sup import load_missions
     from lidarnav.navigation.behaviours import BEHAVIOURS
 

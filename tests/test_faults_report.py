@@ -1,0 +1,48 @@
+"""benchmarks/faults_report.py: the matrix table from finished cells, and the monitor's paired price (issue 23)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+_SPEC = importlib.util.spec_from_file_location(
+    "faults_report", Path(__file__).resolve().parent.parent / "benchmarks" / "faults_report.py")
+fr = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(fr)
+
+
+def _run(d: Path, safety: bool, outcomes: dict, seed: int = 5, shift: float = 0.0) -> Path:
+    (d / "cells").mkdir(parents=True)
+    for (ctl, fault), outs in outcomes.items():
+        recs = [{"episode": i, "world_seed": 10**9 + i, "start": [0.0, 0.0, 0.0], "goal": [3.0 + shift, 1.0],
+                 "outcome": o, "success": o == "success"} for i, o in enumerate(outs)]
+        st = {"seed": seed, "episodes": len(outs), "kinds": "corridor",
+              "config": {"safety": safety, "fault": fault, "max_leg": 8}}
+        (d / "cells" / f"{ctl}__{fault}.json").write_text(json.dumps({"settings": st, "records": recs}))
+    return d
+
+
+def test_paired_price_and_matrix(tmp_path, capsys):
+    on = _run(tmp_path / "on", True, {("classic-dwa", "none"): ["success"] * 8 + ["timeout", "timeout"],
+                                      ("classic-dwa", "lidar_nan"): ["success"] * 9 + ["collision"]})
+    off = _run(tmp_path / "off", False, {("classic-dwa", "none"): ["success"] * 9 + ["collision"]})
+    out = fr.main([str(on), "--off", str(off)])
+    (p,) = out["price"]
+    # on: 8 of 10; off: 9 of 10 (episode 8 only off; episode 9 neither)
+    assert (p["success_on"], p["success_off"], p["price_points"]) == (0.8, 0.9, 10.0)
+    assert (p["only_on"], p["only_off"], p["collisions_on"], p["collisions_off"]) == (0, 1, 0, 1)
+    assert out["collisions"] == 1 and out["controllers"][0]["collision_faults"] == ["lidar_nan"]
+    assert "| classic-dwa | 10 | 0.80 | 0.90 | +10.0 | 0 / 1 |" in capsys.readouterr().out
+
+
+def test_runs_of_other_episodes_are_refused(tmp_path):
+    on = _run(tmp_path / "on", True, {("classic-dwa", "none"): ["success"] * 4})
+    other_seed = _run(tmp_path / "off1", False, {("classic-dwa", "none"): ["success"] * 4}, seed=6)
+    with pytest.raises(SystemExit, match="not the same episodes"):
+        fr.main([str(on), "--off", str(other_seed)])
+    moved = _run(tmp_path / "off2", False, {("classic-dwa", "none"): ["success"] * 4}, shift=1.0)
+    with pytest.raises(SystemExit, match="different episodes"):
+        fr.main([str(on), "--off", str(moved)])
