@@ -37,11 +37,11 @@ def curve(recs: list[dict], ts: np.ndarray) -> np.ndarray:
     return np.asarray(rows)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("records", nargs="+", type=Path)
     ap.add_argument("--png", type=Path, default=None)
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     runs = {}
     for p in a.records:
         recs = load(p)
@@ -95,6 +95,7 @@ def main() -> None:
         fig.savefig(a.png, dpi=110)
         print(f"wrote {a.png}")
     print(json.dumps(out))
+    return out
 
 
 if __name__ == "__main__":

@@ -161,6 +161,7 @@ def summarise_mrm(recs: list[dict]) -> dict:
         "coverage": _mean(recs, "coverage"),
         "coverage_at": {k: round(float(np.mean([r["coverage_at"][k] for r in recs])), 4)
                         for k in recs[0]["coverage_at"]},
+        "estimate_error_m": _mean(recs, "estimate_error_m"),
         "mean_path_m": round(float(np.mean([r["path_length_m"] for r in succ])), 2) if succ else None,
         "mean_time_s": round(float(np.mean([r["time_s"] for r in succ])), 2) if succ else None,
     }  # fmt: skip
