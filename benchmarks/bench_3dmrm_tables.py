@@ -10,7 +10,8 @@ baseline on the same worlds, and every decision model on the same held-out decis
    ``--out`` (``DECIDER.jsonl``), so a run cut short resumes.
 2. ``eval decisions`` for every model on the held-out traced decisions ``--val`` (accuracy against the oracle,
    RMSE, loss: :mod:`lidarnav.learning.decision_eval`).
-3. Table 1 (per decider: frontier F1, obstacle F1, decision accuracy, success, collision, coverage at 60 / 120 s,
+3. Table 1 (per decider: frontier F1, obstacle F1 — of the final map, and around the robot in its own frame —,
+   decision accuracy, success, collision, coverage at 60 / 120 s,
    path length, next to the paper's 97.26 / 97.96 / 98.32 %), Table 2 (per model: offline accuracy, RMSE, loss,
    closed-loop decision accuracy and localisation error), the coverage PNG (``benchmarks/mrm_report.py``); the
    last line is one JSON object.
@@ -31,14 +32,15 @@ PAPER_TABLE1 = {"frontier_f1": 0.9726, "obstacle_f1": 0.9796, "decision_accuracy
 
 def table1(summaries: dict) -> str:
     """Markdown Table 1 from ``{decider: summarise_mrm summary}``."""
-    lines = ["| decider | episodes | frontier F1 | obstacle F1 | decision accuracy | success | collision | "
-             "coverage 60 s / 120 s | path m (successes) |",
-             "|---|---:|---:|---:|---:|---:|---:|---|---:|",
+    lines = ["| decider | episodes | frontier F1 global / around the robot | obstacle F1 global / around the robot | "
+             "decision accuracy | success | collision | coverage 60 s / 120 s | path m (successes) |",
+             "|---|---:|---|---|---:|---:|---:|---|---:|",
              f"| paper 001 (Toronto-3D) | – | {PAPER_TABLE1['frontier_f1']} | {PAPER_TABLE1['obstacle_f1']} | "
              f"{PAPER_TABLE1['decision_accuracy']} | – | – | – | – |"]  # fmt: skip
     for d, s in summaries.items():
         cov = s.get("coverage_at", {})
-        lines.append(f"| {d} | {s['episodes']} | {s.get('frontier_f1')} | {s.get('obstacle_f1')} | "
+        lines.append(f"| {d} | {s['episodes']} | {s.get('frontier_f1')} / {s.get('local_frontier_f1')} | "
+                     f"{s.get('obstacle_f1')} / {s.get('local_obstacle_f1')} | "
                      f"{s.get('decision_accuracy')} | {s['success']} | {s['collision']} | "
                      f"{cov.get('60')} / {cov.get('120')} | {s.get('mean_path_m')} |")  # fmt: skip
     return "\n".join(lines)

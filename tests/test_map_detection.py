@@ -145,3 +145,38 @@ def test_eval_detection_refuses_unknown_kinds():
 
     with pytest.raises(ConfigError, match="atlantis"):
         evaluate(["atlantis"], 1, 0)
+
+
+def test_local_detection_leaves_the_drift_out_and_its_truth_is_the_drives():
+    """A robot whose estimate is 0.3 m off (a constant drift) keeps a map that is right *around itself*: scored
+    in its own frame, it matches the truth as well as the robot with the true pose; the global map score drops
+    (previous test). The recorder's whole-drive truth is :func:`truth_map`'s."""
+    from lidarnav.eval.map_detection import LocalDetectionRecorder
+    from lidarnav.robot import RobotState
+    from lidarnav.sensors import packed_for
+
+    sc, tr = _room(), _drive()
+
+    def drive(offset):
+        rec = LocalDetectionRecorder(radius=2.5, period=0.2)
+        m = SensedMap(CFG, bounds=(0.0, 0.0, 2.5, 2.5))
+        lid = Lidar2D(LIDAR.config)
+        for row in tr:
+            s = RobotState(row[1], row[2], row[3], t=row[0])
+            scan = lid.read(packed_for(sc), 0, s)
+            x, y, _, yaw = lid.mount.world_origin(s)
+            m.update((x + offset, y, yaw), scan.ranges, scan.angles, scan.range_min, scan.range_max)
+            rec.sample(float(row[0]), m, (row[1] + offset, row[2], row[3]))
+        return rec, rec.score(sc, tr, LIDAR, CFG, (0.5, 2.0, 2.0, 2.0)), m
+
+    rec0, good, _ = drive(0.0)
+    rec3, off, m3 = drive(0.3)
+    assert good["snapshots"] == rec0.snapshots.__len__() >= 3
+    assert good["obstacle"]["f1"] > 0.9 and good["frontier"]["f1"] > 0.9
+    assert off["obstacle"]["f1"] > good["obstacle"]["f1"] - 0.03
+    assert off["frontier"]["f1"] > good["frontier"]["f1"] - 0.05
+    glob = score_maps(m3, rec3.truth, DetectionConfig(tolerance=0.1))
+    assert glob["obstacle"]["f1"] < off["obstacle"]["f1"] - 0.3
+    np.testing.assert_array_equal(rec3.truth.obstacles, truth_map(sc, tr, LIDAR, CFG, (0.5, 2.0, 2.0, 2.0)).obstacles)
+    with pytest.raises(ConfigError, match="radius"):
+        LocalDetectionRecorder(radius=0.0)

@@ -31,8 +31,8 @@ from scipy import ndimage
 
 from lidarnav.errors import ConfigError
 
-__all__ = ["DetectionConfig", "evaluate", "evaluate_episode", "frontier_mask", "planar_layer", "prf", "score_maps",
-           "truth_map"]
+__all__ = ["DetectionConfig", "LocalDetectionRecorder", "evaluate", "evaluate_episode", "frontier_mask", "planar_layer",
+           "prf", "record_local_detection", "score_maps", "truth_map"]
 
 PRF = ("precision", "recall", "f1")
 
@@ -258,3 +258,129 @@ def evaluate(
         "realism": True,
     }
     return summary, recs
+
+
+# -- detection around the robot, in its own frame ---------------------------------------------------------------
+
+
+def _resample(obstacles, unknown, frontier, origin, res: float, pose, offsets: np.ndarray):
+    """The three masks read at world points ``pose ⊕ offsets`` (robot-frame (M, 2)); outside the grid: unknown."""
+    x, y, th = (float(v) for v in pose)
+    c, s = math.cos(th), math.sin(th)
+    wx = x + c * offsets[:, 0] - s * offsets[:, 1]
+    wy = y + s * offsets[:, 0] + c * offsets[:, 1]
+    j = np.floor((wx - float(origin[0])) / res).astype(np.int64)
+    i = np.floor((wy - float(origin[1])) / res).astype(np.int64)
+    h, w = obstacles.shape
+    inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+    ii, jj = np.where(inside, i, 0), np.where(inside, j, 0)
+    return (obstacles[ii, jj] & inside, unknown[ii, jj] | ~inside, frontier[ii, jj] & inside)
+
+
+class LocalDetectionRecorder:
+    """Detection around the robot in its own frame (issue 20): every ``period`` s of a drive (from ``period`` on),
+    the robot's map within ``radius`` of where it believes it is, read in its estimated base frame, against the
+    truth map of the drive so far within ``radius`` of where it truly is, read in its true base frame — the
+    detector judged on what it tells the robot about its surroundings, the drift of the pose estimate left out
+    (the global map score of :func:`score_maps` carries it). Frontiers are taken on each whole map, then read the
+    same way. Scores are pooled over the snapshots (tolerance-matched cells, as :func:`prf`), on one robot-frame
+    lattice of the maps' resolution. Only the planar layer (as :func:`score_maps` with :func:`planar_layer`)."""
+
+    def __init__(self, radius: float = 5.0, period: float = 10.0, config: DetectionConfig | None = None) -> None:
+        if not (radius > 0 and period > 0 and math.isfinite(radius) and math.isfinite(period)):
+            raise ConfigError(f"LocalDetectionRecorder: radius and period must be > 0, got {radius!r}, {period!r}")
+        self.radius, self.period = float(radius), float(period)
+        self.config = config or DetectionConfig()
+        self.snapshots: list[dict] = []
+        self.truth = None  # the truth map of the whole drive, once scored
+        self._next = self.period  # from one period on: the first scan alone is not a map
+
+    def sample(self, t: float, sensed, est_pose) -> None:
+        """Keep the robot's view now (``sensed``: its SensedMap; ``est_pose``: its estimated base pose)."""
+        if t < self._next - 1e-9 or sensed is None:
+            return
+        self._next = t + self.period
+        obs, unk = np.array(sensed.planar_obstacles, bool), np.array(sensed.planar_unknown, bool)
+        fr = frontier_mask(obs, unk, self.config.min_frontier_cells)
+        self.snapshots.append({"t": float(t), "pose": tuple(float(v) for v in est_pose),
+                               "masks": _resample(obs, unk, fr, sensed.grid.origin, float(sensed.config.resolution),
+                                                  est_pose, self._offsets(float(sensed.config.resolution)))})
+
+    def _offsets(self, res: float) -> np.ndarray:
+        n = int(math.ceil(self.radius / res))
+        u = (np.arange(-n, n) + 0.5) * res
+        g = np.stack(np.meshgrid(u, u), axis=-1).reshape(-1, 2)
+        return g[np.hypot(g[:, 0], g[:, 1]) <= self.radius]
+
+    def score(self, scene, trajectory: np.ndarray, lidar, sensed_config, bounds) -> dict:
+        """Pooled obstacle and frontier P / R / F1 over the snapshots (None without any), the truth map built
+        along ``trajectory`` (the simulator's true rows [t, x, y, theta, ...]) up to each snapshot's time; the map
+        of the whole drive is left in ``self.truth`` (equal to :func:`truth_map`'s, so it is built once)."""
+        from lidarnav.navigation.costmap_layers import SensedMap
+        from lidarnav.robot import RobotState
+        from lidarnav.sensors import packed_for
+        from lidarnav.sensors.lidar import Lidar2D
+
+        out = {"snapshots": len(self.snapshots), "radius_m": self.radius, "period_s": self.period}
+        tr = np.asarray(trajectory, float)
+        if tr.ndim != 2 or tr.shape[1] < 4 or not np.isfinite(tr[:, :4]).all():
+            raise ConfigError(f"LocalDetectionRecorder.score: trajectory must be finite rows [t, x, y, theta, ...], "
+                              f"got shape {tr.shape}")
+        clean = Lidar2D(dataclasses.replace(lidar.config, noise_std=0.0, dropout=0.0, seed=0))
+        truth = SensedMap(sensed_config, bounds=bounds)
+        packed = packed_for(scene)
+        res = float(sensed_config.resolution)
+        n = int(math.ceil(self.radius / res))
+        offsets = self._offsets(res)
+        u = (np.arange(-n, n) + 0.5) * res
+        gx, gy = np.meshgrid(u, u)
+        keep = np.hypot(gx, gy) <= self.radius  # the disc on the (2n, 2n) lattice, row-major like the offsets
+        sums = {k: {"det": 0, "true": 0, "hit_det": 0.0, "hit_true": 0.0} for k in ("obstacle", "frontier")}
+        k = 0
+        for snap in self.snapshots:
+            while k < len(tr) and tr[k, 0] <= snap["t"] + 1e-9:
+                st = RobotState(float(tr[k, 1]), float(tr[k, 2]), float(tr[k, 3]), t=float(tr[k, 0]))
+                scan = clean.read(packed, 0, st)
+                x, y, _, yaw = clean.mount.world_origin(st)
+                truth.update((x, y, yaw), scan.ranges, scan.angles, scan.range_min, scan.range_max)
+                k += 1
+            if k == 0:
+                continue
+            true_pose = tr[k - 1, 1:4]
+            obs_t, unk_t = np.array(truth.planar_obstacles, bool), np.array(truth.planar_unknown, bool)
+            fr_t = frontier_mask(obs_t, unk_t, self.config.min_frontier_cells)
+            t_masks = _resample(obs_t, unk_t, fr_t, truth.grid.origin, res, true_pose, offsets)
+            for name, a, b in (("obstacle", snap["masks"][0], t_masks[0]), ("frontier", snap["masks"][2], t_masks[2])):
+                da, db = np.zeros(keep.shape, bool), np.zeros(keep.shape, bool)
+                da[keep], db[keep] = a, b
+                r = prf(da, db, res, self.config.tolerance)
+                s = sums[name]
+                s["det"] += r["detected"]
+                s["true"] += r["true"]
+                s["hit_det"] += (r["precision"] or 0.0) * r["detected"]
+                s["hit_true"] += (r["recall"] or 0.0) * r["true"]
+        while k < len(tr):  # the rest of the drive: ``self.truth`` is then :func:`truth_map`'s map of all of it
+            st = RobotState(float(tr[k, 1]), float(tr[k, 2]), float(tr[k, 3]), t=float(tr[k, 0]))
+            scan = clean.read(packed, 0, st)
+            x, y, _, yaw = clean.mount.world_origin(st)
+            truth.update((x, y, yaw), scan.ranges, scan.angles, scan.range_min, scan.range_max)
+            k += 1
+        self.truth = truth
+        for name, s in sums.items():
+            p = s["hit_det"] / s["det"] if s["det"] else None
+            rc = s["hit_true"] / s["true"] if s["true"] else None
+            f1 = None if p is None or rc is None else (0.0 if p + rc == 0 else 2 * p * rc / (p + rc))
+            out[name] = ({"precision": p, "recall": rc, "f1": f1, "detected": s["det"], "true": s["true"]}
+                         if self.snapshots else None)  # fmt: skip
+        return out
+
+
+def record_local_detection(nav, recorder: LocalDetectionRecorder) -> None:
+    """Make ``nav`` offer ``recorder`` its map and pose estimate after each sensing step (the judge's hook)."""
+    sense = nav.sense
+
+    def sense_and_keep(scan, reset: bool = False, cloud=None, depth=None) -> None:
+        sense(scan, reset=reset, cloud=cloud, depth=depth)
+        recorder.sample(float(nav.sim.state.t), nav.sensed, nav.localizer.pose)
+
+    nav.sense = sense_and_keep

@@ -17,7 +17,9 @@ path length, time; coverage (:class:`~lidarnav.navigation.frontier.CoverageRecor
 reachable area the robot's map knows, every second, and ``coverage_at`` fixed times — after the mission ends the
 map stays as it was); the final map's obstacle and frontier precision / recall / F1 against a noise-free map of the
 same drive at the true poses (:mod:`lidarnav.eval.map_detection`, Table 1's first two columns; its planar layer —
-the truth is made of planar scans, so the VLP-16's voxel layer is not judged); and the **decision accuracy**: at every
+the truth is made of planar scans, so the VLP-16's voxel layer is not judged) — and the same around the robot in its
+own frame every 10 s (``local_*``: :class:`~lidarnav.eval.map_detection.LocalDetectionRecorder`, the detector without
+the pose estimate's drift, which the global score carries); and the **decision accuracy**: at every
 decision the oracle's label is recorded beside the decider's choice (for the frontier baseline, whose target rule is
 ``search`` until the goal is known and ``normal`` after, those are its choices), and the accuracy is the share of
 decisions equal to the label (Table 1's third column). Summary means are over episodes.
@@ -45,7 +47,14 @@ def _time_limit(scene, robot) -> float:
 
 def mrm_task(spec: dict) -> dict:
     """Runner task: one episode of one decider (module-level, pickled by reference)."""
-    from lidarnav.eval.map_detection import PRF, DetectionConfig, planar_layer, score_maps, truth_map
+    from lidarnav.eval.map_detection import (
+        PRF,
+        DetectionConfig,
+        LocalDetectionRecorder,
+        planar_layer,
+        record_local_detection,
+        score_maps,
+    )
     from lidarnav.navigation.behaviours import (
         BEHAVIOURS,
         BehaviourConfig,
@@ -116,12 +125,14 @@ def mrm_task(spec: dict) -> dict:
     start = (*scene.start.center, scene.start_yaw or 0.0)
     cov = CoverageRecorder(scene, robot, start[:2])
     record_coverage(nav, cov)
+    dc = DetectionConfig()
+    local = LocalDetectionRecorder(config=dc)
+    record_local_detection(nav, local)
     res = nav.run(start, Goal(*scene.goal.center))
     cov.sample(res.time_s, nav.sensed, force=True)
-    dc = DetectionConfig()
     xs, ys = (start[0], scene.goal.center[0]), (start[1], scene.goal.center[1])
-    truth = truth_map(scene, res.trajectory, nav.lidar, nav.sensed.config, (min(xs), min(ys), max(xs), max(ys)))
-    s = score_maps(planar_layer(nav.sensed), truth, dc)  # the truth is planar: the planar layer is judged
+    loc = local.score(scene, res.trajectory, nav.lidar, nav.sensed.config, (min(xs), min(ys), max(xs), max(ys)))
+    s = score_maps(planar_layer(nav.sensed), local.truth, dc)  # the truth is planar: the planar layer is judged
     outcome = "success" if res.success else ("collision" if res.collided else "timeout")
     acc = float(np.mean([a == b for a, b in labels])) if labels else None
     counts = {b: sum(a == b for a, _ in labels) for b in ("normal", "search", "avoid")}
@@ -136,6 +147,9 @@ def mrm_task(spec: dict) -> dict:
         "choices": counts, "labels": {b: sum(lb == b for _, lb in labels) for b in ("normal", "search", "avoid")},
         **{f"{k}_{m}": (None if s[k][m] is None else round(s[k][m], 4)) for k in ("obstacle", "frontier")
            for m in PRF},
+        **{f"local_{k}_{m}": (None if loc[k] is None or loc[k][m] is None else round(loc[k][m], 4))
+           for k in ("obstacle", "frontier") for m in PRF},
+        "local_snapshots": loc["snapshots"],
         **({"trace": trace} if trace is not None else {}),
         "wall_s": round(time.perf_counter() - t0, 2),
     }  # fmt: skip
@@ -158,6 +172,8 @@ def summarise_mrm(recs: list[dict]) -> dict:
         "decision_accuracy": _mean(recs, "decision_accuracy"),
         "frontier_f1": _mean(recs, "frontier_f1"),
         "obstacle_f1": _mean(recs, "obstacle_f1"),
+        "local_frontier_f1": _mean(recs, "local_frontier_f1"),
+        "local_obstacle_f1": _mean(recs, "local_obstacle_f1"),
         "coverage": _mean(recs, "coverage"),
         "coverage_at": {k: round(float(np.mean([r["coverage_at"][k] for r in recs])), 4)
                         for k in recs[0]["coverage_at"]},
