@@ -180,3 +180,18 @@ def test_local_detection_leaves_the_drift_out_and_its_truth_is_the_drives():
     np.testing.assert_array_equal(rec3.truth.obstacles, truth_map(sc, tr, LIDAR, CFG, (0.5, 2.0, 2.0, 2.0)).obstacles)
     with pytest.raises(ConfigError, match="radius"):
         LocalDetectionRecorder(radius=0.0)
+
+
+def test_pockets_between_beams_border_no_frontier_but_unexplored_space_does():
+    obs = np.zeros((30, 30), bool)
+    unk = np.zeros((30, 30), bool)
+    unk[:, 20:] = True  # unexplored space east of x = 20
+    unk[10, 2:15] = True  # a 1-cell stripe between two beams, inside the explored part
+    unk[20:22, 4:12] = True  # and a 2-cell one
+    with_pockets = frontier_mask(obs, unk, 3, min_unknown_width=1)
+    clean = frontier_mask(obs, unk, 3, min_unknown_width=3)
+    assert with_pockets[9, 5] and with_pockets[19, 6] and not clean[9, 5] and not clean[19, 6]
+    np.testing.assert_array_equal(clean[:, 19], np.ones(30, bool))  # the real frontier stays, whole
+    assert clean.sum() == 30 and not clean[unk].any()
+    with pytest.raises(ConfigError, match="min_unknown_width"):
+        DetectionConfig(min_unknown_width=0)

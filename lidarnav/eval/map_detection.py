@@ -12,7 +12,8 @@ through the realism layer) and the ground truth what a perfect robot would know 
   a true one is found when a detected one lies within ``tolerance`` — the tolerance-matched boundary F-measure of
   edge detection benchmarks (a wall drawn one cell off is not a miss and a false alarm at once).
 - **frontiers** (:func:`frontier_mask`): known free cells with an unknown 4-neighbour, in 8-connected segments of
-  at least ``min_frontier_cells`` cells (what a frontier explorer would drive to), scored the same way.
+  at least ``min_frontier_cells`` cells (what a frontier explorer would drive to), scored the same way; unknown
+  structures narrower than ``min_unknown_width`` cells (pockets between a scan's beams) border no frontier.
 
 Only the planar layer is judged (the robot's 2D scan at ``lidar_height``; the 3D voxel layer has no planar truth).
 :func:`evaluate_episode` drives one generated episode with the classic navigator (A* + DWA on the map it builds,
@@ -41,24 +42,35 @@ PRF = ("precision", "recall", "f1")
 class DetectionConfig:
     tolerance: float = 0.10  # m: matching distance between a detected and a true cell
     min_frontier_cells: int = 3  # frontier segments shorter than this are not frontiers (on both sides)
+    # unknown structures narrower than this (cells) are pockets between beams, not unexplored space (both sides):
+    # the noise-free truth, cast from exact poses along a straight drive, leaves 1-2-cell stripes between its beams
+    # that the robot's slightly varying estimated poses fill (session 20: 306 such pockets in one street prefix)
+    min_unknown_width: int = 3
     truth_every: int = 1  # cast a truth scan at every n-th recorded step (1: all)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.tolerance) and self.tolerance >= 0):
             raise ConfigError(f"DetectionConfig.tolerance must be a finite number >= 0, got {self.tolerance!r}")
-        if not (self.min_frontier_cells >= 1 and self.truth_every >= 1):
-            raise ConfigError("DetectionConfig: min_frontier_cells and truth_every must be >= 1")
+        if not (self.min_frontier_cells >= 1 and self.truth_every >= 1 and self.min_unknown_width >= 1):
+            raise ConfigError("DetectionConfig: min_frontier_cells, truth_every and min_unknown_width must be >= 1")
 
 
-def frontier_mask(obstacles: np.ndarray, unknown: np.ndarray, min_cells: int = 1) -> np.ndarray:
-    """(H, W) bool: known free cells with an unknown 4-neighbour, in 8-connected segments of >= ``min_cells``."""
+def frontier_mask(obstacles: np.ndarray, unknown: np.ndarray, min_cells: int = 1, min_unknown_width: int = 1
+                  ) -> np.ndarray:
+    """(H, W) bool: known free cells with an unknown 4-neighbour, in 8-connected segments of >= ``min_cells``.
+    ``min_unknown_width`` (cells): unknown structures narrower than this (a binary opening with a square of that
+    side removes them) are pockets between the beams of a scan, not unexplored space, and border no frontier."""
     obstacles = np.asarray(obstacles, bool)
     unknown = np.asarray(unknown, bool)
     if obstacles.shape != unknown.shape:
         raise ConfigError(f"frontier_mask: obstacles {obstacles.shape} and unknown {unknown.shape} differ in shape")
     from lidarnav.planning.idle import keep_segments, unknown_rim
 
-    return keep_segments(unknown_rim(~obstacles & ~unknown, unknown), min_cells)
+    rim_of = unknown
+    if int(min_unknown_width) > 1:
+        w = int(min_unknown_width)
+        rim_of = ndimage.binary_opening(unknown, structure=np.ones((w, w), bool))
+    return keep_segments(unknown_rim(~obstacles & ~unknown, rim_of), min_cells)
 
 
 def prf(detected: np.ndarray, truth: np.ndarray, resolution: float, tolerance: float) -> dict:
@@ -152,8 +164,8 @@ def score_maps(robot_map, truth, config: DetectionConfig | None = None) -> dict:
     """Obstacle and frontier P/R/F1 of ``robot_map`` against ``truth`` (two SensedMaps)."""
     c = config or DetectionConfig()
     obs_r, unk_r, obs_t, unk_t, res = _on_lattice(robot_map, truth)
-    fr_r = frontier_mask(obs_r, unk_r, c.min_frontier_cells)
-    fr_t = frontier_mask(obs_t, unk_t, c.min_frontier_cells)
+    fr_r = frontier_mask(obs_r, unk_r, c.min_frontier_cells, c.min_unknown_width)
+    fr_t = frontier_mask(obs_t, unk_t, c.min_frontier_cells, c.min_unknown_width)
     return {
         "obstacle": prf(obs_r, obs_t, res, c.tolerance),
         "frontier": prf(fr_r, fr_t, res, c.tolerance),
@@ -301,7 +313,7 @@ class LocalDetectionRecorder:
             return
         self._next = t + self.period
         obs, unk = np.array(sensed.planar_obstacles, bool), np.array(sensed.planar_unknown, bool)
-        fr = frontier_mask(obs, unk, self.config.min_frontier_cells)
+        fr = frontier_mask(obs, unk, self.config.min_frontier_cells, self.config.min_unknown_width)
         self.snapshots.append({"t": float(t), "pose": tuple(float(v) for v in est_pose),
                                "masks": _resample(obs, unk, fr, sensed.grid.origin, float(sensed.config.resolution),
                                                   est_pose, self._offsets(float(sensed.config.resolution)))})
@@ -348,7 +360,7 @@ class LocalDetectionRecorder:
                 continue
             true_pose = tr[k - 1, 1:4]
             obs_t, unk_t = np.array(truth.planar_obstacles, bool), np.array(truth.planar_unknown, bool)
-            fr_t = frontier_mask(obs_t, unk_t, self.config.min_frontier_cells)
+            fr_t = frontier_mask(obs_t, unk_t, self.config.min_frontier_cells, self.config.min_unknown_width)
             t_masks = _resample(obs_t, unk_t, fr_t, truth.grid.origin, res, true_pose, offsets)
             for name, a, b in (("obstacle", snap["masks"][0], t_masks[0]), ("frontier", snap["masks"][2], t_masks[2])):
                 da, db = np.zeros(keep.shape, bool), np.zeros(keep.shape, bool)
