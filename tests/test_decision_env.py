@@ -104,6 +104,8 @@ def test_train_decision_writes_weights_the_dqn_decider_loads(tmp_path):
     s, recs = evaluate_mrm("dqn", ("office",), 1, seed=2, lidar3d=False, progress=False, model=out)
     assert s["episodes"] == 1 and recs[0]["decisions"] >= 1 and recs[0]["decision_accuracy"] is not None
     assert recs[0]["local_snapshots"] >= 1 and 0 <= recs[0]["local_obstacle_f1"] <= 1  # around the robot, its frame
+    # the pan-tilt camera aimed every 0.5 s; an office has no surveyed poles: aimed from the robot's own estimate
+    assert recs[0]["aims"] >= 10 and recs[0]["aim_from_landmarks"] == 0.0 and recs[0]["aim_error_deg"] is not None
     with pytest.raises(ConfigError, match="needs --model"):
         evaluate_mrm("dqn", ("office",), 1, lidar3d=False, progress=False)
 

@@ -128,7 +128,9 @@ def mrm_task(spec: dict) -> dict:
     dc = DetectionConfig()
     local = LocalDetectionRecorder(config=dc)
     record_local_detection(nav, local)
-    res = nav.run(start, Goal(*scene.goal.center))
+    goal = Goal(*scene.goal.center)
+    aimer = _aim_pantilt(nav, scene, goal, int(spec["seed"]))
+    res = nav.run(start, goal)
     cov.sample(res.time_s, nav.sensed, force=True)
     xs, ys = (start[0], scene.goal.center[0]), (start[1], scene.goal.center[1])
     loc = local.score(scene, res.trajectory, nav.lidar, nav.sensed.config, (min(xs), min(ys), max(xs), max(ys)))
@@ -150,9 +152,38 @@ def mrm_task(spec: dict) -> dict:
         **{f"local_{k}_{m}": (None if loc[k] is None or loc[k][m] is None else round(loc[k][m], 4))
            for k in ("obstacle", "frontier") for m in PRF},
         "local_snapshots": loc["snapshots"],
+        **_aim_summary(aimer.log),
         **({"trace": trace} if trace is not None else {}),
         "wall_s": round(time.perf_counter() - t0, 2),
     }  # fmt: skip
+
+
+def _aim_pantilt(nav, scene, goal, seed: int):
+    """The pan-tilt camera aimed at the navigator's current target (its frontier, else the goal) from the camera's
+    landmark pose (:mod:`lidarnav.navigation.landmark_aim`; the street's poles are the landmarks) after each sensing
+    step. Nothing reads its images yet, so it does not change the drive; its log goes into the record."""
+    from lidarnav.navigation.landmark_aim import LandmarkAimer, scene_landmarks
+    from lidarnav.sensors import PanTiltCamera
+
+    aimer = LandmarkAimer(PanTiltCamera(), scene_landmarks(scene), seed=seed)
+    sense = nav.sense
+
+    def sense_and_aim(scan, reset: bool = False, cloud=None, depth=None) -> None:
+        sense(scan, reset=reset, cloud=cloud, depth=depth)
+        tl = getattr(nav, "target_log", None)
+        target = getattr(nav, "_target", None) or (tuple(tl[-1][1:3]) if tl else (goal.x, goal.y))
+        aimer.step(float(nav.sim.state.t), nav.sim.packed, nav.sim.state, nav.localizer.pose, target)
+
+    nav.sense = sense_and_aim
+    return aimer
+
+
+def _aim_summary(log: list[dict]) -> dict:
+    n = len(log)
+    lm = [r for r in log if r["source"] == "landmarks"]
+    return {"aims": n, "aim_from_landmarks": round(len(lm) / n, 4) if n else None,
+            "aim_error_deg": round(float(np.mean([r["aim_error_deg"] for r in log])), 3) if n else None,
+            "landmark_pose_error_m": round(float(np.mean([r["pose_error_m"] for r in lm])), 4) if lm else None}
 
 
 def _mean(recs: list[dict], key: str):
@@ -174,6 +205,8 @@ def summarise_mrm(recs: list[dict]) -> dict:
         "obstacle_f1": _mean(recs, "obstacle_f1"),
         "local_frontier_f1": _mean(recs, "local_frontier_f1"),
         "local_obstacle_f1": _mean(recs, "local_obstacle_f1"),
+        "aim_error_deg": _mean(recs, "aim_error_deg"),
+        "landmark_pose_error_m": _mean(recs, "landmark_pose_error_m"),
         "coverage": _mean(recs, "coverage"),
         "coverage_at": {k: round(float(np.mean([r["coverage_at"][k] for r in recs])), 4)
                         for k in recs[0]["coverage_at"]},
