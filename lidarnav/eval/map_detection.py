@@ -105,24 +105,36 @@ def truth_map(scene, trajectory: np.ndarray, lidar, sensed_config, bounds, every
     """A :class:`SensedMap` of noise-free scans of ``lidar``'s geometry (beams, fov, range, mount) cast in the
     true ``scene`` at the true poses ``trajectory`` (rows [t, x, y, theta, ...] as the simulator records them)."""
     from lidarnav.navigation.costmap_layers import SensedMap
-    from lidarnav.robot import RobotState
-    from lidarnav.sensors import packed_for
-    from lidarnav.sensors.lidar import Lidar2D
 
     tr = np.asarray(trajectory, float)
     if tr.ndim != 2 or tr.shape[1] < 4 or len(tr) == 0:
         raise ConfigError(f"truth_map: trajectory must be (N >= 1, >= 4) rows [t, x, y, theta], got {tr.shape}")
     if not np.isfinite(tr[:, :4]).all():
         raise ConfigError("truth_map: the trajectory has non-finite poses")
-    clean = Lidar2D(dataclasses.replace(lidar.config, noise_std=0.0, dropout=0.0, seed=0))
     m = SensedMap(sensed_config, bounds=bounds)
-    packed = packed_for(scene)
+    cast = _truth_caster(scene, lidar, m)
     for row in tr[::every]:
+        cast(row)
+    return m
+
+
+def _truth_caster(scene, lidar, truth_map_):
+    """``cast(row)``: one noise-free scan of ``lidar``'s geometry in the true ``scene`` at the true pose ``row``
+    ([t, x, y, theta, ...]) into ``truth_map_`` — the judge's truth, never the robot's."""
+    from lidarnav.robot import RobotState
+    from lidarnav.sensors import packed_for
+    from lidarnav.sensors.lidar import Lidar2D
+
+    clean = Lidar2D(dataclasses.replace(lidar.config, noise_std=0.0, dropout=0.0, seed=0))
+    packed = packed_for(scene)
+
+    def cast(row) -> None:
         st = RobotState(float(row[1]), float(row[2]), float(row[3]), t=float(row[0]))
         scan = clean.read(packed, 0, st)
         x, y, _, yaw = clean.mount.world_origin(st)
-        m.update((x, y, yaw), scan.ranges, scan.angles, scan.range_min, scan.range_max)
-    return m
+        truth_map_.update((x, y, yaw), scan.ranges, scan.angles, scan.range_min, scan.range_max)
+
+    return cast
 
 
 def _on_lattice(a, b) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
@@ -306,6 +318,7 @@ class LocalDetectionRecorder:
         self.snapshots: list[dict] = []
         self.truth = None  # the truth map of the whole drive, once scored
         self._next = self.period  # from one period on: the first scan alone is not a map
+        self._disc_cache = None
 
     def sample(self, t: float, sensed, est_pose) -> None:
         """Keep the robot's view now (``sensed``: its SensedMap; ``est_pose``: its estimated base pose)."""
@@ -316,49 +329,43 @@ class LocalDetectionRecorder:
         fr = frontier_mask(obs, unk, self.config.min_frontier_cells, self.config.min_unknown_width)
         self.snapshots.append({"t": float(t), "pose": tuple(float(v) for v in est_pose),
                                "masks": _resample(obs, unk, fr, sensed.grid.origin, float(sensed.config.resolution),
-                                                  est_pose, self._offsets(float(sensed.config.resolution)))})
+                                                  est_pose, self._disc(float(sensed.config.resolution))[0])})
 
-    def _offsets(self, res: float) -> np.ndarray:
-        n = int(math.ceil(self.radius / res))
-        u = (np.arange(-n, n) + 0.5) * res
-        g = np.stack(np.meshgrid(u, u), axis=-1).reshape(-1, 2)
-        return g[np.hypot(g[:, 0], g[:, 1]) <= self.radius]
+    def _disc(self, res: float) -> tuple[np.ndarray, np.ndarray]:
+        """The robot-frame lattice within ``radius``: (offsets (M, 2) of its cells, row-major; the (2n, 2n) mask
+        they fill), computed once per resolution."""
+        if self._disc_cache is None or self._disc_cache[0] != res:
+            n = int(math.ceil(self.radius / res))
+            u = (np.arange(-n, n) + 0.5) * res
+            gx, gy = np.meshgrid(u, u)
+            keep = np.hypot(gx, gy) <= self.radius
+            self._disc_cache = (res, np.column_stack([gx[keep], gy[keep]]), keep)
+        return self._disc_cache[1], self._disc_cache[2]
 
     def score(self, scene, trajectory: np.ndarray, lidar, sensed_config, bounds) -> dict:
         """Pooled obstacle and frontier P / R / F1 over the snapshots (None without any), the truth map built
         along ``trajectory`` (the simulator's true rows [t, x, y, theta, ...]) up to each snapshot's time; the map
         of the whole drive is left in ``self.truth`` (equal to :func:`truth_map`'s, so it is built once)."""
         from lidarnav.navigation.costmap_layers import SensedMap
-        from lidarnav.robot import RobotState
-        from lidarnav.sensors import packed_for
-        from lidarnav.sensors.lidar import Lidar2D
 
         out = {"snapshots": len(self.snapshots), "radius_m": self.radius, "period_s": self.period}
         tr = np.asarray(trajectory, float)
         if tr.ndim != 2 or tr.shape[1] < 4 or not np.isfinite(tr[:, :4]).all():
             raise ConfigError(f"LocalDetectionRecorder.score: trajectory must be finite rows [t, x, y, theta, ...], "
                               f"got shape {tr.shape}")
-        clean = Lidar2D(dataclasses.replace(lidar.config, noise_std=0.0, dropout=0.0, seed=0))
         truth = SensedMap(sensed_config, bounds=bounds)
-        packed = packed_for(scene)
+        cast = _truth_caster(scene, lidar, truth)
         res = float(sensed_config.resolution)
-        n = int(math.ceil(self.radius / res))
-        offsets = self._offsets(res)
-        u = (np.arange(-n, n) + 0.5) * res
-        gx, gy = np.meshgrid(u, u)
-        keep = np.hypot(gx, gy) <= self.radius  # the disc on the (2n, 2n) lattice, row-major like the offsets
+        offsets, keep = self._disc(res)
         sums = {k: {"det": 0, "true": 0, "hit_det": 0.0, "hit_true": 0.0} for k in ("obstacle", "frontier")}
         k = 0
         for snap in self.snapshots:
             while k < len(tr) and tr[k, 0] <= snap["t"] + 1e-9:
-                st = RobotState(float(tr[k, 1]), float(tr[k, 2]), float(tr[k, 3]), t=float(tr[k, 0]))
-                scan = clean.read(packed, 0, st)
-                x, y, _, yaw = clean.mount.world_origin(st)
-                truth.update((x, y, yaw), scan.ranges, scan.angles, scan.range_min, scan.range_max)
+                cast(tr[k])
                 k += 1
             if k == 0:
                 continue
-            true_pose = tr[k - 1, 1:4]
+            true_pose = tr[k - 1, 1:4]  # the judge reads the truth where the robot truly is (never fed back)
             obs_t, unk_t = np.array(truth.planar_obstacles, bool), np.array(truth.planar_unknown, bool)
             fr_t = frontier_mask(obs_t, unk_t, self.config.min_frontier_cells, self.config.min_unknown_width)
             t_masks = _resample(obs_t, unk_t, fr_t, truth.grid.origin, res, true_pose, offsets)
@@ -371,12 +378,8 @@ class LocalDetectionRecorder:
                 s["true"] += r["true"]
                 s["hit_det"] += (r["precision"] or 0.0) * r["detected"]
                 s["hit_true"] += (r["recall"] or 0.0) * r["true"]
-        while k < len(tr):  # the rest of the drive: ``self.truth`` is then :func:`truth_map`'s map of all of it
-            st = RobotState(float(tr[k, 1]), float(tr[k, 2]), float(tr[k, 3]), t=float(tr[k, 0]))
-            scan = clean.read(packed, 0, st)
-            x, y, _, yaw = clean.mount.world_origin(st)
-            truth.update((x, y, yaw), scan.ranges, scan.angles, scan.range_min, scan.range_max)
-            k += 1
+        for row in tr[k:]:  # the rest of the drive: ``self.truth`` is then :func:`truth_map`'s map of all of it
+            cast(row)
         self.truth = truth
         for name, s in sums.items():
             p = s["hit_det"] / s["det"] if s["det"] else None

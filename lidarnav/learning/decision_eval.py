@@ -71,19 +71,13 @@ def model_outputs(path, missions) -> tuple[str, np.ndarray]:
 
 
 def _metrics(out: np.ndarray, y: np.ndarray) -> dict:
+    from lidarnav.learning.decision_sup import decision_metrics
     from lidarnav.navigation.behaviours import BEHAVIOURS
 
-    z = out - out.max(axis=1, keepdims=True)
-    p = np.exp(z)
-    p /= p.sum(axis=1, keepdims=True)
-    onehot = np.eye(out.shape[1])[y]
     pred = out.argmax(axis=1)
     per = {b: (round(float(np.mean(pred[y == i] == i)), 4) if np.any(y == i) else None)
            for i, b in enumerate(BEHAVIOURS)}  # fmt: skip
-    return {"decisions": int(len(y)), "accuracy": round(float(np.mean(pred == y)), 4),
-            "rmse": round(float(np.sqrt(np.mean((p - onehot) ** 2))), 4),
-            "loss": round(float(-np.mean(np.log(np.maximum(p[np.arange(len(y)), y], 1e-12)))), 4),
-            "per_label_accuracy": per}  # fmt: skip
+    return {**decision_metrics(out, y), "per_label_accuracy": per}
 
 
 def score_decisions(models, data) -> dict:

@@ -18,7 +18,6 @@ Weights: ``decider.pt`` (our format: tensors, the architecture and the feature l
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -87,24 +86,26 @@ def _net(arch: str, n_in: int, hidden: int, n_out: int):
     return Net()
 
 
+def decision_metrics(outputs: np.ndarray, labels: np.ndarray) -> dict:
+    """Decisions, accuracy (argmax = label), RMSE between the softmax of ``outputs`` (N, 3) and the one-hot label,
+    and the cross-entropy of that softmax — the held-out metrics of every decider (also ``eval decisions``)."""
+    out = np.asarray(outputs, np.float64)
+    y = np.asarray(labels, np.int64)
+    z = out - out.max(axis=1, keepdims=True)
+    logp = z - np.log(np.exp(z).sum(axis=1, keepdims=True))
+    p = np.exp(logp)
+    onehot = np.eye(out.shape[1])[y]
+    return {"decisions": int(len(y)), "accuracy": round(float(np.mean(out.argmax(axis=1) == y)), 4),
+            "rmse": round(float(np.sqrt(np.mean((p - onehot) ** 2))), 4),
+            "loss": round(float(-np.mean(logp[np.arange(len(y)), y])), 4)}  # fmt: skip
+
+
 def _metrics(net, missions) -> dict:
     import torch
 
-    n, correct, se, ce = 0, 0, 0.0, 0.0
     with torch.no_grad():
-        for x, y in missions:
-            logits, _ = net(torch.from_numpy(x)[None])
-            logits = logits[0]
-            p = torch.softmax(logits, dim=1)
-            yt = torch.from_numpy(y)
-            correct += int((logits.argmax(dim=1) == yt).sum())
-            onehot = torch.nn.functional.one_hot(yt, p.shape[1]).float()
-            se += float(((p - onehot) ** 2).sum())
-            ce += float(torch.nn.functional.cross_entropy(logits, yt, reduction="sum"))
-            n += len(y)
-    k = 3
-    return {"decisions": n, "accuracy": round(correct / n, 4), "rmse": round(math.sqrt(se / (n * k)), 4),
-            "loss": round(ce / n, 4)}  # fmt: skip
+        outs = [net(torch.from_numpy(x)[None])[0][0].numpy() for x, _ in missions]
+    return decision_metrics(np.concatenate(outs), np.concatenate([y for _, y in missions]))
 
 
 def train_supervised(arch: str, train_paths, val_paths, out, epochs: int = 30, hidden: int = 64, lr: float = 1e-3,

@@ -717,13 +717,11 @@ class CollisionMonitor:
             p = np.asarray(src.points, dtype=np.float64).reshape(-1, 2)
             h = (np.full(len(p), np.inf) if src.heights is None
                  else np.asarray(src.heights, dtype=np.float64).reshape(-1))
-            ok0 = np.all(np.isfinite(p), axis=1)
-            p, h = p[ok0], h[ok0]
-            ok = np.einsum("ij,ij->i", p, p) <= c.max_range**2
+            ok = np.einsum("ij,ij->i", p, p) <= c.max_range**2  # NaN / inf points compare False: dropped too
             p, h = p[ok], h[ok]
             age = t - src.stamp
             if src.lead is not None and len(p):
-                age = age + np.asarray(src.lead, dtype=np.float64).reshape(-1)[ok0][ok]
+                age = age + np.asarray(src.lead, dtype=np.float64).reshape(-1)[ok]
             if c.base_shift_correction and np.any(age > 0) and (v != 0.0 or w != 0.0):
                 p = shift_to_now(p, np.maximum(age, 0.0), v, w)
             out.append(p)
