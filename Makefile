@@ -29,7 +29,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check lidarnav tests benchmarks
 
 test: $(STAMP) lint
-	$(BIN)/python -m pytest -n 2 tests
+	$(BIN)/python -m pytest -n 2 --durations=25 tests
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_sim.py

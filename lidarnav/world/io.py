@@ -12,7 +12,7 @@ from pathlib import Path
 import yaml
 
 from lidarnav.errors import GeometryError, WorldFileError
-from lidarnav.fileio import atomic_write_text
+from lidarnav.fileio import atomic_write_text, yaml_safe_dump, yaml_safe_load
 from lidarnav.world.scene import DEFAULT_MATERIALS, Material, Region, Scene, Solid
 
 
@@ -20,7 +20,7 @@ def scene_to_text(scene: Scene, fmt: str = "yaml") -> str:
     d = scene.to_dict()
     if fmt == "json":
         return json.dumps(d, indent=1) + "\n"
-    return yaml.safe_dump(d, sort_keys=False, default_flow_style=None, width=120)
+    return yaml_safe_dump(d, sort_keys=False, default_flow_style=None, width=120)
 
 
 def save_scene(scene: Scene, path) -> Path:
@@ -124,7 +124,7 @@ def load_scene(path) -> Scene:
     except UnicodeDecodeError as e:
         raise WorldFileError(path, "<file>", f"not UTF-8 text (byte {e.start})") from e
     try:
-        d = json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
+        d = json.loads(text) if path.suffix.lower() == ".json" else yaml_safe_load(text)
     except (yaml.YAMLError, json.JSONDecodeError) as e:
         raise WorldFileError(path, "<syntax>", str(e).replace("\n", " ")) from e
     return scene_from_dict(d, path)
