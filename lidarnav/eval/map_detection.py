@@ -392,10 +392,4 @@ class LocalDetectionRecorder:
 
 def record_local_detection(nav, recorder: LocalDetectionRecorder) -> None:
     """Make ``nav`` offer ``recorder`` its map and pose estimate after each sensing step (the judge's hook)."""
-    sense = nav.sense
-
-    def sense_and_keep(scan, reset: bool = False, cloud=None, depth=None) -> None:
-        sense(scan, reset=reset, cloud=cloud, depth=depth)
-        recorder.sample(float(nav.sim.state.t), nav.sensed, nav.localizer.pose)
-
-    nav.sense = sense_and_keep
+    nav.observers.append(lambda n, reset: recorder.sample(float(n.sim.state.t), n.sensed, n.localizer.pose))

@@ -166,15 +166,12 @@ def _aim_pantilt(nav, scene, goal, seed: int):
     from lidarnav.sensors import PanTiltCamera
 
     aimer = LandmarkAimer(PanTiltCamera(), scene_landmarks(scene), seed=seed)
-    sense = nav.sense
 
-    def sense_and_aim(scan, reset: bool = False, cloud=None, depth=None) -> None:
-        sense(scan, reset=reset, cloud=cloud, depth=depth)
-        tl = getattr(nav, "target_log", None)
-        target = getattr(nav, "_target", None) or (tuple(tl[-1][1:3]) if tl else (goal.x, goal.y))
-        aimer.step(float(nav.sim.state.t), nav.sim.packed, nav.sim.state, nav.localizer.pose, target)
+    def aim(n, reset: bool) -> None:
+        target = n.current_frontier or (goal.x, goal.y)
+        aimer.step(float(n.sim.state.t), n.sim.packed, n.sim.state, n.localizer.pose, target)
 
-    nav.sense = sense_and_aim
+    nav.observers.append(aim)
     return aimer
 
 

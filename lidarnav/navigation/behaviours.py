@@ -127,7 +127,6 @@ class BehaviourNavigator(Navigator):
         self.behaviour = "normal"
         self.decisions: list[tuple[float, str, DecisionFeatures]] = []
         self._next_decision = 0.0
-        self._target = None
         self._last_obs: dict = {}  # the latest observation (its odometry reading gives the measured twist)
         reset, step = self.sim.reset, self.sim.step
 

@@ -136,7 +136,6 @@ class FrontierNavigator(Navigator):
         if self.config.map != "sensed":
             raise ConfigError("FrontierNavigator explores the map it builds: NavigatorConfig.map must be 'sensed'")
         self.frontier = frontier if isinstance(frontier, FrontierConfig) else FrontierConfig(**(frontier or {}))
-        self._target: tuple[float, float] | None = None
         self.target_log: list[tuple[float, float, float, str]] = []
 
     def run(self, start, goal, frames=None, frame_every: int = 5):
@@ -221,10 +220,4 @@ class CoverageRecorder:
 
 def record_coverage(nav: Navigator, recorder: CoverageRecorder) -> None:
     """Make ``nav`` sample ``recorder`` after each sensing step (the judge's hook: nothing flows back)."""
-    sense = nav.sense
-
-    def sense_and_record(scan, reset: bool = False, cloud=None, depth=None) -> None:
-        sense(scan, reset=reset, cloud=cloud, depth=depth)
-        recorder.sample(float(nav.sim.state.t), nav.sensed, force=reset)
-
-    nav.sense = sense_and_record
+    nav.observers.append(lambda n, reset: recorder.sample(float(n.sim.state.t), n.sensed, force=reset))

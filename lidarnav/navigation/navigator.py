@@ -189,6 +189,10 @@ class Navigator:
         self._collision_speed = 0.0
         self._scan_t = -math.inf
         self._sweep_t = -math.inf
+        self._target: tuple[float, float] | None = None  # a frontier the navigator heads for instead of the goal
+        # the judge's hooks, called as observer(nav, reset) after every sensing step (coverage, detection scores,
+        # the pan-tilt aimer): they read the navigator; nothing they return flows back into the drive
+        self.observers: list = []
 
     # -- pieces ---------------------------------------------------------------------------------
     @property
@@ -205,9 +209,20 @@ class Navigator:
         m = self.lidar.mount
         return scan_points_base(scan, (m.x, m.y, m.yaw))
 
+    @property
+    def current_frontier(self) -> tuple[float, float] | None:
+        """The frontier the navigator heads for now instead of the goal (None: the goal itself)."""
+        return self._target
+
     def sense(self, scan, reset: bool = False, cloud=None, depth=None) -> None:
         """Localise with this step's odometry and scan, then put the scan (and the 3D sweep ``cloud``, the depth
-        frame ``depth``) into the robot's map at the pose estimated for the scan's time stamp."""
+        frame ``depth``) into the robot's map at the pose estimated for the scan's time stamp; then the
+        ``observers``."""
+        self._sense(scan, reset, cloud, depth)
+        for observer in self.observers:
+            observer(self, reset)
+
+    def _sense(self, scan, reset: bool, cloud, depth) -> None:
         st = self.sim.state
         if self.config.scan_median > 1:
             scan = filter_scan(scan, self.config.scan_median)
