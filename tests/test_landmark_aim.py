@@ -7,12 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from lidarnav.errors import ConfigError
+from lidarnav.errors import ConfigError, MatchError
 from lidarnav.navigation.landmark_aim import (
     AimConfig,
     LandmarkAimer,
     camera_base_pose,
     detect_landmarks,
+    refine_planar,
     scene_landmarks,
 )
 from lidarnav.robot import RobotState
@@ -82,3 +83,42 @@ def test_the_aimer_points_the_camera_at_the_goal_from_its_landmark_pose():
     assert aimer.step(3.6, packed_for(sc), st, wrong, goal) is None  # before the next period
     with pytest.raises(ConfigError):
         AimConfig(min_landmarks=4)
+
+
+def test_the_planar_refinement_converges_and_its_covariance_predicts_its_error():
+    sc = _street()
+    cam = PanTiltCamera()
+    cam.command(math.radians(10.0), math.radians(5.0))
+    cam.advance(10.0)
+    st = RobotState(1.0, 0.3, 0.1)
+    lm = scene_landmarks(sc)
+    X, uv = detect_landmarks(cam, packed_for(sc), st, lm, AimConfig(pixel_noise=0.0), np.random.default_rng(0))
+    pose, cov, sigma = refine_planar(cam, X, uv, (1.3, 0.0, 0.2))  # 0.42 m and 5.7 deg off
+    assert math.hypot(pose[0] - 1.0, pose[1] - 0.3) < 1e-4 and abs(pose[2] - 0.1) < 1e-5 and sigma < 1e-3
+    # with 0.5 px noise: the predicted position sd is the size of the actual error (RMS over 40 draws within x2)
+    errs, sds = [], []
+    for k in range(40):
+        Xn, uvn = detect_landmarks(cam, packed_for(sc), st, lm, AimConfig(pixel_noise=0.5), np.random.default_rng(k))
+        p, c, _ = refine_planar(cam, Xn, uvn, (1.3, 0.0, 0.2))
+        errs.append(math.hypot(p[0] - 1.0, p[1] - 0.3))
+        sds.append(math.sqrt(c[0, 0] + c[1, 1]))
+    rms, sd = math.sqrt(np.mean(np.square(errs))), float(np.median(sds))
+    assert 0.5 * sd < rms < 2.0 * sd
+    with pytest.raises(MatchError, match=">= 2 landmarks"):
+        refine_planar(cam, X[:1], uv[:1], (1.0, 0.3, 0.1))
+
+
+def test_a_fix_on_distant_landmarks_is_not_trusted_over_the_robots_estimate():
+    sc = Scene(bounds=(-2.0, -30.0, 60.0, 30.0))
+    for i in range(8):  # eight poles 25-31 m ahead: seen, fitted within the pixel limit, but a poor position fix
+        sc.add(Solid.circle(25.0 + 3.0 * (i % 3), -7.0 + 2.0 * i, 0.1, 0.0, 3.0 + 0.5 * (i % 2), "metal", f"pole{i}"))
+    st = RobotState(0.0, 0.0, 0.0, t=0.0)
+    own = (0.05, -0.05, 0.01)
+    rows = {}
+    for refine in (True, False):
+        aimer = LandmarkAimer(PanTiltCamera(), scene_landmarks(sc), AimConfig(planar_refine=refine), seed=3)
+        rows[refine] = aimer.step(0.0, packed_for(sc), st, own, (45.0, 0.0))
+    assert rows[False]["source"] == "landmarks" and rows[False]["landmarks"] >= 6
+    assert rows[False]["pose_error_m"] > 0.2  # the fix it would have used (measured 0.40 m)
+    assert rows[True]["source"] == "robot estimate" and rows[True]["landmarks"] == rows[False]["landmarks"]
+    assert rows[True]["position_sd_m"] > 0.2  # predicted 0.50 m: the reason it was not used

@@ -12,9 +12,15 @@ Paper 001's robot recovers its camera's pose from known landmarks by the normali
 - **pose** (:func:`camera_base_pose`): ``pose_from_known_k`` (the intrinsics calibrated) or ``dlt_calibrate``
   (unknown K: eqs. 10–16 in full) on ≥ ``min_landmarks`` detections, then :func:`base_pose_from_camera` with the
   extrinsics at the frame's pan and tilt; a fit worse than ``max_rmse_px`` is refused;
-- **aim** (:class:`LandmarkAimer`): every ``period`` s the camera's pose estimate (or, with too few landmarks, the
-  robot's own estimate) turns the joints towards the target with :meth:`PanTiltCamera.aim`; the judge's view
-  ``aim_error`` is the angle between the true optical axis and the true direction to the target.
+- **expected error** (:func:`refine_planar`, with ``planar_refine``): the robot is planar and its camera's height,
+  pan and tilt are known, so the base pose has three unknowns, not six — Gauss–Newton on the reprojection error over
+  (x, y, yaw) from the DLT pose, and its covariance σ̂² (JᵀJ)⁻¹ (σ̂ the fit's own residual); the landmark pose is
+  used only when its predicted position standard deviation is under ``max_position_sd`` m, since on a street of
+  distant poles most fixes are worse than the robot's own estimate (session 21: median predicted 0.28 m, the
+  prediction within ~10 % of the actual error; ``out/diag/lm3dof.py``);
+- **aim** (:class:`LandmarkAimer`): every ``period`` s the camera's pose estimate (or, with too few landmarks or an
+  uncertain fit, the robot's own estimate) turns the joints towards the target with :meth:`PanTiltCamera.aim`; the
+  judge's view ``aim_error`` is the angle between the true optical axis and the true direction to the target.
 
 The true state enters only where the simulator renders the frame and where the judge measures the errors.
 """
@@ -28,7 +34,7 @@ import numpy as np
 
 from lidarnav.errors import ConfigError, MatchError
 
-__all__ = ["AimConfig", "LandmarkAimer", "camera_base_pose", "detect_landmarks", "scene_landmarks"]
+__all__ = ["AimConfig", "LandmarkAimer", "camera_base_pose", "detect_landmarks", "refine_planar", "scene_landmarks"]
 
 
 @dataclass(frozen=True)
@@ -40,12 +46,14 @@ class AimConfig:
     max_rmse_px: float = 3.0
     known_k: bool = True  # the camera calibrated (pose_from_known_k); False: dlt_calibrate (K unknown)
     target_height: float = 0.5  # m above the floor: where on the target the camera points
+    planar_refine: bool = True  # refine over (x, y, yaw) and use the fix only when its predicted error is small
+    max_position_sd: float = 0.1  # m: the largest predicted position standard deviation of a fix that is used
 
     def __post_init__(self) -> None:
         if not (self.period > 0 and self.pixel_noise >= 0 and self.depth_tol >= 0 and self.min_landmarks >= 6
-                and self.max_rmse_px > 0 and math.isfinite(self.target_height)):
+                and self.max_rmse_px > 0 and math.isfinite(self.target_height) and self.max_position_sd > 0):
             raise ConfigError("AimConfig needs period > 0, pixel_noise >= 0, depth_tol >= 0, min_landmarks >= 6 "
-                              "(the DLT's minimum) and max_rmse_px > 0")
+                              "(the DLT's minimum), max_rmse_px > 0 and max_position_sd > 0")
 
 
 def scene_landmarks(scene, prefixes=("pole",), low: float = 1.0, below_top: float = 0.05) -> np.ndarray:
@@ -114,6 +122,45 @@ def camera_base_pose(cam, X: np.ndarray, uv: np.ndarray, config: AimConfig):
     return base_pose_from_camera(cp.R, cp.t, cam.extrinsics()), cp.rmse_px
 
 
+def _project(cam, pose, X: np.ndarray) -> np.ndarray:
+    T = _world_to_optical(cam, pose)
+    pc = X @ T[:3, :3].T + T[:3, 3]
+    K = cam.intrinsics()
+    return (pc[:, :2] / pc[:, 2:3]) @ K[:2, :2].T + K[:2, 2]
+
+
+def refine_planar(cam, X: np.ndarray, uv: np.ndarray, pose0, iterations: int = 10):
+    """Gauss–Newton on the reprojection error over the base pose (x, y, yaw) alone (the camera's height, pan and
+    tilt known), from ``pose0``; returns (pose, 3 × 3 covariance σ̂² (JᵀJ)⁻¹, σ̂ px) — σ̂ the fit's residual with
+    2N − 3 degrees of freedom. ``MatchError`` for fewer than 2 landmarks or a singular geometry."""
+    X = np.asarray(X, float).reshape(-1, 3)
+    uv = np.asarray(uv, float).reshape(-1, 2)
+    if len(X) < 2 or len(uv) != len(X):
+        raise MatchError(f"refine_planar needs >= 2 landmarks with a pixel each, got {len(X)} and {len(uv)}")
+    p = np.asarray(pose0, float).copy()
+    steps = (1e-5, 1e-5, 1e-6)
+    J = np.empty((2 * len(X), 3))
+    for _ in range(iterations):
+        r = (uv - _project(cam, p, X)).ravel()
+        for k, h in enumerate(steps):
+            q = p.copy()
+            q[k] += h
+            J[:, k] = (_project(cam, q, X).ravel() - (uv.ravel() - r)) / h
+        if not np.isfinite(J).all():
+            raise MatchError("refine_planar: a landmark projects behind the camera")
+        dp = np.linalg.lstsq(J, r, rcond=None)[0]
+        p += dp
+        if np.abs(dp).max() < 1e-8:
+            break
+    r = (uv - _project(cam, p, X)).ravel()
+    s2 = float(r @ r) / max(len(r) - 3, 1)
+    JtJ = J.T @ J
+    if not np.isfinite(JtJ).all() or np.linalg.cond(JtJ) > 1e12:
+        raise MatchError("refine_planar: the landmarks do not fix the pose (singular geometry)")
+    return (float(p[0]), float(p[1]), math.atan2(math.sin(p[2]), math.cos(p[2]))), s2 * np.linalg.inv(JtJ), \
+        math.sqrt(s2)
+
+
 class LandmarkAimer:
     """Points ``cam`` (a :class:`~lidarnav.sensors.pantilt.PanTiltCamera`) at a target every ``period`` s from the
     camera's landmark pose (or the robot's estimate when that fails); ``log`` rows for the judge."""
@@ -133,6 +180,15 @@ class LandmarkAimer:
         self.cam.advance(t)
         X, uv = detect_landmarks(self.cam, packed, true_state, self.landmarks, c, self.rng)
         pose, info = camera_base_pose(self.cam, X, uv, c)
+        sd = None
+        if pose is not None and c.planar_refine:
+            try:
+                pose, cov, _ = refine_planar(self.cam, X, uv, pose)
+                sd = math.sqrt(max(cov[0, 0] + cov[1, 1], 0.0))
+            except MatchError:
+                pose = None
+            if pose is not None and not sd <= c.max_position_sd:
+                pose = None
         source = "landmarks" if pose is not None else "robot estimate"
         use = pose if pose is not None else tuple(float(v) for v in est_pose)
         target = (float(target_xy[0]), float(target_xy[1]), c.target_height)
@@ -141,6 +197,7 @@ class LandmarkAimer:
                "pose_error_m": (round(math.hypot(pose[0] - true_state.x, pose[1] - true_state.y), 4)
                                 if pose is not None else None),
                "rmse_px": round(float(info), 3) if pose is not None else None,
+               "position_sd_m": round(sd, 4) if sd is not None else None,
                "aim_error_deg": round(self.aim_error(true_state, target), 3)}  # fmt: skip
         self.log.append(row)
         return row
