@@ -10,7 +10,8 @@ import pytest
 
 from lidarnav.errors import ConfigError
 from lidarnav.planning.base import Controller, Goal, Observation, make_controller
-from lidarnav.planning.dwa import DWA, DWAConfig, _polyline_distance, dynamic_window, scan_points_base
+from lidarnav.planning.dwa import DWA, DWAConfig, dynamic_window, scan_points_base
+from lidarnav.planning.dwa_kernels import _polyline_distance
 from lidarnav.planning.pid import PID, FirstOrderMotors, WheelPIDController, step_response
 from lidarnav.planning.pure_pursuit import RegulatedPurePursuit, RegulatedPurePursuitConfig, carrot_on_path
 from lidarnav.robot import Command, preset

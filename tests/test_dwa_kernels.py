@@ -14,16 +14,8 @@ from hypothesis import strategies as st
 from scipy import ndimage
 
 from lidarnav.planning.base import Goal, Observation
-from lidarnav.planning.dwa import (
-    DWA,
-    _edt_cells,
-    _linspace,
-    _point_distance_grid,
-    _window_samples,
-    navigation_function,
-    scan_points_base,
-    sweep_clearance,
-)
+from lidarnav.planning.dwa import DWA, navigation_function, scan_points_base, sweep_clearance
+from lidarnav.planning.dwa_kernels import _edt_cells, _linspace, _point_distance_grid, _window_samples
 from lidarnav.sensors.base import Mount
 from lidarnav.sensors.lidar import LaserScan, Lidar2D
 from lidarnav.sim.simulator import Simulator

@@ -33,7 +33,7 @@ import numpy as np
 
 from lidarnav.errors import ConfigError
 from lidarnav.planning.base import Controller, Goal, Observation, make_controller, register_controller
-from lidarnav.planning.dwa import ControllerConfig, resolve_config, resolve_robot
+from lidarnav.planning.controller_common import ControllerConfig, resolve_config, resolve_robot
 from lidarnav.robot import Command
 
 __all__ = ["PID", "FirstOrderMotors", "PIDConfig", "WheelPIDConfig", "WheelPIDController", "step_response"]

@@ -41,15 +41,15 @@ import numpy as np
 
 from lidarnav.errors import ConfigError
 from lidarnav.planning.base import Goal, Observation, register_controller
-from lidarnav.planning.dwa import (
+from lidarnav.planning.controller_common import (
     ControllerConfig,
     PathTracker,
     checked_inputs,
     resolve_config,
     resolve_robot,
     scan_points_base,
-    sweep_clearance,
 )
+from lidarnav.planning.dwa_kernels import sweep_clearance
 from lidarnav.robot import Command, RobotConfig
 
 __all__ = ["RegulatedPurePursuit", "RegulatedPurePursuitConfig", "carrot_on_path"]
