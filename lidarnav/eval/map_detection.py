@@ -31,6 +31,7 @@ import numpy as np
 from scipy import ndimage
 
 from lidarnav.errors import ConfigError
+from lidarnav.world.edt import distance_to
 
 __all__ = ["DetectionConfig", "LocalDetectionRecorder", "evaluate", "evaluate_episode", "frontier_mask", "planar_layer",
            "prf", "record_local_detection", "score_maps", "truth_map"]
@@ -88,10 +89,10 @@ def prf(detected: np.ndarray, truth: np.ndarray, resolution: float, tolerance: f
         return out
     tol = float(tolerance) + 1e-9
     if n_det:
-        d_truth = ndimage.distance_transform_edt(~truth) * resolution if n_true else np.full(truth.shape, np.inf)
+        d_truth = distance_to(truth, resolution) if n_true else np.full(truth.shape, np.inf)
         out["precision"] = float(np.count_nonzero(detected & (d_truth <= tol))) / n_det
     if n_true:
-        d_det = ndimage.distance_transform_edt(~detected) * resolution if n_det else np.full(truth.shape, np.inf)
+        d_det = distance_to(detected, resolution) if n_det else np.full(truth.shape, np.inf)
         out["recall"] = float(np.count_nonzero(truth & (d_det <= tol))) / n_true
     p, r = out["precision"], out["recall"]
     if p is None or r is None:  # nothing claimed but something to find, or only false alarms

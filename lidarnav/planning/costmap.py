@@ -26,9 +26,9 @@ import math
 from typing import Literal
 
 import numpy as np
-from scipy import ndimage
 
 from lidarnav.errors import ConfigError
+from lidarnav.world.edt import distance_to
 from lidarnav.world.grid import OccupancyGrid, rasterize
 
 FREE_SPACE = 0
@@ -148,7 +148,7 @@ class Costmap:
         if self.inflate_unknown and self.unknown_policy == "lethal":
             sources = sources | self._unknown
         if sources.any():
-            dist = ndimage.distance_transform_edt(~sources) * self.resolution
+            dist = distance_to(sources, self.resolution)
             inflated = inflation_cost(dist, self.inscribed_radius, self.inflation_radius, self.cost_scaling_factor)
         else:
             inflated = np.zeros(sources.shape, dtype=np.uint8)

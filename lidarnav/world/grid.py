@@ -14,6 +14,7 @@ import numpy as np
 from scipy import ndimage
 
 from lidarnav.errors import ConfigError
+from lidarnav.world.edt import distance_to
 
 
 @dataclass
@@ -68,14 +69,14 @@ class OccupancyGrid:
             return OccupancyGrid(self.data.copy(), self.resolution, self.origin)
         if not self.data.any():
             return OccupancyGrid(self.data.copy(), self.resolution, self.origin)
-        dist = ndimage.distance_transform_edt(~self.data) * self.resolution
+        dist = distance_to(self.data, self.resolution)
         return OccupancyGrid(dist <= radius, self.resolution, self.origin)
 
     def distance_field(self) -> np.ndarray:
         """Distance (m) from each free cell centre to the nearest occupied cell centre."""
         if not self.data.any():
             return np.full(self.data.shape, np.inf)
-        return ndimage.distance_transform_edt(~self.data) * self.resolution
+        return distance_to(self.data, self.resolution)
 
     def components(self) -> np.ndarray:
         """Labels of 8-connected free components (0 = occupied)."""
