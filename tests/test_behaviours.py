@@ -161,9 +161,17 @@ def test_supervised_baselines_train_on_traced_missions_and_decide(tmp_path):
                             trace=True, explore_eps=0.5)
     r = train[0]
     assert r["world_seed"] < 10**9 and len(r["trace"]) == r["decisions"] >= 3
-    assert any(c != "normal" for _, _, c in r["trace"])  # the random share took other behaviours
+    assert any(t[2] != "normal" for t in r["trace"])  # the random share took other behaviours
+    # each decision carries its time and the judge's goal distance, coverage and clearance; the end too
+    ts = [t[3] for t in r["trace"]]
+    assert all(len(t) == 7 for t in r["trace"]) and ts == sorted(ts) and len(r["trace_end"]) == 4
+    assert r["trace_end"][1] == pytest.approx(r["goal_error_m"], abs=2e-3) and r["trace_end"][2] <= 1.0
     tp = tmp_path / "train.jsonl"
     tp.write_text(json.dumps(r) + "\n")
+    from lidarnav.learning.rl.decision_offline import mission_transitions
+
+    tr = mission_transitions([tp])  # the offline DQN's transitions from the same record
+    assert len(tr["reward"]) == r["decisions"] and tr["terminated"][-1] == (r["outcome"] != "timeout")
     (x, y), = load_missions([tp])
     assert x.shape == (r["decisions"], 8 + 16 + 3) and set(y.tolist()) <= {0, 1, 2}
     f = DecisionFeatures(0.0, 5.0, 0.3, 0.2, 0.0, 1.5, (0.1,) * 8, (0.5,) * 8, False, 2.0, "normal")

@@ -51,6 +51,34 @@ def train_decision_cmd(
     typer.echo(json.dumps(prov))
 
 
+@train_app.command("decision-offline")
+def train_decision_offline_cmd(
+    data: list[Path] = typer.Option(..., "--data", help="eval 3dmrm --trace record files (with the judge's values)"),
+    out: Path = typer.Option(..., "--out", help="directory for decision.pt, log.csv and provenance.json"),
+    gradient_steps: int = typer.Option(20000, "--gradient-steps", help="TD updates in all"),
+    seed: int = typer.Option(0, "--seed", min=0),
+    gamma: float = typer.Option(0.97, "--gamma"),
+    target_update: int = typer.Option(250, "--target-update", help="updates between target-network copies"),
+    pretrain_epochs: int = typer.Option(200, "--pretrain-epochs", help="DQfD: margin-loss epochs before training"),
+    demo_weight: float = typer.Option(1.0, "--demo-weight", help="DQfD: the margin loss's weight in each update"),
+    json_only: bool = typer.Option(False, "--json", help="print only the provenance JSON"),
+) -> None:
+    """Paper 001's deep-Q decision maker from logged missions (SB3's DQN updates with DQfD's margin loss on a
+    replay buffer of the missions' transitions; no simulation); the last line is the provenance."""
+    import sys
+
+    from lidarnav.learning.rl.decision_offline import train_decision_offline
+
+    try:
+        prov = train_decision_offline(out, data, gradient_steps, seed, gamma=gamma,
+                                      target_update_interval=target_update, demo_weight=demo_weight,
+                                      pretrain_epochs=pretrain_epochs, command=" ".join(["lidarnav", *sys.argv[1:]]),
+                                      echo=(lambda *_: None) if json_only else typer.echo)  # fmt: skip
+    except LidarnavError as e:
+        _fail(e)
+    typer.echo(json.dumps(prov))
+
+
 @train_app.command("decision-sup")
 def train_decision_sup_cmd(
     arch: str = typer.Option("dnn", "--arch", help="dnn | rnn | lstm"),

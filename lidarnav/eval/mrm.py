@@ -27,6 +27,7 @@ decisions equal to the label (Table 1's third column). Summary means are over ep
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -78,7 +79,16 @@ def mrm_task(spec: dict) -> dict:
     bc = BehaviourConfig(**spec.get("behaviour", {}))
     decider = spec["decider"]
     labels: list[tuple[str, str]] = []  # (choice, oracle label) per decision
-    trace: list | None = [] if spec.get("trace") else None  # [features vector, oracle label, choice] per decision
+    # per decision: [features vector, oracle label, choice, t, and the judge's true goal distance, coverage and
+    # clearance] — the last four give an offline DQN its rewards (learning/rl/decision_offline.py)
+    trace: list | None = [] if spec.get("trace") else None
+
+    def _judge(n) -> list[float]:
+        st = n.sim.state
+        c = cov.coverage(n.sensed) if n.sensed is not None else 0.0
+        return [round(float(st.t), 2), round(math.hypot(scene.goal.center[0] - st.x, scene.goal.center[1] - st.y), 4),
+                round(float(c), 5), round(float(n.clearance_now()), 4)]  # fmt: skip
+
     if decider == "frontier":
         nav = FrontierNavigator(scene, robot, cfg, int(spec["seed"]), frontier=bc.frontier)
         plan = nav.plan
@@ -117,7 +127,7 @@ def mrm_task(spec: dict) -> dict:
                 choice = str(rng.choice(BEHAVIOURS))
             labels.append((choice, label))
             if trace is not None:
-                trace.append([[round(float(x), 4) for x in f.vector()], label, choice])
+                trace.append([[round(float(x), 4) for x in f.vector()], label, choice, *_judge(holder["nav"])])
             return choice
 
         nav = BehaviourNavigator(scene, robot, cfg, int(spec["seed"]), decider=decide, behaviour=bc)
@@ -153,7 +163,7 @@ def mrm_task(spec: dict) -> dict:
            for k in ("obstacle", "frontier") for m in PRF},
         "local_snapshots": loc["snapshots"],
         **_aim_summary(aimer.log),
-        **({"trace": trace} if trace is not None else {}),
+        **({"trace": trace, "trace_end": _judge(nav)} if trace is not None else {}),
         "wall_s": round(time.perf_counter() - t0, 2),
     }  # fmt: skip
 
