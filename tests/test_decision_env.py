@@ -138,27 +138,11 @@ def test_pretrain_fits_the_demonstrations():
         pretrain_qnet(net, x, y, margin=0.0)
 
 
-def _demo_file(path, n_missions=3, steps=20, seed=0):
-    import json
-
-    from lidarnav.navigation.behaviours import BEHAVIOURS, FEATURES_DIM
-
-    rng = np.random.default_rng(seed)
-    with open(path, "w") as fh:
-        for _ in range(n_missions):
-            tr = []
-            for _ in range(steps):
-                f = rng.normal(size=FEATURES_DIM).round(4).tolist()
-                tr.append([f, BEHAVIOURS[int(f[0] > 0) + int(f[1] > 1)], "normal"])
-            fh.write(json.dumps({"task": "t", "trace": tr}) + "\n")
-    return path
-
-
-def test_train_decision_with_demonstrations_is_dqfd_and_resumes_only_with_the_same_ones(tmp_path):
+def test_train_decision_with_demonstrations_is_dqfd_and_resumes_only_with_the_same_ones(tmp_path, traces):
     from lidarnav.errors import CheckpointError
     from lidarnav.learning.rl.decision_dqn import train_decision
 
-    demos = [_demo_file(tmp_path / "demo.jsonl")]
+    demos = [traces(tmp_path / "demo.jsonl", n_missions=3, steps=20, rule=lambda f: int(f[0] > 0) + int(f[1] > 1))]
     out = tmp_path / "dqfd"
     prov = train_decision(out, timesteps=10, kinds=("office",), seed=1, lidar3d=False, hidden=(16, 16),
                           echo=lambda *_: None, demos=demos, pretrain_epochs=30)

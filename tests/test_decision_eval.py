@@ -11,19 +11,7 @@ from typer.testing import CliRunner
 from lidarnav.errors import CheckpointError
 from lidarnav.eval.il_compare import mcnemar_p
 from lidarnav.learning.decision_eval import score_decisions
-from lidarnav.navigation.behaviours import BEHAVIOURS, FEATURES_DIM
-
-
-def _traces(path, n_missions=4, steps=30, seed=0):
-    rng = np.random.default_rng(seed)
-    with open(path, "w") as fh:
-        for _ in range(n_missions):
-            tr = []
-            for _ in range(steps):
-                f = rng.normal(size=FEATURES_DIM).round(4)
-                tr.append([f.tolist(), BEHAVIOURS[int(f[0] > 0) + int(f[0] > 1)], "normal"])
-            fh.write(json.dumps({"task": "t", "trace": tr}) + "\n")
-    return path
+from lidarnav.navigation.behaviours import FEATURES_DIM
 
 
 def _rule_qnet(path):
@@ -45,11 +33,11 @@ def _rule_qnet(path):
     return path
 
 
-def test_models_are_paired_on_the_same_decisions(tmp_path):
+def test_models_are_paired_on_the_same_decisions(tmp_path, traces):
     from lidarnav.learning.decision_sup import train_supervised
 
-    val = _traces(tmp_path / "val.jsonl", seed=1)
-    train = _traces(tmp_path / "train.jsonl", n_missions=8, seed=2)
+    val = traces(tmp_path / "val.jsonl", seed=1)
+    train = traces(tmp_path / "train.jsonl", n_missions=8, seed=2)
     train_supervised("dnn", [train], [train], tmp_path / "dnn", epochs=3, seed=0)
     q = _rule_qnet(tmp_path / "rule.pt")
     res = score_decisions([q, tmp_path / "dnn"], [val])
@@ -65,10 +53,10 @@ def test_models_are_paired_on_the_same_decisions(tmp_path):
     assert 0 <= res["majority"]["accuracy"] <= 1
 
 
-def test_bad_models_and_the_cli(tmp_path):
+def test_bad_models_and_the_cli(tmp_path, traces):
     from lidarnav.cli import app
 
-    val = _traces(tmp_path / "val.jsonl")
+    val = traces(tmp_path / "val.jsonl")
     with pytest.raises(CheckpointError, match="no decision.pt"):
         score_decisions([tmp_path], [val])
     bad = tmp_path / "x.pt"
