@@ -1,6 +1,7 @@
 """One table from one or more ``lidarnav eval faults --out DIR`` runs (e.g. the controllers split over processes).
 
     python benchmarks/faults_report.py DIR [DIR ...] [--off OFFDIR ...]
+    python benchmarks/faults_report.py --pair ONDIR OFFDIR [--pair ONDIR OFFDIR ...]
 
 Each DIR's finished cells (``DIR/cells/C__F.json``, written as each cell completes, so a run still going or cut
 short counts what it finished) are read; the runs must share seed, episodes and safety (checked). Prints a markdown
@@ -9,6 +10,9 @@ with the Wilson 95 % upper bound (0 collisions in n episodes is not "never": it 
 the collisions' faults; the last line is one JSON object. ``--off``: the runs without the monitor on the same
 episodes (same seed, episodes and kinds, checked): the monitor's price on each controller's ``none`` cell, paired
 episode by episode (the same world, start and goal, checked), with the discordant counts and McNemar's exact p.
+``--pair``: the price alone, pooled over several seeds — each pair is a run with and one without the monitor on
+the same episodes (checked as above); per controller the paired episodes of every pair are added up (McNemar on
+the pooled discordant counts). The last line is one JSON object ``{"pooled": [...], "pairs": [...]}``.
 """
 
 from __future__ import annotations
@@ -67,12 +71,63 @@ def paired_price(on: list[dict], off: list[dict]) -> dict:
             "collisions_off": sum(b[e]["outcome"] == "collision" for e in common)}  # fmt: skip
 
 
+def pooled_price(pairs: list[tuple[Path, Path]]) -> dict:
+    """The monitor's price per controller over several (on, off) run pairs, each on its own episodes."""
+    from lidarnav.eval.il_compare import mcnemar_p
+
+    per: dict[str, list[dict]] = {}
+    seeds = []
+    for on_dir, off_dir in pairs:
+        on, s_on = load_cells([on_dir])
+        off, s_off = load_cells([off_dir])
+        same = ("seed", "episodes", "kinds")
+        if any(s_on.get(k) != s_off.get(k) for k in same) or not s_on.get("config", {}).get("safety") or \
+                s_off.get("config", {}).get("safety"):
+            raise SystemExit(f"--pair {on_dir} {off_dir}: not a run with and one without the monitor on the same "
+                             f"episodes ({[s_on.get(k) for k in same]} vs {[s_off.get(k) for k in same]})")
+        seeds.append(s_on.get("seed"))
+        for (c, f), recs in on.items():
+            if f == "none" and (c, "none") in off:
+                per.setdefault(c, []).append({"seed": s_on.get("seed"), **paired_price(recs, off[(c, "none")])})
+    if len(set(seeds)) != len(seeds):
+        raise SystemExit(f"--pair: seed given twice ({seeds}): the pairs must be different episodes")
+    pooled = []
+    for c, rows in per.items():
+        n = sum(r["episodes"] for r in rows)
+        on_s = sum(round(r["success_on"] * r["episodes"]) for r in rows)
+        off_s = sum(round(r["success_off"] * r["episodes"]) for r in rows)
+        a, b = sum(r["only_on"] for r in rows), sum(r["only_off"] for r in rows)
+        pooled.append({"controller": c, "seeds": [r["seed"] for r in rows], "episodes": n,
+                       "success_on": round(on_s / n, 4), "success_off": round(off_s / n, 4),
+                       "price_points": round(100.0 * (off_s - on_s) / n, 2), "only_on": a, "only_off": b,
+                       "p": round(mcnemar_p(a, b), 4), "collisions_on": sum(r["collisions_on"] for r in rows),
+                       "collisions_off": sum(r["collisions_off"] for r in rows)})  # fmt: skip
+    print("| controller | seeds | paired episodes | success, monitor on | off | price (points) | only on / only off "
+          "| McNemar p | collisions on / off |")
+    print("|---|---|---:|---:|---:|---:|---|---:|---|")
+    for p in pooled:
+        print(f"| {p['controller']} | {', '.join(map(str, p['seeds']))} | {p['episodes']} | {p['success_on']:.3f} | "
+              f"{p['success_off']:.3f} | {p['price_points']:+.2f} | {p['only_on']} / {p['only_off']} | "
+              f"{p['p']:.3f} | {p['collisions_on']} / {p['collisions_off']} |")
+    out = {"pooled": pooled, "pairs": [{"on": str(a), "off": str(b)} for a, b in pairs]}
+    print(json.dumps(out))
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("dirs", nargs="+", type=Path)
+    ap.add_argument("dirs", nargs="*", type=Path)
     ap.add_argument("--off", nargs="+", type=Path, default=None,
                     help="runs without the monitor on the same episodes: the price on their `none` cells")
+    ap.add_argument("--pair", nargs=2, type=Path, action="append", metavar=("ONDIR", "OFFDIR"),
+                    help="the price pooled over seeds: a run with and one without the monitor (repeat per seed)")
     args = ap.parse_args(argv)
+    if args.pair:
+        if args.dirs or args.off:
+            raise SystemExit("--pair takes no other run directories")
+        return pooled_price([tuple(p) for p in args.pair])
+    if not args.dirs:
+        raise SystemExit("give run directories (or --pair ONDIR OFFDIR)")
     cells, shared = load_cells(args.dirs)
     from lidarnav.eval.faults import cell_summary, fault_controllers
     from lidarnav.sim.faults import FAULTS

@@ -46,3 +46,22 @@ def test_runs_of_other_episodes_are_refused(tmp_path):
     moved = _run(tmp_path / "off2", False, {("classic-dwa", "none"): ["success"] * 4}, shift=1.0)
     with pytest.raises(SystemExit, match="different episodes"):
         fr.main([str(on), "--off", str(moved)])
+
+
+def test_the_price_pooled_over_seeds(tmp_path, capsys):
+    ctl = ("classic-dwa", "none")
+    on5 = _run(tmp_path / "on5", True, {ctl: ["success"] * 8 + ["timeout", "timeout"]})
+    off5 = _run(tmp_path / "off5", False, {ctl: ["success"] * 9 + ["collision"]})
+    on6 = _run(tmp_path / "on6", True, {ctl: ["success"] * 20}, seed=6)
+    off6 = _run(tmp_path / "off6", False, {ctl: ["success"] * 18 + ["collision", "collision"]}, seed=6)
+    out = fr.main(["--pair", str(on5), str(off5), "--pair", str(on6), str(off6)])
+    (p,) = out["pooled"]
+    # 30 paired: on 8 + 20 = 28, off 9 + 18 = 27; only on 0 + 2, only off 1 + 0
+    assert (p["episodes"], p["success_on"], p["success_off"]) == (30, round(28 / 30, 4), 0.9)
+    assert (p["only_on"], p["only_off"], p["collisions_off"], p["seeds"]) == (2, 1, 3, [5, 6])
+    assert p["price_points"] == round(100 * (27 - 28) / 30, 2)
+    assert "| classic-dwa | 5, 6 | 30 |" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="seed given twice"):
+        fr.main(["--pair", str(on5), str(off5), "--pair", str(on5), str(off5)])
+    with pytest.raises(SystemExit, match="with and one without"):
+        fr.main(["--pair", str(off5), str(on5)])
