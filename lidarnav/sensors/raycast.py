@@ -588,13 +588,19 @@ class RayFan:
         self.saz = np.sin(az)
         self.tz = np.ascontiguousarray(np.broadcast_to(tz, az.shape), dtype=np.float64)
         self.smax = np.ascontiguousarray(np.broadcast_to(smax, az.shape), dtype=np.float64)
+        # every ray in one horizontal direction (a 3D LiDAR's column): cast_fan walks the grid once per origin
+        same = len(az) > 1 and (self.caz == self.caz[0]).all() and (self.saz == self.saz[0]).all()
+        self.shared_direction = bool(same)
 
     def __len__(self) -> int:
         return self.az.shape[0]
 
 
-def cast_fan(packed, scene_ids, origins, fan: RayFan, urand=None, parallel: bool | None = None, out=None):
-    """Cast ``fan`` from each of S origins (S, 4) [x, y, z, yaw]; see :func:`cast_rays`."""
+def cast_fan(packed, scene_ids, origins, fan: RayFan, urand=None, parallel: bool | None = None, out=None,
+             columns: bool | None = None):
+    """Cast ``fan`` from each of S origins (S, 4) [x, y, z, yaw]; see :func:`cast_rays`. A fan whose rays share
+    one direction goes through :mod:`lidarnav.sensors.raycast_columns` (one grid walk per origin, the same
+    results); ``columns=False`` forces the per-ray kernel."""
     A = packed.arrays if isinstance(packed, PackedScenes) else packed
     if origins.dtype != np.float64 or origins.ndim != 2 or not origins.flags.c_contiguous:
         origins = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 4)
@@ -607,6 +613,11 @@ def cast_fan(packed, scene_ids, origins, fan: RayFan, urand=None, parallel: bool
         sids = np.ascontiguousarray(np.broadcast_to(scene_ids, (S,)), dtype=np.int64)
     if out is None:
         out = (np.empty((S, B)), np.empty((S, B), np.int32), np.empty((S, B), np.int32))
+    if (fan.shared_direction if columns is None else columns) and fan.shared_direction:
+        from lidarnav.sensors.raycast_columns import cast_columns
+
+        cast_columns(A, sids, origins, fan, _NO_RAND if urand is None else urand, out)
+        return out
     if parallel is None:
         parallel = S * B >= PARALLEL_MIN_RAYS
     fn = _cast_parallel if parallel else _cast_serial
