@@ -115,6 +115,7 @@ def mrm(
     seed: int = typer.Option(0, "--seed", min=0, max=999, help="evaluation seed S: worlds 10^9 + S*10^6 + i"),
     workers: int = typer.Option(1, "--workers", help="worker processes"),
     planar: bool = typer.Option(False, "--planar", help="map from the planar scan only (no VLP-16)"),
+    pantilt_map: bool = typer.Option(False, "--pantilt-map", help="the pan-tilt camera's frames into the 3D map"),
     ideal: bool = typer.Option(False, "--ideal", help="no realism layer"),
     localization: str = typer.Option("scan_matching", "--localization",
                                      help="scan_matching | lidar_odometry | odometry | ground_truth"),
@@ -131,7 +132,7 @@ def mrm(
             decider, tuple(k.strip() for k in kinds.split(",") if k.strip()), episodes, seed, workers,
             realism=not ideal, localization=localization, lidar3d=not planar, record_file=records,
             progress=not json_only, backend="ray" if (ray or ray_address) else "local", ray_address=ray_address,
-            model=model, split=split, trace=trace, explore_eps=explore_eps,
+            model=model, split=split, trace=trace, explore_eps=explore_eps, pantilt=pantilt_map,
         )  # fmt: skip
     except LidarnavError as e:
         _fail(e)

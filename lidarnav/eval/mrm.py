@@ -74,6 +74,8 @@ def mrm_task(spec: dict) -> dict:
     robot = preset(spec["robot"])
     limit = _time_limit(scene, robot)
     extra = {"lidar3d": True, "ground_segmentation": True} if spec["lidar3d"] else {}
+    if spec.get("pantilt"):
+        extra["pantilt"] = True
     cfg = NavigatorConfig(controller="dwa", realism=spec["realism"], localization=spec["localization"],
                           time_limit=limit, progress_timeout=30.0, **extra)  # fmt: skip
     bc = BehaviourConfig(**spec.get("behaviour", {}))
@@ -139,7 +141,7 @@ def mrm_task(spec: dict) -> dict:
     local = LocalDetectionRecorder(config=dc)
     record_local_detection(nav, local)
     goal = Goal(*scene.goal.center)
-    aimer = _aim_pantilt(nav, scene, goal, int(spec["seed"]))
+    aimer = nav.pantilt.aimer if nav.pantilt is not None else _aim_pantilt(nav, scene, goal, int(spec["seed"]))
     res = nav.run(start, goal)
     cov.sample(res.time_s, nav.sensed, force=True)
     xs, ys = (start[0], scene.goal.center[0]), (start[1], scene.goal.center[1])
@@ -163,6 +165,8 @@ def mrm_task(spec: dict) -> dict:
            for k in ("obstacle", "frontier") for m in PRF},
         "local_snapshots": loc["snapshots"],
         **_aim_summary(aimer.log),
+        **({"pantilt_frames": nav.pantilt.frames, "pantilt_points_marked": nav.pantilt.points_marked}
+           if nav.pantilt is not None else {}),
         **({"trace": trace, "trace_end": _judge(nav)} if trace is not None else {}),
         "wall_s": round(time.perf_counter() - t0, 2),
     }  # fmt: skip
@@ -227,11 +231,13 @@ def evaluate_mrm(decider: str, kinds: tuple[str, ...] = ("street",), episodes: i
                  workers: int = 1, robot: str = "p3dx", realism: bool = True, localization: str = "scan_matching",
                  lidar3d: bool = True, record_file=None, progress: bool = True, backend: str = "local",
                  ray_address: str | None = None, model=None, split: str = "test", trace: bool = False,
-                 explore_eps: float = 0.0) -> tuple[dict, list[dict]]:  # fmt: skip
+                 explore_eps: float = 0.0, pantilt: bool = False) -> tuple[dict, list[dict]]:  # fmt: skip
     """(summary, records) of ``episodes`` per kind on unseen worlds (evaluation seeds >= 10^9 of ``seed``), or with
     ``split="train"`` on training worlds (< 10^9: data collection for the supervised baselines). ``trace``: each
     record keeps its decisions' feature vectors, oracle labels and choices; ``explore_eps``: the share of decisions
-    replaced by a random behaviour (seeded), to visit more states while collecting."""
+    replaced by a random behaviour (seeded), to visit more states while collecting. ``pantilt``: the pan-tilt
+    camera's frames go into the robot's 3D map (:mod:`lidarnav.navigation.pantilt_mapping`; needs ``lidar3d``);
+    without it the camera is only aimed."""
     from lidarnav.eval.runner import run_tasks
     from lidarnav.learning.collect import eval_world_seed
     from lidarnav.world.generators import GENERATORS
@@ -267,6 +273,10 @@ def evaluate_mrm(decider: str, kinds: tuple[str, ...] = ("street",), episodes: i
         extra["trace"] = True
     if explore_eps:
         extra["explore_eps"] = float(explore_eps)
+    if pantilt:
+        if not lidar3d:
+            raise ConfigError("eval 3dmrm: the pan-tilt frames go into the 3D map: leave the VLP-16 on (no --planar)")
+        extra["pantilt"] = True
     from lidarnav.learning.collect import world_seed
 
     def ws(i: int) -> int:

@@ -81,13 +81,15 @@ def _world_to_optical(cam, base_pose) -> np.ndarray:
 
 
 def detect_landmarks(cam, packed, state, landmarks: np.ndarray, config: AimConfig,
-                     rng) -> tuple[np.ndarray, np.ndarray]:
+                     rng, depth=None) -> tuple[np.ndarray, np.ndarray]:
     """(world points (M, 3), pixels (M, 2)) of the landmarks the frame at the true ``state`` shows (the module
-    docstring); the camera's joints are where they are now."""
+    docstring); the camera's joints are where they are now. ``depth``: that frame's ray depths when it was rendered
+    already (the pan-tilt mapper's frame), else it is rendered here."""
     X = np.asarray(landmarks, float).reshape(-1, 3)
     if not len(X):
         return X, np.empty((0, 2))
-    _, depth = cam.render_at(packed, 0, state)
+    if depth is None:
+        _, depth = cam.render_at(packed, 0, state)
     T = _world_to_optical(cam, (state.x, state.y, state.theta))
     pc = X @ T[:3, :3].T + T[:3, 3]
     front = pc[:, 2] > 0.1
@@ -172,13 +174,13 @@ class LandmarkAimer:
         self.log: list[dict] = []
         self._next = 0.0
 
-    def step(self, t: float, packed, true_state, est_pose, target_xy) -> dict | None:
+    def step(self, t: float, packed, true_state, est_pose, target_xy, depth=None) -> dict | None:
         c = self.config
         if t < self._next - 1e-9 or target_xy is None:
             return None
         self._next = t + c.period
         self.cam.advance(t)
-        X, uv = detect_landmarks(self.cam, packed, true_state, self.landmarks, c, self.rng)
+        X, uv = detect_landmarks(self.cam, packed, true_state, self.landmarks, c, self.rng, depth)
         pose, info = camera_base_pose(self.cam, X, uv, c)
         sd = None
         if pose is not None and c.planar_refine:

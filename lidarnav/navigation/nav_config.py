@@ -79,6 +79,10 @@ class NavigatorConfig:
     # scan (a rolling local costmap of the 3D obstacles; 0 = only this step's points)
     voxel_memory: float = 2.5
     depth_clear_every: int = 4  # every n-th camera return clears the voxels its ray crossed (the cost is per ray)
+    # paper 001's pan-tilt camera (an RGB-D unit) aimed at the frontier or goal from its landmark pose, its frames into
+    # the voxel layer (lidarnav.navigation.pantilt_mapping; pantilt_params: PanTiltMapConfig fields)
+    pantilt: bool = False
+    pantilt_params: dict = field(default_factory=dict)
     sensed_map: dict = field(default_factory=dict)  # SensedMapConfig fields (obstacle_range, raytrace_range, ...)
     lidar_height: float = 0.2  # m: a planar scanner low enough to see furniture (the p3dx preset's 0.6 m is its VLP-16)
     # a registered fault (lidarnav.sim.faults) on the live sensors, actuators or world; faults of latency or slip
@@ -100,6 +104,8 @@ class NavigatorConfig:
             raise ConfigError("localization lidar_odometry registers the VLP-16's sweeps: set lidar3d=True too")
         if self.depth_camera and not self.lidar3d:
             raise ConfigError("depth_camera feeds the 3D obstacle pipeline: set lidar3d=True too")
+        if self.pantilt and self.map != "sensed":
+            raise ConfigError("pantilt maps its frames into the robot's own map: set map='sensed'")
         if self.map not in MAP_SOURCES:
             raise ConfigError(f"map must be one of {MAP_SOURCES}, got {self.map!r}")
         if not (self.keyframe_distance > 0 and self.keyframe_angle > 0):

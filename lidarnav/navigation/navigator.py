@@ -146,6 +146,16 @@ class Navigator:
                                            ground_tolerance=c.ground_tolerance, depth_stride=c.depth_stride,
                                            depth_max_range=c.depth_max_range)
         self._obstacle_points = None
+        self.pantilt = None
+        if c.pantilt:
+            from lidarnav.navigation.landmark_aim import scene_landmarks
+            from lidarnav.navigation.pantilt_mapping import PanTiltMapper
+            from lidarnav.sensors import PanTiltCamera
+
+            # the landmark list is the robot's surveyed map of the poles (given, as a real robot's would be)
+            self.pantilt = PanTiltMapper(PanTiltCamera(), scene_landmarks(scene), config=c.pantilt_params,
+                                         seed=seed + 5)  # fmt: skip
+        self._goal_xy: tuple[float, float] | None = None
         self.sim = Simulator(scene, r, sensors, dt=c.dt, goal_tolerance=0.0, realism=self.realism, actuator=f.actuator)
         self.monitor = None
         if c.safety:
@@ -219,6 +229,8 @@ class Navigator:
         frame ``depth``) into the robot's map at the pose estimated for the scan's time stamp; then the
         ``observers``."""
         self._sense(scan, reset, cloud, depth)
+        if self.pantilt is not None:
+            self.pantilt.step(self, self.current_frontier or self._goal_xy)
         for observer in self.observers:
             observer(self, reset)
 
@@ -369,6 +381,9 @@ class Navigator:
         c = self.config
         wall0 = time.perf_counter()
         obs = self.sim.reset(start, (goal.x, goal.y))
+        self._goal_xy = (goal.x, goal.y)
+        if self.pantilt is not None:
+            self.pantilt.reset()
         start_xy = (self.sim.state.x, self.sim.state.y)
         self._new_map(start_xy, goal)
         self.sense(obs["scan"], reset=True, cloud=obs.get("cloud"), depth=obs.get("depth"))

@@ -174,6 +174,30 @@ class PanTiltCamera(Camera):
         origin[3] += self.pan
         return self.render(packed, scene_id, origin)
 
+    def base_points(self, depth, stride: int = 1, max_range: float = math.inf) -> np.ndarray:
+        """(N, 3) base-frame points of a depth frame (the ray lengths :meth:`render_at` returns) rendered at the
+        joints' current angles: every ``stride``-th pixel on both axes whose depth is finite and ≤ ``max_range``.
+        ``SensorError`` for a frame of another size or a stride < 1."""
+        d = np.asarray(depth, dtype=np.float64)
+        c = self.config
+        if d.shape != (c.height, c.width):
+            raise SensorError(f"pan-tilt depth frame has shape {d.shape}, expected (height, width) = "
+                              f"{(c.height, c.width)}")
+        if not (isinstance(stride, int) and stride >= 1):
+            raise SensorError(f"base_points: stride must be an integer >= 1, got {stride!r}")
+        if self.tilt != self._fan_tilt:  # the rays of the current tilt (render_at builds them the same way)
+            self.fan, self._dirs = camera_rays(self.config, self.tilt)
+            self._fan_tilt = self.tilt
+        idx = (np.arange(0, c.height, stride)[:, None] * c.width + np.arange(0, c.width, stride)[None, :]).ravel()
+        r = d.reshape(-1)[idx]
+        ok = np.isfinite(r) & (r > 0) & (r <= max_range)
+        dirs = self._dirs[idx[ok]] * r[ok, None]
+        a = self.mount.yaw + self.pan
+        ca, sa = math.cos(a), math.sin(a)
+        m = self.mount
+        return np.column_stack([m.x + ca * dirs[:, 0] - sa * dirs[:, 1], m.y + sa * dirs[:, 0] + ca * dirs[:, 1],
+                                m.z + dirs[:, 2]])
+
     def view(self, packed, scene_id: int, state) -> np.ndarray:
         """The frame at ``state``: the joints moved on to its time stamp first (``read`` adds the faults)."""
         self.advance(state.t)
