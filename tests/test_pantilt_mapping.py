@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -82,3 +83,37 @@ def test_bad_settings_are_refused():
         PanTiltMapConfig(stride=0)
     with pytest.raises(ConfigError, match="sensed"):
         NavigatorConfig(pantilt=True, map="true")
+
+
+def test_the_truth_of_the_same_sensors_holds_the_table_and_scores_the_whole_map():
+    from lidarnav.eval.map_detection import score_maps, truth_map
+    from lidarnav.eval.map_detection3d import truth_map_3d, whole_map
+
+    sc = _scene()
+    sc.add(Solid.rect(6.0, 1.0, 6.2, 5.0, 0.0, 1.0, "wall", "wall"))  # a wall behind the table
+    cfg = NavigatorConfig(realism=False, lidar3d=True, ground_segmentation=True, pantilt=True,
+                          lidar3d_params={"noise_std": 0.0}, pantilt_params={"depth_noise": 0.0})
+    nav = Navigator(sc, "p3dx", cfg, 0)
+    start, goal = (1.0, 3.0, 0.0), Goal(9.0, 3.0)
+    nav.sim.reset(start, (goal.x, goal.y))
+    nav._goal_xy = (goal.x, goal.y)
+    nav._new_map(start[:2], goal)
+    obs = nav.sim.observe()
+    nav.sense(obs["scan"], reset=True, cloud=obs.get("cloud"))
+    rows = [[0.0, 1.0, 3.0, 0.0]]
+    for _ in range(6):
+        nav.sim.state = RobotState(1.0, 3.0, 0.0, t=nav.sim.state.t + 0.5)
+        obs = nav.sim.observe()
+        nav.sense(obs["scan"], cloud=obs.get("cloud"))
+        rows.append([nav.sim.state.t, 1.0, 3.0, 0.0])
+    tr = np.array(rows)
+    bounds = (1.0, 3.0, 9.0, 3.0)
+    planar = truth_map(sc, tr, nav.lidar, nav.sensed.config, bounds)
+    t3 = truth_map_3d(sc, tr, nav, bounds, frames=nav.pantilt.frame_log)
+    assert len(nav.pantilt.frame_log) >= 3
+    table = lambda m: _table_cells(SimpleNamespace(sensed=m))  # noqa: E731
+    assert table(planar) == 0 and table(t3) >= 8  # only the truth of the same sensors holds the table
+    s = score_maps(whole_map(nav.sensed), whole_map(t3))
+    assert s["obstacle"]["f1"] > 0.9  # a noise-free robot standing at the true pose: its map is the truth's
+    with pytest.raises(ConfigError, match="VLP-16"):
+        truth_map_3d(sc, tr, _sensed(NavigatorConfig(realism=False), steps=0), bounds)

@@ -147,6 +147,13 @@ def mrm_task(spec: dict) -> dict:
     xs, ys = (start[0], scene.goal.center[0]), (start[1], scene.goal.center[1])
     loc = local.score(scene, res.trajectory, nav.lidar, nav.sensed.config, (min(xs), min(ys), max(xs), max(ys)))
     s = score_maps(planar_layer(nav.sensed), local.truth, dc)  # the truth is planar: the planar layer is judged
+    s3 = None
+    if nav.lidar3d is not None:  # the whole 3D map (+ the pan-tilt frames) against a truth of the same sensors
+        from lidarnav.eval.map_detection3d import truth_map_3d, whole_map
+
+        t3 = truth_map_3d(scene, res.trajectory, nav, (min(xs), min(ys), max(xs), max(ys)), every=2,
+                          frames=nav.pantilt.frame_log if nav.pantilt is not None else ())  # fmt: skip
+        s3 = score_maps(whole_map(nav.sensed), whole_map(t3), dc)
     outcome = "success" if res.success else ("collision" if res.collided else "timeout")
     acc = float(np.mean([a == b for a, b in labels])) if labels else None
     counts = {b: sum(a == b for a, _ in labels) for b in ("normal", "search", "avoid")}
@@ -164,6 +171,8 @@ def mrm_task(spec: dict) -> dict:
         **{f"local_{k}_{m}": (None if loc[k] is None or loc[k][m] is None else round(loc[k][m], 4))
            for k in ("obstacle", "frontier") for m in PRF},
         "local_snapshots": loc["snapshots"],
+        **{f"map3d_{k}_{m}": (None if s3 is None or s3[k][m] is None else round(s3[k][m], 4))
+           for k in ("obstacle", "frontier") for m in PRF},
         **_aim_summary(aimer.log),
         **({"pantilt_frames": nav.pantilt.frames, "pantilt_points_marked": nav.pantilt.points_marked}
            if nav.pantilt is not None else {}),
@@ -216,6 +225,8 @@ def summarise_mrm(recs: list[dict]) -> dict:
         "obstacle_f1": _mean(recs, "obstacle_f1"),
         "local_frontier_f1": _mean(recs, "local_frontier_f1"),
         "local_obstacle_f1": _mean(recs, "local_obstacle_f1"),
+        "map3d_obstacle_f1": _mean(recs, "map3d_obstacle_f1"),
+        "map3d_frontier_f1": _mean(recs, "map3d_frontier_f1"),
         "aim_error_deg": _mean(recs, "aim_error_deg"),
         "landmark_pose_error_m": _mean(recs, "landmark_pose_error_m"),
         "coverage": _mean(recs, "coverage"),

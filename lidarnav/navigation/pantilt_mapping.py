@@ -57,6 +57,7 @@ class PanTiltMapper:
         self.rng = np.random.default_rng(seed + 1)
         self.frames = 0
         self.points_marked = 0
+        self.frame_log: list[tuple[float, float, float]] = []  # (t, pan, tilt) of each frame: the judge's replay
         self._next = 0.0
 
     def reset(self) -> None:
@@ -64,6 +65,7 @@ class PanTiltMapper:
         self.aimer.log.clear()
         self.aimer._next = 0.0
         self.frames = self.points_marked = 0
+        self.frame_log.clear()
         self._next = 0.0
 
     def step(self, nav, target_xy) -> None:
@@ -76,6 +78,7 @@ class PanTiltMapper:
         c = self.config
         self.cam.advance(t)
         _, depth = self.cam.render_at(sim.packed, 0, sim.state)  # the sensor's frame (the simulator renders it)
+        self.frame_log.append((t, float(self.cam.pan), float(self.cam.tilt)))
         if nav.sensed is not None:
             r = depth.astype(np.float64)
             fin = np.isfinite(r)
