@@ -115,5 +115,10 @@ def test_the_truth_of_the_same_sensors_holds_the_table_and_scores_the_whole_map(
     assert table(planar) == 0 and table(t3) >= 8  # only the truth of the same sensors holds the table
     s = score_maps(whole_map(nav.sensed), whole_map(t3))
     assert s["obstacle"]["f1"] > 0.9  # a noise-free robot standing at the true pose: its map is the truth's
+    # not lenient: the same map placed 0.15 m off (a drifted estimate) scores far lower (measured 0.987 -> 0.434)
+    g = nav.sensed.grid
+    moved = SimpleNamespace(config=nav.sensed.config, grid=SimpleNamespace(origin=(g.origin[0] + 0.15, g.origin[1]),
+                            data=g.data), obstacles=nav.sensed.obstacles, unknown=nav.sensed.unknown)
+    assert score_maps(moved, whole_map(t3))["obstacle"]["f1"] < 0.6
     with pytest.raises(ConfigError, match="VLP-16"):
         truth_map_3d(sc, tr, _sensed(NavigatorConfig(realism=False), steps=0), bounds)
