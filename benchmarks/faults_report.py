@@ -63,7 +63,8 @@ def paired_price(on: list[dict], off: list[dict]) -> dict:
     s_off = sum(bool(b[e]["success"]) for e in common)
     only_on = sum(bool(a[e]["success"]) and not b[e]["success"] for e in common)
     only_off = sum(bool(b[e]["success"]) and not a[e]["success"] for e in common)
-    return {"episodes": n, "success_on": round(s_on / n, 4) if n else None,
+    return {"episodes": n, "successes_on": s_on, "successes_off": s_off,
+            "success_on": round(s_on / n, 4) if n else None,
             "success_off": round(s_off / n, 4) if n else None,
             "price_points": round(100.0 * (s_off - s_on) / n, 2) if n else None, "only_on": only_on,
             "only_off": only_off, "p": round(mcnemar_p(only_on, only_off), 4),
@@ -94,8 +95,8 @@ def pooled_price(pairs: list[tuple[Path, Path]]) -> dict:
     pooled = []
     for c, rows in per.items():
         n = sum(r["episodes"] for r in rows)
-        on_s = sum(round(r["success_on"] * r["episodes"]) for r in rows)
-        off_s = sum(round(r["success_off"] * r["episodes"]) for r in rows)
+        on_s = sum(r["successes_on"] for r in rows)
+        off_s = sum(r["successes_off"] for r in rows)
         a, b = sum(r["only_on"] for r in rows), sum(r["only_off"] for r in rows)
         pooled.append({"controller": c, "seeds": [r["seed"] for r in rows], "episodes": n,
                        "success_on": round(on_s / n, 4), "success_off": round(off_s / n, 4),

@@ -28,10 +28,12 @@ def whole_map(sensed) -> SimpleNamespace:
     return SimpleNamespace(config=sensed.config, grid=sensed.grid, obstacles=sensed.obstacles, unknown=sensed.unknown)
 
 
-def truth_map_3d(scene, trajectory, nav, bounds, every: int = 1, frames=()):
+def truth_map_3d(scene, trajectory, nav, bounds, every: int = 1, frames=(), planar=None):
     """The judge's SensedMap of ``nav``'s sensors (planar LiDAR, VLP-16, pan-tilt ``frames`` = [(t, pan, tilt)])
     cast noise-free in the true ``scene`` at the true poses ``trajectory`` (rows [t, x, y, theta, ...]); ``every``:
-    a VLP-16 sweep at every n-th row (the planar scans at all)."""
+    a VLP-16 sweep at every n-th row (the planar scans at all). ``planar``: the planar truth of the same drive
+    already cast (:func:`~lidarnav.eval.map_detection.truth_map`'s, or the local recorder's ``truth``): it is
+    taken as it is (and extended in place) instead of casting the planar scans again — the layers are separate."""
     from lidarnav.eval.map_detection import _truth_caster
     from lidarnav.navigation.costmap_layers import SensedMap
     from lidarnav.robot import RobotState
@@ -45,15 +47,16 @@ def truth_map_3d(scene, trajectory, nav, bounds, every: int = 1, frames=()):
         raise ConfigError("truth_map_3d: the robot needs its own map and a VLP-16 (NavigatorConfig lidar3d=True)")
     if not (isinstance(every, int) and every >= 1):
         raise ConfigError(f"truth_map_3d: every must be an integer >= 1, got {every!r}")
-    m = SensedMap(nav.sensed.config, bounds=bounds)
-    cast = _truth_caster(scene, nav.lidar, m)
+    m = planar if planar is not None else SensedMap(nav.sensed.config, bounds=bounds)
+    cast = None if planar is not None else _truth_caster(scene, nav.lidar, m)
     packed = packed_for(scene)
     l3 = Lidar3D(dataclasses.replace(nav.lidar3d.config, noise_std=0.0, dropout=0.0, motion_distortion=False,
                                      seed=0))  # fmt: skip
     m3 = l3.mount
     band = (nav.config.obstacle_band_low, nav.robot.height)
     for k, row in enumerate(tr):
-        cast(row)
+        if cast is not None:
+            cast(row)
         if k % every == 0:
             st = RobotState(float(row[1]), float(row[2]), float(row[3]), t=float(row[0]))
             sw = l3.read(packed, 0, st)
@@ -67,28 +70,17 @@ def truth_map_3d(scene, trajectory, nav, bounds, every: int = 1, frames=()):
 
 def _truth_frames(m, tr, nav, packed, frames, band) -> None:
     """The pan-tilt frames noise-free at the logged joint angles and the true poses of their times."""
-    import math
-
+    from lidarnav.navigation.pantilt_mapping import map_frame
     from lidarnav.robot import RobotState
     from lidarnav.sensors import PanTiltCamera
 
     pm = nav.pantilt
     cam = PanTiltCamera(pm.cam.config, pm.cam.pantilt)
-    c = pm.config
     times = tr[:, 0]
     for t, pan, tilt in frames:
-        k = int(np.clip(np.searchsorted(times, float(t) - 1e-9), 0, len(tr) - 1))
-        row = tr[k]
+        row = tr[int(np.clip(np.searchsorted(times, float(t) - 1e-9), 0, len(tr) - 1))]
         st = RobotState(float(row[1]), float(row[2]), float(row[3]), t=float(row[0]))
         cam.pan = cam.pan_target = float(pan)
         cam.tilt = cam.tilt_target = float(tilt)
         _, depth = cam.render_at(packed, 0, st)
-        pts = cam.base_points(depth, c.stride, c.max_range)
-        cth, sth = math.cos(st.theta), math.sin(st.theta)
-        w = np.column_stack([st.x + cth * pts[:, 0] - sth * pts[:, 1], st.y + sth * pts[:, 0] + cth * pts[:, 1],
-                             pts[:, 2]])  # fmt: skip
-        mo = cam.mount
-        origin = (st.x + cth * mo.x - sth * mo.y, st.y + sth * mo.x + cth * mo.y, mo.z)
-        if len(w):
-            m.clear_rays(origin, w[:: c.clear_every], band)
-            m.mark_points(w[w[:, 2] >= max(c.min_height, band[0])], band)
+        map_frame(m, cam, depth, (st.x, st.y, st.theta), pm.config, band)

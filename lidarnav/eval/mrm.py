@@ -151,8 +151,10 @@ def mrm_task(spec: dict) -> dict:
     if nav.lidar3d is not None:  # the whole 3D map (+ the pan-tilt frames) against a truth of the same sensors
         from lidarnav.eval.map_detection3d import truth_map_3d, whole_map
 
+        # the planar truth just scored is extended in place (its scans are not cast again)
         t3 = truth_map_3d(scene, res.trajectory, nav, (min(xs), min(ys), max(xs), max(ys)), every=2,
-                          frames=nav.pantilt.frame_log if nav.pantilt is not None else ())  # fmt: skip
+                          frames=nav.pantilt.frame_log if nav.pantilt is not None else (),
+                          planar=local.truth)  # fmt: skip
         s3 = score_maps(whole_map(nav.sensed), whole_map(t3), dc)
     outcome = "success" if res.success else ("collision" if res.collided else "timeout")
     acc = float(np.mean([a == b for a, b in labels])) if labels else None

@@ -30,11 +30,9 @@ ARCHS = ("dnn", "rnn", "lstm")
 FORMAT = "lidarnav-decision-sup"
 
 
-def load_missions(paths) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(features (T, D) float32, labels (T,) int64) per mission of ``eval 3dmrm --trace`` record files."""
-    from lidarnav.navigation.behaviours import BEHAVIOURS
-
-    out = []
+def traced_records(paths):
+    """(path, line number, record) of every record with a ``trace`` in ``eval 3dmrm --trace`` record files;
+    ``ConfigError`` naming the file (and line) for a missing file or a line that is not JSON."""
     for path in paths:
         p = Path(path)
         if not p.is_file():
@@ -46,17 +44,25 @@ def load_missions(paths) -> list[tuple[np.ndarray, np.ndarray]]:
                 rec = json.loads(line)
             except json.JSONDecodeError as e:
                 raise ConfigError(f"{p}:{n}: not JSON ({e})") from None
-            tr = rec.get("trace")
-            if not tr:
-                continue
-            try:
-                x = np.asarray([t[0] for t in tr], dtype=np.float32)
-                y = np.asarray([BEHAVIOURS.index(t[1]) for t in tr], dtype=np.int64)
-            except (ValueError, TypeError, IndexError) as e:
-                raise ConfigError(f"{p}:{n}: a malformed trace ({e})") from None
-            if x.ndim != 2 or not np.all(np.isfinite(x)):
-                raise ConfigError(f"{p}:{n}: trace features must be finite rows of equal length")
-            out.append((x, y))
+            if rec.get("trace"):
+                yield p, n, rec
+
+
+def load_missions(paths) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(features (T, D) float32, labels (T,) int64) per mission of ``eval 3dmrm --trace`` record files."""
+    from lidarnav.navigation.behaviours import BEHAVIOURS
+
+    out = []
+    for p, n, rec in traced_records(paths):
+        tr = rec["trace"]
+        try:
+            x = np.asarray([t[0] for t in tr], dtype=np.float32)
+            y = np.asarray([BEHAVIOURS.index(t[1]) for t in tr], dtype=np.int64)
+        except (ValueError, TypeError, IndexError) as e:
+            raise ConfigError(f"{p}:{n}: a malformed trace ({e})") from None
+        if x.ndim != 2 or not np.all(np.isfinite(x)):
+            raise ConfigError(f"{p}:{n}: trace features must be finite rows of equal length")
+        out.append((x, y))
     if not out:
         raise ConfigError(f"no traced missions in {[str(p) for p in paths]} (run eval 3dmrm with --trace)")
     return out

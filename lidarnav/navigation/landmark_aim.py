@@ -174,6 +174,11 @@ class LandmarkAimer:
         self.log: list[dict] = []
         self._next = 0.0
 
+    def reset(self) -> None:
+        """A new mission: the log emptied, the next aim at once."""
+        self.log.clear()
+        self._next = 0.0
+
     def step(self, t: float, packed, true_state, est_pose, target_xy, depth=None) -> dict | None:
         c = self.config
         if t < self._next - 1e-9 or target_xy is None:

@@ -26,7 +26,7 @@ import numpy as np
 
 from lidarnav.errors import ConfigError
 
-__all__ = ["PanTiltMapConfig", "PanTiltMapper"]
+__all__ = ["PanTiltMapConfig", "PanTiltMapper", "map_frame"]
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,22 @@ class PanTiltMapConfig:
                 and math.isfinite(self.min_height) and isinstance(self.clear_every, int) and self.clear_every >= 1):
             raise ConfigError(f"PanTiltMapConfig needs depth_noise >= 0, max_range > 0, integer stride >= 1 and "
                               f"clear_every >= 1, a finite min_height; got {self}")  # fmt: skip
+
+
+def map_frame(sensed, cam, depth, pose, config: PanTiltMapConfig, band) -> int:
+    """One frame's ray depths (rendered at ``cam``'s current joint angles) into ``sensed`` from the base pose
+    ``pose`` = (x, y, yaw): every ``clear_every``-th ray clears the voxels it crosses, the points at least
+    ``min_height`` above the floor are marked; returns the points marked. The robot's frames (noisy, at its
+    estimate) and the judge's (clean, at the truth) go through here alike."""
+    pts = cam.base_points(depth, config.stride, config.max_range)
+    if not len(pts):
+        return 0
+    x, y, th = (float(v) for v in pose)
+    cth, sth = math.cos(th), math.sin(th)
+    w = np.column_stack([x + cth * pts[:, 0] - sth * pts[:, 1], y + sth * pts[:, 0] + cth * pts[:, 1], pts[:, 2]])
+    m = cam.mount
+    sensed.clear_rays((x + cth * m.x - sth * m.y, y + sth * m.x + cth * m.y, m.z), w[:: config.clear_every], band)
+    return sensed.mark_points(w[w[:, 2] >= max(config.min_height, band[0])], band)
 
 
 class PanTiltMapper:
@@ -62,8 +78,7 @@ class PanTiltMapper:
 
     def reset(self) -> None:
         self.cam.reset()
-        self.aimer.log.clear()
-        self.aimer._next = 0.0
+        self.aimer.reset()
         self.frames = self.points_marked = 0
         self.frame_log.clear()
         self._next = 0.0
@@ -85,17 +100,7 @@ class PanTiltMapper:
             if c.depth_noise > 0:
                 r[fin] = np.maximum(r[fin] + self.rng.normal(0.0, 1.0, int(fin.sum())) * c.depth_noise * r[fin] ** 2,
                                     1e-3)  # fmt: skip
-            pts = self.cam.base_points(r, c.stride, c.max_range)
-            x, y, th = (float(v) for v in nav.localizer.pose)
-            cth, sth = math.cos(th), math.sin(th)
-            w = np.column_stack([x + cth * pts[:, 0] - sth * pts[:, 1], y + sth * pts[:, 0] + cth * pts[:, 1],
-                                 pts[:, 2]])  # fmt: skip
-            m = self.cam.mount
-            origin = (x + cth * m.x - sth * m.y, y + sth * m.x + cth * m.y, m.z)
             band = (nav.config.obstacle_band_low, nav.robot.height)
-            if len(w):
-                nav.sensed.clear_rays(origin, w[:: c.clear_every], band)
-                high = w[w[:, 2] >= max(c.min_height, band[0])]
-                self.points_marked += nav.sensed.mark_points(high, band)
+            self.points_marked += map_frame(nav.sensed, self.cam, r, nav.localizer.pose, c, band)
             self.frames += 1
         self.aimer.step(t, sim.packed, sim.state, nav.localizer.pose, target_xy, depth=depth)

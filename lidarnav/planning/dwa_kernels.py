@@ -10,6 +10,8 @@ import math
 import numba as nb
 import numpy as np
 
+from lidarnav.world.edt import _edt
+
 
 # ---------------------------------------------------------------------------------------------------------
 # the sweep kernel
@@ -234,68 +236,14 @@ def _point_distance_grid(pts: np.ndarray, half: float, res: float) -> np.ndarray
 
 @nb.njit(cache=True)
 def _edt_cells(ci, cj, n, res):
-    """Exact Euclidean distance transform (Felzenszwalb & Huttenlocher's lower envelope of parabolas, one
-    axis after the other) of an n x n grid whose cells (ci[k], cj[k]) are occupied (indices outside the
-    grid are ignored): ``res`` times the distance from each cell centre to the nearest occupied centre,
-    inf everywhere when no cell is occupied. Same values as ``scipy.ndimage.distance_transform_edt``."""
-    big = 1e18
-    g = np.full((n, n), big)
-    any_pt = False
+    """Exact Euclidean distance transform of an n x n grid whose cells (ci[k], cj[k]) are occupied (indices
+    outside the grid are ignored): ``res`` times the distance from each cell centre to the nearest occupied
+    centre, inf everywhere when no cell is occupied (:func:`lidarnav.world.edt.distance_to`'s kernel)."""
+    mask = np.zeros((n, n), np.bool_)
     for k in range(ci.shape[0]):
         if 0 <= ci[k] < n and 0 <= cj[k] < n:
-            g[ci[k], cj[k]] = 0.0
-            any_pt = True
-    out = np.full((n, n), np.inf)
-    if not any_pt:
-        return out
-    # pass 1, along j: squared distance to the nearest occupied cell in the same row
-    for i in range(n):
-        last = -1
-        for j in range(n):
-            if g[i, j] == 0.0:
-                last = j
-            elif last >= 0:
-                g[i, j] = float((j - last) * (j - last))
-        last = -1
-        for j in range(n - 1, -1, -1):
-            if g[i, j] == 0.0:
-                last = j
-            elif last >= 0:
-                d = float((last - j) * (last - j))
-                if d < g[i, j]:
-                    g[i, j] = d
-    # pass 2, along i: lower envelope of the parabolas (i - q)² + g[q, j]
-    v = np.empty(n, np.int64)
-    z = np.empty(n + 1)
-    for j in range(n):
-        k = 0
-        v[0] = 0
-        z[0] = -np.inf
-        z[1] = np.inf
-        for q in range(1, n):
-            while True:
-                p = v[k]
-                s = ((g[q, j] + q * q) - (g[p, j] + p * p)) / (2.0 * (q - p))
-                if s <= z[k] and k > 0:
-                    k -= 1
-                    continue
-                break
-            if s <= z[k]:  # k == 0: the new parabola is lower everywhere
-                v[0] = q
-                z[1] = np.inf
-            else:
-                k += 1
-                v[k] = q
-                z[k] = s
-                z[k + 1] = np.inf
-        k = 0
-        for q in range(n):
-            while z[k + 1] < q:
-                k += 1
-            p = v[k]
-            d = (q - p) * (q - p) + g[p, j]
-            out[q, j] = math.sqrt(d) * res if d < 0.5 * big else np.inf
-    return out
+            mask[ci[k], cj[k]] = True
+    return _edt(mask, res)
 
 
 @nb.njit(cache=True)

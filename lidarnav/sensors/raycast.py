@@ -613,7 +613,7 @@ def cast_fan(packed, scene_ids, origins, fan: RayFan, urand=None, parallel: bool
         sids = np.ascontiguousarray(np.broadcast_to(scene_ids, (S,)), dtype=np.int64)
     if out is None:
         out = (np.empty((S, B)), np.empty((S, B), np.int32), np.empty((S, B), np.int32))
-    if (fan.shared_direction if columns is None else columns) and fan.shared_direction:
+    if fan.shared_direction and columns is not False:
         from lidarnav.sensors.raycast_columns import cast_columns
 
         cast_columns(A, sids, origins, fan, _NO_RAND if urand is None else urand, out)

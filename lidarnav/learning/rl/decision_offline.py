@@ -30,34 +30,19 @@ from lidarnav.errors import CheckpointError, ConfigError
 __all__ = ["mission_transitions", "train_decision_offline"]
 
 
-def _missions(paths):
-    for path in paths:
-        p = Path(path)
-        if not p.is_file():
-            raise ConfigError(f"decision data {p}: no such file")
-        for n, line in enumerate(p.read_text().splitlines(), 1):
-            if not line.strip():
-                continue
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError as e:
-                raise ConfigError(f"{p}:{n}: not JSON ({e})") from None
-            if rec.get("trace"):
-                yield p, n, rec
-
-
 def mission_transitions(paths, reward=None) -> dict:
     """The logged missions of ``paths`` as DecisionEnv transitions: ``obs``, ``next_obs`` (N, D) float32 clipped as
     the environment's observations, ``action`` (N,) the behaviour run, ``label`` (N,) the oracle's, ``reward``,
     ``terminated``, ``truncated`` (N,), and ``missions``. ``ConfigError`` naming the file and line for a trace
     without the judge's quantities (collected before they were logged: supervised training only)."""
+    from lidarnav.learning.decision_sup import traced_records
     from lidarnav.learning.rl.decision_env import OBS_BOUND, DecisionRewardConfig
     from lidarnav.navigation.behaviours import BEHAVIOURS, FEATURES_DIM
 
     rc = reward if isinstance(reward, DecisionRewardConfig) else DecisionRewardConfig(**(reward or {}))
     cols = {k: [] for k in ("obs", "next_obs", "action", "label", "reward", "terminated", "truncated")}
     missions = 0
-    for p, n, rec in _missions(paths):
+    for p, n, rec in traced_records(paths):
         tr, end = rec["trace"], rec.get("trace_end")
         if end is None or any(not isinstance(t, list) or len(t) < 7 for t in tr):
             raise ConfigError(f"{p}:{n}: the trace lacks the judge's time, goal distance, coverage and clearance "
