@@ -160,13 +160,7 @@ def run_matrix(
             if not applies(flt):
                 cells.append({**cell, "applies": False, "episodes": 0, "success": None, "collision": None})
                 continue
-            kind, model = table[cname]
-            cfg = dict(base, fault=fname, safety=safety)
-            if kind == "classic":
-                cfg["classic_controller"] = model
-                ctl, mdl = "classic", None
-            else:
-                ctl, mdl = "auto", model
+            cfg, ctl, mdl = cell_config(table, cname, fname, base, safety)
             done = cell_dir / f"{cname}__{fname}.json" if cell_dir is not None else None
             if done is not None and done.exists():
                 saved = json.loads(done.read_text())
@@ -180,8 +174,7 @@ def run_matrix(
                 built.add((ctl, mdl, c["robot"]))
             pending[len(cells)] = {"cell": cell, "cfg": cfg, "done": done, "records": {}}
             cells.append(cell)
-            tasks += [{"key": f"{cname}/{fname}/{ep.index}", "cell": len(cells) - 1, "episode": asdict(ep),
-                       "controller": ctl, "model": mdl, "params": {}, "config": c} for ep in eps]
+            tasks += [cell_task(cname, fname, ep, ctl, mdl, c, len(cells) - 1) for ep in eps]
 
     by_key = {t["key"]: t["cell"] for t in tasks}
 
@@ -239,6 +232,24 @@ def run_matrix(
     if out is not None:
         write_outputs(res, Path(out))
     return res
+
+
+def cell_config(table: dict, cname: str, fname: str, base: dict, safety: bool) -> tuple[dict, str, str | None]:
+    """``(ILEvalConfig fields, il_eval controller, model)`` of one cell: ``base`` with the fault and the monitor,
+    the classic navigator's local controller or the learned model (``table``: :func:`fault_controllers`)."""
+    kind, model = table[cname]
+    cfg = dict(base, fault=fname, safety=safety)
+    if kind == "classic":
+        cfg["classic_controller"] = model
+        return cfg, "classic", None
+    return cfg, "auto", model
+
+
+def cell_task(cname: str, fname: str, ep, ctl: str, mdl: str | None, config: dict, cell: int = 0) -> dict:
+    """The runner task of one episode of a cell (``config``: the cell's full ILEvalConfig as a dict); its
+    ``key`` is ``CONTROLLER/FAULT/EPISODE``."""
+    return {"key": f"{cname}/{fname}/{ep.index}", "cell": cell, "episode": asdict(ep), "controller": ctl,
+            "model": mdl, "params": {}, "config": config}
 
 
 def _cell_settings(cfg: dict, eps, seed: int, kinds: str) -> dict:

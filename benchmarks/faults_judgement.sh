@@ -1,0 +1,74 @@
+#!/usr/bin/env bash
+# Issue 23's registered judgement of the collision monitor, as one resumable command per part.
+#   bash benchmarks/faults_judgement.sh on     # the matrix: every controller x every fault, 100 episodes per cell,
+#                                              # fresh seed 810, monitor on (12,600 episodes)
+#   bash benchmarks/faults_judgement.sh off    # the same episodes' `none` cells without the monitor (600)
+#   bash benchmarks/faults_judgement.sh price  # seed 811, `none` cells, 300 per controller, monitor on and off (3,600)
+#   bash benchmarks/faults_judgement.sh all    # on, off, price in turn
+#   bash benchmarks/faults_judgement.sh save     # the records so far, gzipped, into benchmarks/results/judgement/
+#   bash benchmarks/faults_judgement.sh restore  # them back into $OUT (a new machine resumes where the last stopped)
+# Env: W (workers, default 2), OUT (results folder, default out/judge), LIDARNAV (the CLI, default .venv/bin/lidarnav;
+# to run a frozen worktree: cd into it and set PYTHONPATH=$PWD). Every part resumes from its records.
+# Reports: python benchmarks/faults_report.py $OUT/on810 --off $OUT/off810
+#          python benchmarks/faults_report.py --pair $OUT/on810 $OUT/off810 --pair $OUT/on811 $OUT/off811
+set -euo pipefail
+W="${W:-2}"
+OUT="${OUT:-out/judge}"
+LIDARNAV="${LIDARNAV:-.venv/bin/lidarnav}"
+mkdir -p "$OUT"
+environment() {  # where each part ran: records are reproducible only on the same builds and CPU
+  local py; py="$(dirname "$LIDARNAV")/python"
+  echo "$(date -u +%FT%TZ) $1 commit $(git rev-parse --short HEAD 2>/dev/null || echo ?) host $(hostname)" \
+       "cpu '$(lscpu 2>/dev/null | sed -n 's/^Model name: *//p' | head -1)'" \
+       "avx512 $(grep -q avx512f /proc/cpuinfo && echo yes || echo no)" \
+       "$("$py" -c 'import numpy, scipy, numba; print("numpy", numpy.__version__, "scipy", scipy.__version__, "numba", numba.__version__)' 2>/dev/null)" \
+       >> "$OUT/environment.log"
+}
+run() {  # name, then eval faults arguments
+  local name="$1"; shift
+  [ -f "$OUT/$name.done" ] && return 0
+  environment "$name"
+  "$LIDARNAV" eval faults "$@" --workers "$W" --out "$OUT/$name" --progress --json > "$OUT/$name.json" 2>> "$OUT/$name.log"
+  touch "$OUT/$name.done"
+}
+RES="${RES:-benchmarks/results/judgement}"
+save() {  # finished cells once (they never change), the unfinished cell's episodes each time
+  local d name f
+  for d in "$OUT"/on810 "$OUT"/off810 "$OUT"/on811 "$OUT"/off811; do
+    [ -d "$d/cells" ] || continue
+    name="$(basename "$d")"; mkdir -p "$RES/$name"
+    for f in "$d"/cells/*.json "$d"/cells/matrix.partial.jsonl; do
+      [ -f "$f" ] || continue
+      if [ "${f##*.}" = json ] && [ -f "$RES/$name/$(basename "$f").gz" ]; then continue; fi
+      gzip -9 -n -c "$f" > "$RES/$name/$(basename "$f").gz.tmp" && mv "$RES/$name/$(basename "$f").gz.tmp" "$RES/$name/$(basename "$f").gz"
+    done
+    [ -f "$d/cells/matrix.partial.jsonl" ] || rm -f "$RES/$name/matrix.partial.jsonl.gz"
+    [ -f "$OUT/$name.done" ] && touch "$RES/$name/DONE"
+  done
+  [ -f "$OUT/environment.log" ] && cp "$OUT/environment.log" "$RES/environment.log"
+  return 0
+}
+restore() {
+  local d name f
+  for d in "$RES"/*/; do
+    [ -d "$d" ] || continue
+    name="$(basename "$d")"; mkdir -p "$OUT/$name/cells"
+    for f in "$d"*.gz; do
+      [ -f "$f" ] || continue
+      gunzip -c "$f" > "$OUT/$name/cells/$(basename "$f" .gz)"
+    done
+  done
+  [ -f "$RES/environment.log" ] && cat "$RES/environment.log" >> "$OUT/environment.log"
+  return 0
+}
+part="${1:-all}"
+case "$part" in
+  on|all) run on810 --controller all --faults all --episodes 100 --seed 810 --safety ;;&
+  off|all) run off810 --controller all --faults none --episodes 100 --seed 810 ;;&
+  price|all) run on811 --controller all --faults none --episodes 300 --seed 811 --safety
+             run off811 --controller all --faults none --episodes 300 --seed 811 ;;
+  save) save ;;
+  restore) restore ;;
+  on|off) ;;
+  *) echo "usage: $0 on|off|price|all" >&2; exit 2 ;;
+esac

@@ -1,0 +1,126 @@
+"""Replay finished episodes of a ``lidarnav eval faults`` run with the code checked out here, and compare records.
+
+A code-equivalence check (issue 23): a faster kernel or a refactor must not change a judged drive. Each key
+``CONTROLLER/FAULT/EPISODE`` of the run in ``DIR`` (its ``cells/*.json`` or ``cells/matrix.partial.jsonl``) is run
+again from the run's own settings (seed, episodes per cell, kinds, monitor, ILEvalConfig fields), and every field of
+the new record is compared with the stored one but for wall-clock fields. Nothing is tuned on it.
+
+    python benchmarks/replay_fault_episodes.py out/judge/on810 classic-dwa/none/0 il-cnn-scan/none/3
+    python benchmarks/replay_fault_episodes.py out/judge/on810 --sample 3      # three episodes of every finished cell
+
+Prints one line per key (SAME, or DIFF with the fields that differ) and a JSON summary as the last line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import asdict
+from pathlib import Path
+
+WALL_FIELDS = ("wall_s", "control_ms_mean", "task_sha256")
+
+
+def stored_records(run: Path) -> tuple[dict, dict]:
+    """``({key: record}, settings)`` of a faults run folder; settings from its finished cells (the same in all)."""
+    recs: dict = {}
+    settings: dict = {}
+    cells = run / "cells"
+    for f in sorted(cells.glob("*__*.json")):
+        d = json.loads(f.read_text())
+        settings = settings or d["settings"]
+        for r in d["records"]:
+            recs[r["task"]] = r
+    side = cells / "matrix.partial.jsonl"
+    if side.exists():
+        for line in side.read_text().splitlines():
+            r = json.loads(line)
+            if "task" in r:
+                recs.setdefault(r["task"], r)
+    return recs, settings
+
+
+def _cell_helpers():
+    """``eval.faults``'s cell_config and cell_task; for a checkout older than them (PYTHONPATH=an older worktree, to
+    compare two versions of the code), the same construction they replaced."""
+    try:
+        from lidarnav.eval.faults import cell_config, cell_task
+    except ImportError:
+        def cell_config(table, cname, fname, base, safety):
+            kind, model = table[cname]
+            cfg = dict(base, fault=fname, safety=safety)
+            if kind == "classic":
+                return {**cfg, "classic_controller": model}, "classic", None
+            return cfg, "auto", model
+
+        def cell_task(cname, fname, ep, ctl, mdl, config, cell=0):
+            return {"key": f"{cname}/{fname}/{ep.index}", "cell": cell, "episode": asdict(ep), "controller": ctl,
+                    "model": mdl, "params": {}, "config": config}
+    return cell_config, cell_task
+
+
+def replay(key: str, seed: int, episodes: int, kinds: str, base: dict, safety: bool) -> dict:
+    from lidarnav.eval.faults import fault_controllers
+    from lidarnav.eval.il_eval import ILEvalConfig, make_episodes, resolve_controller, run_il_task
+
+    cell_config, cell_task = _cell_helpers()
+
+    cname, fname, idx = key.rsplit("/", 2)
+    eps = make_episodes([k for k in kinds.split(",") if k], episodes, seed, ILEvalConfig(**base))
+    cfg, ctl, mdl = cell_config(fault_controllers(), cname, fname, base, safety)
+    task = cell_task(cname, fname, eps[int(idx)], resolve_controller(ctl, mdl), mdl, asdict(ILEvalConfig(**cfg)))
+    rec = run_il_task(task)
+    rec["task"] = key
+    return rec
+
+
+def differences(a: dict, b: dict) -> list[str]:
+    keys = (set(a) | set(b)) - set(WALL_FIELDS)
+    return sorted(k for k in keys if a.get(k) != b.get(k))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("run", type=Path, help="an `eval faults --out` folder")
+    ap.add_argument("keys", nargs="*", help="CONTROLLER/FAULT/EPISODE")
+    ap.add_argument("--sample", type=int, default=0, help="this many episodes of every finished cell (first ones)")
+    ap.add_argument("--seed", type=int, help="the run's seed (default: from its cells)")
+    ap.add_argument("--episodes", type=int, help="the run's episodes per cell (default: from its cells)")
+    args = ap.parse_args(argv)
+    recs, settings = stored_records(args.run)
+    seed = args.seed if args.seed is not None else settings.get("seed")
+    episodes = args.episodes if args.episodes is not None else settings.get("episodes")
+    if seed is None or episodes is None:
+        ap.error("no finished cell to read the seed and episodes from: give --seed and --episodes")
+    cfg = dict(settings.get("config") or {"realism": True})
+    safety = bool(cfg.pop("safety", False))
+    for k in ("fault", "classic_controller"):
+        cfg.pop(k, None)
+    kinds = settings.get("kinds", "corridor,office,hall")
+    keys = list(args.keys)
+    if args.sample:
+        cells: dict = {}
+        for k in sorted(recs, key=lambda k: (k.rsplit("/", 1)[0], int(k.rsplit("/", 1)[1]))):
+            cells.setdefault(k.rsplit("/", 1)[0], []).append(k)
+        keys += [k for ks in cells.values() for k in ks[: args.sample]]
+    same = diff = 0
+    out = []
+    for key in keys:
+        if key not in recs:
+            print(f"{key}: not in {args.run}", file=sys.stderr)
+            return 2
+        new = replay(key, int(seed), int(episodes), kinds, cfg, safety)
+        d = differences(recs[key], new)
+        same += not d
+        diff += bool(d)
+        out.append({"key": key, "same": not d, "fields": d})
+        print(f"{key}: " + ("SAME" if not d else "DIFF " + ", ".join(
+            f"{f} {recs[key].get(f)!r} -> {new.get(f)!r}" for f in d[:6])), flush=True)
+    print(json.dumps({"run": str(args.run), "seed": seed, "episodes_per_cell": episodes, "same": same, "diff": diff,
+                      "keys": out}))
+    return 0 if diff == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
