@@ -18,6 +18,11 @@ A suite file (YAML or JSON)::
     config: {localization: scan_matching}   # ILEvalConfig fields (realism, lidar_noise, time_base, ...)
     learning_curves: [runs/il/history.json] # training histories (or checkpoint folders) for the report
 
+A suite may instead name the fault matrix of ``lidarnav eval faults`` (``evaluation: faults``, with
+``controllers``, ``faults``, ``episodes_per_cell``, ``seed``, ``kinds``, ``safety``, ``config``: see
+:mod:`lidarnav.eval.suite_faults`): its episodes and records are ``eval faults``'s, in that command's folder, and the
+suite adds the Parquet rows and the report.
+
 ``kinds`` and ``seeds`` may be left out when ``files`` is given. A given world is one world of the suite (its
 cells are named by the file name); its world seed, which seeds the sensors and the start/goal draws, is
 ``eval_world_seed(0, i)`` for the ``i``-th file (an evaluation seed, >= 10^9; the start/goal draws take
@@ -80,8 +85,8 @@ SUITE_FORMAT = "lidarnav-suite/1"
 TRAJECTORY_EVERY = 5  # control steps between stored trajectory points (0.5 s at 10 Hz)
 # ILEvalConfig fields the suite sets itself (a suite's config: may not)
 _SUITE_SET = ("fault", "classic_controller", "safety", "world_params")
-_TOP_KEYS = ("name", "worlds", "controllers", "faults", "episodes_per_cell", "episode_seed", "safety", "config",
-             "learning_curves", "trajectory_every")
+_TOP_KEYS = ("name", "evaluation", "worlds", "controllers", "faults", "episodes_per_cell", "episode_seed", "safety",
+             "config", "learning_curves", "trajectory_every")
 _WORLD_KEYS = ("kinds", "seeds", "params", "files")
 
 # one row per episode in results.parquet: (column, polars dtype name)
@@ -125,6 +130,8 @@ class Suite:
     learning_curves: tuple[str, ...] = ()
     trajectory_every: int = TRAJECTORY_EVERY
     source: str = ""  # the file it was read from
+    evaluation: str = "suite"  # "suite" (worlds x controllers x faults) or "faults" (lidarnav.eval.suite_faults)
+    seed: int = 0  # evaluation: faults: the evaluation seed of its episodes
 
     def settings(self) -> dict:
         d = asdict(self)
@@ -204,6 +211,14 @@ def parse_suite(data, source: str = "", base_dir: Path | None = None) -> Suite:
 
     if not isinstance(data, dict):
         raise ConfigError(f"{_where(source)}expected a mapping of suite keys, got {type(data).__name__}")
+    evaluation = data.get("evaluation", "suite")
+    if evaluation == "faults":
+        from lidarnav.eval.suite_faults import parse_faults_suite
+
+        return parse_faults_suite(data, source, base_dir)
+    if evaluation != "suite":
+        raise ConfigError(f"{_where(source)}evaluation: expected suite (worlds x controllers x faults) or faults "
+                          f"(the fault matrix of lidarnav eval faults), got {evaluation!r}")
     bad = sorted(set(map(str, data)) - set(_TOP_KEYS))
     if bad:
         raise ConfigError(f"{_where(source)}unknown key(s) {', '.join(bad)}; known: {', '.join(_TOP_KEYS)}")
@@ -289,21 +304,7 @@ def parse_suite(data, source: str = "", base_dir: Path | None = None) -> Suite:
             raise ConfigError(f"{_where(source)}config (with fault {f}): {e}") from e
         except TypeError as e:
             raise ConfigError(f"{_where(source)}config: {e}") from e
-    curves = data.get("learning_curves") or []
-    if isinstance(curves, str):
-        curves = [curves]
-    if not isinstance(curves, list) or any(not isinstance(c, str) for c in curves):
-        raise ConfigError(f"{_where(source)}learning_curves: expected a list of history.json paths, got {curves!r}")
-    resolved = []
-    for i, c in enumerate(curves):
-        p = Path(c).expanduser()
-        if not p.is_absolute() and base_dir is not None and not p.exists():
-            p = base_dir / p
-        if p.is_dir():  # a checkpoint folder of `lidarnav train il`
-            p = p / "history.json"
-        if not p.is_file():
-            raise ConfigError(f"{_where(source)}learning_curves[{i}]: no such file {c!r}")
-        resolved.append(str(p))
+    resolved = learning_curve_paths(data.get("learning_curves"), source, base_dir)
     name = data.get("name") or (Path(source).stem if source else "suite")
     if not isinstance(name, str):
         raise ConfigError(f"{_where(source)}name: expected a string, got {name!r}")
@@ -323,6 +324,26 @@ def parse_suite(data, source: str = "", base_dir: Path | None = None) -> Suite:
         trajectory_every=_int(data.get("trajectory_every", TRAJECTORY_EVERY), "trajectory_every", source, 1),
         source=source,
     )
+
+
+def learning_curve_paths(curves, source: str = "", base_dir: Path | None = None) -> list[str]:
+    """A suite's ``learning_curves``: history.json files (or checkpoint folders), relative to the suite file."""
+    curves = curves or []
+    if isinstance(curves, str):
+        curves = [curves]
+    if not isinstance(curves, list) or any(not isinstance(c, str) for c in curves):
+        raise ConfigError(f"{_where(source)}learning_curves: expected a list of history.json paths, got {curves!r}")
+    resolved = []
+    for i, c in enumerate(curves):
+        p = Path(c).expanduser()
+        if not p.is_absolute() and base_dir is not None and not p.exists():
+            p = base_dir / p
+        if p.is_dir():  # a checkpoint folder of `lidarnav train il`
+            p = p / "history.json"
+        if not p.is_file():
+            raise ConfigError(f"{_where(source)}learning_curves[{i}]: no such file {c!r}")
+        resolved.append(str(p))
+    return resolved
 
 
 def load_suite(path) -> Suite:
@@ -599,6 +620,10 @@ def run_suite(
     from lidarnav.eval.suite_report import write_report
     from lidarnav.fileio import atomic_write_bytes, atomic_write_text
 
+    if suite.evaluation == "faults":
+        from lidarnav.eval.suite_faults import run_faults_suite
+
+        return run_faults_suite(suite, out, backend, workers, ray_address, fresh, progress, command)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if workers is None:

@@ -219,6 +219,17 @@ def _example_figures(suite, records: list[dict]) -> list[tuple[str, bytes]]:
     return out
 
 
+def _worlds_text(suite) -> str:
+    e = html.escape
+    if getattr(suite, "evaluation", "suite") == "faults":
+        return (f"{e(', '.join(suite.kinds))}: the episodes of <code>lidarnav eval faults</code>, seed {suite.seed}, "
+                f"{suite.episodes_per_cell} per cell (one world each, the same in every cell)")
+    return ((f"{e(', '.join(suite.kinds))} × seeds {e(', '.join(map(str, suite.seeds)))}" if suite.kinds else "")
+            + (f"{'; ' if suite.kinds else ''}files {e(', '.join(Path(f).name for f in suite.files))}"
+               if suite.files else "")
+            + f", {suite.episodes_per_cell} episode(s) per world (start/goal seed {suite.episode_seed})")
+
+
 def render_html(suite, records: list[dict], summary: dict, result: dict) -> str:
     """The report's HTML text."""
     e = html.escape
@@ -232,10 +243,7 @@ def render_html(suite, records: list[dict], summary: dict, result: dict) -> str:
         ("suite file", e(suite.source or "–")),
         ("episodes", f"{result['rows']} in {result['cells']} cells ({result['ran']} run, {result['resumed']} "
                      f"resumed)"),
-        ("worlds", (f"{e(', '.join(suite.kinds))} × seeds {e(', '.join(map(str, suite.seeds)))}" if suite.kinds
-                    else "") + (f"{'; ' if suite.kinds else ''}files {e(', '.join(Path(f).name for f in suite.files))}"
-                                if suite.files else "")
-                   + f", {suite.episodes_per_cell} episode(s) per world (start/goal seed {suite.episode_seed})"),
+        ("worlds", _worlds_text(suite)),
         ("controllers", e(", ".join(ctrls))),
         ("faults", e(", ".join(faults))),
         ("collision monitor", "on" if suite.safety else "off"),
@@ -280,7 +288,8 @@ def render_html(suite, records: list[dict], summary: dict, result: dict) -> str:
     parts.append("<h2>Cells (world × controller × fault)</h2><table><tr><th>world</th><th>seed</th>"
                  "<th>controller</th><th>fault</th>" + _RATE_HEAD + "</tr>")
     for c in summary["per_cell"]:
-        parts.append(f"<tr><td>{e(c['kind'])}</td><td class=\"n\">{c['world_seed']}</td><td>{e(c['controller'])}"
+        seed = "–" if c["world_seed"] is None else c["world_seed"]
+        parts.append(f"<tr><td>{e(c['kind'])}</td><td class=\"n\">{seed}</td><td>{e(c['controller'])}"
                      f"</td><td>{e(c['fault'])}</td>{_rates_row(c)}</tr>")
     parts.append("</table>")
     limit = 2000

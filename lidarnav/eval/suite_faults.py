@@ -1,0 +1,195 @@
+"""A suite that *is* the fault matrix: ``evaluation: faults`` in a suite file runs ``lidarnav eval faults``.
+
+    name: fault_matrix_810
+    evaluation: faults             # lidarnav.eval.faults.run_matrix, its episodes and its records
+    controllers: all               # or names of `lidarnav eval faults --list` (dwa = classic-dwa)
+    faults: all                    # or names of the fault registry
+    episodes_per_cell: 100
+    seed: 810                      # the evaluation seed: il_eval.make_episodes(kinds, episodes_per_cell, seed)
+    kinds: [corridor, office, hall]
+    safety: true
+    config: {}                     # ILEvalConfig fields, as `eval faults --set`
+
+The output folder is ``eval faults``'s own (``cells/``, ``faults.json/.csv/.png``; a rerun resumes it, so a suite
+pointed at a judgement's folder continues that judgement and reads its finished cells), plus the suite's
+``results.parquet`` (one row per episode), ``summary.json`` and ``report.html``. Every controller and fault drives
+the same episodes (one world each); ``per_cell`` is world kind × controller × fault. The records are exactly
+``eval faults``'s (no trajectories: the report draws start → final).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from pathlib import Path
+
+from lidarnav.errors import ConfigError
+
+FAULTS_KEYS = ("name", "evaluation", "controllers", "faults", "episodes_per_cell", "seed", "kinds", "safety",
+               "config", "learning_curves")
+DEFAULT_KINDS = ("corridor", "office", "hall")
+
+
+def parse_faults_suite(data: dict, source: str = "", base_dir: Path | None = None):
+    """Validate an ``evaluation: faults`` suite mapping; returns a :class:`~lidarnav.eval.suite.Suite`."""
+    from lidarnav.eval.faults import fault_controllers
+    from lidarnav.eval.il_eval import ILEvalConfig
+    from lidarnav.eval.suite import Suite, _int, _names, _where, learning_curve_paths, resolve_suite_controller
+    from lidarnav.sim.faults import FAULTS
+    from lidarnav.world.generators import GENERATORS
+
+    w = _where(source)
+    bad = sorted(set(map(str, data)) - set(FAULTS_KEYS))
+    if bad:
+        raise ConfigError(f"{w}unknown key(s) {', '.join(bad)} for evaluation: faults; known: {', '.join(FAULTS_KEYS)}")
+    table = fault_controllers()
+    raw = data.get("controllers", "all")
+    names = list(table) if raw == "all" else _names(raw, "controllers", source)
+    controllers = []
+    for n in names:
+        c = resolve_suite_controller(n, source)
+        if _matrix_name(c) not in table:
+            raise ConfigError(f"{w}controllers: {n!r} is not a controller of lidarnav eval faults; known: "
+                              f"{', '.join(table)}")
+        controllers.append(c)
+    raw = data.get("faults", "all")
+    faults = list(FAULTS) if raw == "all" else _names(raw, "faults", source)
+    unknown = [f for f in faults if f not in FAULTS]
+    if unknown:
+        raise ConfigError(f"{w}faults: unknown fault(s) {', '.join(unknown)}; known: {', '.join(FAULTS)}")
+    kinds = _names(data.get("kinds", list(DEFAULT_KINDS)), "kinds", source)
+    unknown = [k for k in kinds if k not in GENERATORS]
+    if unknown:
+        raise ConfigError(f"{w}kinds: unknown world kind(s) {', '.join(unknown)}; known: "
+                          f"{', '.join(sorted(GENERATORS))}")
+    safety = data.get("safety", False)
+    if not isinstance(safety, bool):
+        raise ConfigError(f"{w}safety: expected true or false, got {safety!r}")
+    config = data.get("config") or {}
+    if not isinstance(config, dict):
+        raise ConfigError(f"{w}config: expected a mapping of ILEvalConfig fields, got {config!r}")
+    reserved = sorted(set(config) & {"fault", "safety", "classic_controller"})
+    if reserved or config.get("realism") is False:
+        raise ConfigError(f"{w}config: {reserved or ['realism: false']} not allowed (the suite's own keys set the "
+                          f"fault and the monitor; eval faults runs with the realism layer on)")
+    config = {**config, "realism": True}
+    try:
+        ILEvalConfig(**config)
+    except (ConfigError, TypeError) as e:
+        raise ConfigError(f"{w}config: {e}") from None
+    name = data.get("name") or (Path(source).stem if source else "faults")
+    if not isinstance(name, str):
+        raise ConfigError(f"{w}name: expected a string, got {name!r}")
+    return Suite(
+        name=name, kinds=tuple(kinds), seeds=(), controllers=tuple(controllers), faults=tuple(faults),
+        episodes_per_cell=_int(data.get("episodes_per_cell", 20), "episodes_per_cell", source, 1), episode_seed=0,
+        safety=safety, config=config, params=dict(config.get("world_params") or {}),
+        learning_curves=tuple(learning_curve_paths(data.get("learning_curves"), source, base_dir)),
+        source=source, evaluation="faults", seed=_int(data.get("seed", 0), "seed", source, 0),
+    )
+
+
+def _matrix_name(c) -> str:
+    """The ``eval faults`` name of a suite controller (``dwa`` → ``classic-dwa``)."""
+    return f"classic-{c.classic_controller}" if c.classic_controller is not None else str(c.model)
+
+
+def matrix_records(out: Path, suite, cells: list[dict]) -> list[dict]:
+    """Every finished cell's episode records (``out/cells/C__F.json``), with the suite's cell fields added."""
+    by_name = {_matrix_name(c): c.name for c in suite.controllers}
+    recs = []
+    for cell in cells:
+        if not cell.get("applies", True) or not cell.get("episodes"):
+            continue
+        saved = json.loads((out / "cells" / f"{cell['controller']}__{cell['fault']}.json").read_text())
+        name = by_name.get(cell["controller"], cell["controller"])
+        for r in saved["records"]:
+            recs.append({**r, "cell": f"{name}/{cell['fault']}", "controller": name, "fault": cell["fault"],
+                         "safety": bool(suite.safety)})
+    return recs
+
+
+def summarise_matrix(records: list[dict], suite) -> dict:
+    """``per_group`` (controller × fault) and ``per_cell`` (world kind × controller × fault), suite order."""
+    from lidarnav.eval.suite import _rates
+
+    per_group, per_cell = [], []
+    for c in suite.controllers:
+        for f in suite.faults:
+            recs = [r for r in records if r["controller"] == c.name and r["fault"] == f]
+            if recs:
+                per_group.append({"controller": c.name, "fault": f, **_rates(recs)})
+    for k in suite.kinds:
+        for c in suite.controllers:
+            for f in suite.faults:
+                recs = [r for r in records if r["controller"] == c.name and r["fault"] == f and r["kind"] == k]
+                if recs:
+                    per_cell.append({"cell": f"{k}/{c.name}/{f}", "kind": k, "world_seed": None,
+                                     "controller": c.name, "fault": f, **_rates(recs)})
+    return {"per_cell": per_cell, "per_group": per_group}
+
+
+def _finished(out: Path) -> int:
+    """Episodes already on disk in a faults folder (finished cells + the partial cell's records)."""
+    n = 0
+    cells = out / "cells"
+    for f in cells.glob("*__*.json"):
+        try:
+            n += len(json.loads(f.read_text()).get("records", []))
+        except (OSError, ValueError):
+            pass
+    side = cells / "matrix.partial.jsonl"
+    if side.exists():
+        n += sum(1 for line in side.read_text().splitlines() if '"task"' in line)
+    return n
+
+
+def run_faults_suite(suite, out, backend: str = "local", workers: int | None = None, ray_address: str | None = None,
+                     fresh: bool = False, progress: bool = True, command: str = "") -> dict:
+    """Run (or resume) the matrix in ``out``; then results.parquet, summary.json and report.html beside it."""
+    import os
+
+    from lidarnav.eval.faults import run_matrix
+    from lidarnav.eval.suite import parquet_bytes, records_to_rows
+    from lidarnav.eval.suite_report import write_report
+    from lidarnav.fileio import atomic_write_bytes, atomic_write_text
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if workers is None:
+        workers = (os.cpu_count() or 1) if backend == "ray" else 1
+    if fresh and (out / "cells").exists():
+        shutil.rmtree(out / "cells")
+    before = _finished(out)
+    wall0 = time.perf_counter()
+    res = run_matrix(",".join(_matrix_name(c) for c in suite.controllers), ",".join(suite.faults),
+                     suite.episodes_per_cell, suite.seed, ",".join(suite.kinds), suite.safety, workers, out,
+                     {k: v for k, v in suite.config.items() if k != "realism"}, backend=backend,
+                     ray_address=ray_address, bar=progress)
+    records = matrix_records(out, suite, res["cells"])
+    rows = records_to_rows(records, suite.name)
+    atomic_write_bytes(out / "results.parquet", parquet_bytes(rows))
+    summary = summarise_matrix(records, suite)
+    by_name = {_matrix_name(c): c.name for c in suite.controllers}
+    skipped = [{"controller": by_name.get(c["controller"], c["controller"]), "fault": c["fault"]}
+               for c in res["cells"] if not c.get("applies", True)]
+    resumed = min(before, len(rows))
+    result = {
+        "suite": suite.name, "source": suite.source, "command": command, "evaluation": "faults",
+        "rows": len(rows), "cells": len(summary["per_group"]), "not_applicable": skipped,
+        "backend": backend if backend == "local" else f"ray ({ray_address or 'local'})", "workers": workers,
+        "resumed": resumed, "ran": len(rows) - resumed, "wall_s": round(time.perf_counter() - wall0, 2),
+        "episode_wall_s": round(float(sum(r["wall_s"] for r in rows)), 2),
+        "per_cell": [{k: c[k] for k in ("cell", "episodes", "success", "collision", "success_ci95",
+                                        "collision_ci95")} for c in summary["per_cell"]],
+        "per_group": [{k: g[k] for k in ("controller", "fault", "episodes", "success", "collision", "success_ci95",
+                                         "collision_ci95")} for g in summary["per_group"]],
+        "results": str(out / "results.parquet"), "report": str(out / "report.html"),
+        "summary_file": str(out / "summary.json"), "records": str(out / "cells"),
+    }
+    atomic_write_text(out / "summary.json", json.dumps(
+        {"settings": suite.settings(), **summary, **{k: v for k, v in result.items()
+                                                      if k not in ("per_cell", "per_group")}}, indent=1) + "\n")
+    write_report(out / "report.html", suite, records, summary, result)
+    return result
