@@ -18,7 +18,10 @@ A suite file (YAML or JSON)::
     config: {localization: scan_matching}   # ILEvalConfig fields (realism, lidar_noise, time_base, ...)
     learning_curves: [runs/il/history.json] # training histories (or checkpoint folders) for the report
 
-A suite may instead name the fault matrix of ``lidarnav eval faults`` (``evaluation: faults``, with
+``worlds: {kinds: [...], eval_seed: S, episodes: N}`` instead of ``seeds`` takes the episodes of ``lidarnav eval
+il --kinds ... --episodes N --seed S`` (each in its own world ``eval_world_seed(S, i)``, the same drives as that
+command's; no ``episodes_per_cell``): the paper-000 tables as suites. A suite may instead name the fault matrix
+of ``lidarnav eval faults`` (``evaluation: faults``, with
 ``controllers``, ``faults``, ``episodes_per_cell``, ``seed``, ``kinds``, ``safety``, ``config``: see
 :mod:`lidarnav.eval.suite_faults`): its episodes and records are ``eval faults``'s, in that command's folder, and the
 suite adds the Parquet rows and the report.
@@ -87,7 +90,7 @@ TRAJECTORY_EVERY = 5  # control steps between stored trajectory points (0.5 s at
 _SUITE_SET = ("fault", "classic_controller", "safety", "world_params")
 _TOP_KEYS = ("name", "evaluation", "worlds", "controllers", "faults", "episodes_per_cell", "episode_seed", "safety",
              "config", "learning_curves", "trajectory_every")
-_WORLD_KEYS = ("kinds", "seeds", "params", "files")
+_WORLD_KEYS = ("kinds", "seeds", "params", "files", "eval_seed", "episodes")
 
 # one row per episode in results.parquet: (column, polars dtype name)
 COLUMNS: tuple[tuple[str, str], ...] = (
@@ -132,6 +135,8 @@ class Suite:
     source: str = ""  # the file it was read from
     evaluation: str = "suite"  # "suite" (worlds x controllers x faults) or "faults" (lidarnav.eval.suite_faults)
     seed: int = 0  # evaluation: faults: the evaluation seed of its episodes
+    eval_seed: int | None = None  # worlds.eval_seed: the episodes of `lidarnav eval il --seed S` (one world each)
+    eval_episodes: int = 0  # worlds.episodes: how many (over the kinds, interleaved)
 
     def settings(self) -> dict:
         d = asdict(self)
@@ -258,6 +263,15 @@ def parse_suite(data, source: str = "", base_dir: Path | None = None) -> Suite:
             files = world_files(resolved_files)
         except ConfigError as e:
             raise ConfigError(f"{_where(source)}worlds.files: {e}") from None
+    eval_seed, eval_episodes = None, 0
+    if "eval_seed" in worlds or "episodes" in worlds:  # the episode set of `lidarnav eval il` / `eval faults`
+        stray = sorted({"seeds", "files"} & set(worlds)) + sorted({"episodes_per_cell", "episode_seed"} & set(data))
+        if stray or "kinds" not in worlds or "eval_seed" not in worlds or "episodes" not in worlds:
+            raise ConfigError(f"{_where(source)}worlds: eval_seed and episodes go with kinds (the episodes of lidarnav "
+                              f"eval il --kinds K --episodes N --seed S), without {', '.join(stray) or 'seeds'}")
+        eval_seed = _int(worlds["eval_seed"], "worlds.eval_seed", source, 0)
+        eval_episodes = _int(worlds["episodes"], "worlds.episodes", source, 1)
+        worlds = {**worlds, "seeds": [0]}  # placeholder for the checks below; the worlds come from eval_seed
     for req in ("kinds", "seeds"):
         if req not in worlds and not files:
             raise ConfigError(f"{_where(source)}worlds.{req}: missing (required unless worlds.files is given)")
@@ -311,7 +325,9 @@ def parse_suite(data, source: str = "", base_dir: Path | None = None) -> Suite:
     return Suite(
         name=name,
         kinds=tuple(kinds),
-        seeds=tuple(int(s) for s in seeds),
+        seeds=() if eval_seed is not None else tuple(int(s) for s in seeds),
+        eval_seed=eval_seed,
+        eval_episodes=eval_episodes,
         controllers=tuple(controllers),
         faults=tuple(faults),
         episodes_per_cell=_int(data.get("episodes_per_cell", 1), "episodes_per_cell", source, 1),
@@ -395,6 +411,8 @@ def suite_worlds(suite: Suite) -> list[tuple[str, int, str]]:
     files (world seed ``eval_world_seed(0, i)`` for the ``i``-th: the start/goal draws also take ``episode_seed``)."""
     from lidarnav.learning.collect import eval_world_seed
 
+    if suite.eval_seed is not None:  # one group per kind: its episodes' worlds are eval_world_seed(S, i)
+        return [(k, eval_set_label(suite), "") for k in suite.kinds]
     out = [(k, int(ws), "") for k in suite.kinds for ws in suite.seeds]
     out += [(Path(f).name, eval_world_seed(0, i), f) for i, f in enumerate(suite.files)]
     return out
@@ -410,7 +428,26 @@ def suite_scene(suite: Suite, kind: str, world_seed: int):
                    world_file=f).scene()  # fmt: skip
 
 
-def cell_name(kind: str, world_seed: int, controller: str, fault: str) -> str:
+def eval_set_label(suite: Suite) -> str:
+    """The world column of a suite on the ``eval il`` episode set: ``seed S`` (each episode its own world)."""
+    return f"seed {suite.eval_seed}"
+
+
+def suite_episodes(suite: Suite, geometry) -> list[tuple[str, object, str, list]]:
+    """``[(kind, world label, world file, episodes)]``: per world of the suite its episodes; on the ``eval il``
+    episode set (``worlds.eval_seed``) per kind the episodes of ``il_eval.make_episodes`` in that kind."""
+    if suite.eval_seed is not None:
+        from lidarnav.eval.il_eval import make_episodes
+
+        geometry = dataclasses.replace(geometry, world_params={k: dict(v) for k, v in suite.params.items()})
+        eps = make_episodes(list(suite.kinds), suite.eval_episodes, suite.eval_seed, geometry)
+        return [(k, eval_set_label(suite), "", [e for e in eps if e.kind == k]) for k in suite.kinds]
+    return [(kind, ws, wfile, world_episodes(kind, ws, suite.episodes_per_cell, suite.episode_seed, geometry,
+                                             suite.params.get(kind), wfile))
+            for kind, ws, wfile in suite_worlds(suite)]
+
+
+def cell_name(kind: str, world_seed, controller: str, fault: str) -> str:
     return f"{kind}/{world_seed}/{controller}/{fault}"
 
 
@@ -426,9 +463,7 @@ def expand_tasks(suite: Suite) -> tuple[list[dict], list[dict]]:
     skipped = [{"controller": c.name, "fault": f} for c in suite.controllers for f in suite.faults
                if not applies(FAULTS[f])]
     skip = {(s["controller"], s["fault"]) for s in skipped}
-    for kind, ws, wfile in suite_worlds(suite):
-        eps = world_episodes(kind, ws, suite.episodes_per_cell, suite.episode_seed, geometry, suite.params.get(kind),
-                             wfile)
+    for kind, ws, wfile, eps in suite_episodes(suite, geometry):
         for c in suite.controllers:
             for f in suite.faults:
                 if (c.name, f) in skip:
@@ -444,7 +479,7 @@ def expand_tasks(suite: Suite) -> tuple[list[dict], list[dict]]:
                         "format": SUITE_FORMAT,
                         "cell": cell,
                         "kind": kind,
-                        "world_seed": int(ws),
+                        "world_seed": int(ep.world_seed),
                         "episode": ep.index,
                         "start": list(ep.start),
                         "goal": list(ep.goal),

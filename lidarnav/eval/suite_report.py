@@ -224,6 +224,9 @@ def _worlds_text(suite) -> str:
     if getattr(suite, "evaluation", "suite") == "faults":
         return (f"{e(', '.join(suite.kinds))}: the episodes of <code>lidarnav eval faults</code>, seed {suite.seed}, "
                 f"{suite.episodes_per_cell} per cell (one world each, the same in every cell)")
+    if getattr(suite, "eval_seed", None) is not None:
+        return (f"{e(', '.join(suite.kinds))}: the {suite.eval_episodes} episodes of <code>lidarnav eval il</code> "
+                f"seed {suite.eval_seed} (one world each)")
     return ((f"{e(', '.join(suite.kinds))} × seeds {e(', '.join(map(str, suite.seeds)))}" if suite.kinds else "")
             + (f"{'; ' if suite.kinds else ''}files {e(', '.join(Path(f).name for f in suite.files))}"
                if suite.files else "")
