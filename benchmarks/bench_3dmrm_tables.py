@@ -32,17 +32,17 @@ PAPER_TABLE1 = {"frontier_f1": 0.9726, "obstacle_f1": 0.9796, "decision_accuracy
 
 def table1(summaries: dict) -> str:
     """Markdown Table 1 from ``{decider: summarise_mrm summary}``."""
-    lines = ["| decider | episodes | frontier F1 3D map / planar global / around the robot | obstacle F1 3D map / "
-             "planar global / around the robot | decision accuracy | success | collision | coverage 60 s / 120 s | "
-             "path m (successes) |",
+    lines = ["| decider | episodes | frontier F1 whole map / planar layer / around the robot | obstacle F1 whole "
+             "map / planar layer / around the robot | decision accuracy | success | collision | "
+             "coverage 60 s / 120 s | path m (successes) |",
              "|---|---:|---|---|---:|---:|---:|---|---:|",
              f"| paper 001 (Toronto-3D) | – | {PAPER_TABLE1['frontier_f1']} | {PAPER_TABLE1['obstacle_f1']} | "
              f"{PAPER_TABLE1['decision_accuracy']} | – | – | – | – |"]  # fmt: skip
     for d, s in summaries.items():
         cov = s.get("coverage_at", {})
-        lines.append(f"| {d} | {s['episodes']} | {s.get('map3d_frontier_f1')} / {s.get('frontier_f1')} / "
+        lines.append(f"| {d} | {s['episodes']} | {s.get('frontier_f1')} / {s.get('planar_frontier_f1')} / "
                      f"{s.get('local_frontier_f1')} | "
-                     f"{s.get('map3d_obstacle_f1')} / {s.get('obstacle_f1')} / {s.get('local_obstacle_f1')} | "
+                     f"{s.get('obstacle_f1')} / {s.get('planar_obstacle_f1')} / {s.get('local_obstacle_f1')} | "
                      f"{s.get('decision_accuracy')} | {s['success']} | {s['collision']} | "
                      f"{cov.get('60')} / {cov.get('120')} | {s.get('mean_path_m')} |")  # fmt: skip
     return "\n".join(lines)

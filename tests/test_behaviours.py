@@ -146,6 +146,8 @@ def test_eval_3dmrm_cli_prints_the_interface_json():
         assert k in s
     assert s["episodes"] == 1 and 0.0 <= s["decision_accuracy"] <= 1.0 and 0.0 < s["coverage"] <= 1.0
     assert s["privileged"] is False
+    # a planar robot's map is judged as such (with a 3D LiDAR the headline figures are the whole 3D map's)
+    assert s["detection_map"] == ["planar map"] and s["obstacle_f1"] == s["planar_obstacle_f1"]
 
 
 def test_supervised_baselines_train_on_traced_missions_and_decide(tmp_path):

@@ -15,9 +15,11 @@ line-fit ground segmentation — its scan-matching pose, the realism layer). Wha
 Judged on the true world: success (the navigator's own arrival check, true position within tolerance), collision,
 path length, time; coverage (:class:`~lidarnav.navigation.frontier.CoverageRecorder`: the share of the true
 reachable area the robot's map knows, every second, and ``coverage_at`` fixed times — after the mission ends the
-map stays as it was); the final map's obstacle and frontier precision / recall / F1 against a noise-free map of the
-same drive at the true poses (:mod:`lidarnav.eval.map_detection`, Table 1's first two columns; its planar layer —
-the truth is made of planar scans, so the VLP-16's voxel layer is not judged) — and the same around the robot in its
+map stays as it was); the final map's obstacle and frontier precision / recall / F1 (Table 1's first two columns,
+``obstacle_*`` / ``frontier_*``): with a 3D LiDAR the robot's whole map (planar + voxel layers + the pan-tilt frames)
+against a noise-free map of the same sensors along the same drive at the true poses
+(:mod:`lidarnav.eval.map_detection3d`), else, and always as ``planar_*``, its planar layer against a truth of planar
+scans (:mod:`lidarnav.eval.map_detection`); ``detection_map`` says which — and the same around the robot in its
 own frame every 10 s (``local_*``: :class:`~lidarnav.eval.map_detection.LocalDetectionRecorder`, the detector without
 the pose estimate's drift, which the global score carries); and the **decision accuracy**: at every
 decision the oracle's label is recorded beside the decider's choice (for the frontier baseline, whose target rule is
@@ -168,13 +170,16 @@ def mrm_task(spec: dict) -> dict:
         "coverage_series": [list(v) for v in cov.series], "coverage_area_m2": round(cov.area_m2, 1),
         "decisions": len(labels), "decision_accuracy": None if acc is None else round(acc, 4),
         "choices": counts, "labels": {b: sum(lb == b for _, lb in labels) for b in ("normal", "search", "avoid")},
-        **{f"{k}_{m}": (None if s[k][m] is None else round(s[k][m], 4)) for k in ("obstacle", "frontier")
+        # the headline figures: the robot's whole map (planar + 3D voxel layers + pan-tilt frames) where it has a
+        # 3D LiDAR, against the truth of the same sensors from the true poses; else its planar map
+        **{f"{k}_{m}": (None if (s3 or s)[k][m] is None else round((s3 or s)[k][m], 4))
+           for k in ("obstacle", "frontier") for m in PRF},
+        "detection_map": "whole 3D map" if s3 is not None else "planar map",
+        **{f"planar_{k}_{m}": (None if s[k][m] is None else round(s[k][m], 4)) for k in ("obstacle", "frontier")
            for m in PRF},
         **{f"local_{k}_{m}": (None if loc[k] is None or loc[k][m] is None else round(loc[k][m], 4))
            for k in ("obstacle", "frontier") for m in PRF},
         "local_snapshots": loc["snapshots"],
-        **{f"map3d_{k}_{m}": (None if s3 is None or s3[k][m] is None else round(s3[k][m], 4))
-           for k in ("obstacle", "frontier") for m in PRF},
         **_aim_summary(aimer.log),
         **({"pantilt_frames": nav.pantilt.frames, "pantilt_points_marked": nav.pantilt.points_marked}
            if nav.pantilt is not None else {}),
@@ -227,8 +232,9 @@ def summarise_mrm(recs: list[dict]) -> dict:
         "obstacle_f1": _mean(recs, "obstacle_f1"),
         "local_frontier_f1": _mean(recs, "local_frontier_f1"),
         "local_obstacle_f1": _mean(recs, "local_obstacle_f1"),
-        "map3d_obstacle_f1": _mean(recs, "map3d_obstacle_f1"),
-        "map3d_frontier_f1": _mean(recs, "map3d_frontier_f1"),
+        "planar_obstacle_f1": _mean(recs, "planar_obstacle_f1"),
+        "planar_frontier_f1": _mean(recs, "planar_frontier_f1"),
+        "detection_map": sorted({r.get("detection_map", "planar map") for r in recs}),
         "aim_error_deg": _mean(recs, "aim_error_deg"),
         "landmark_pose_error_m": _mean(recs, "landmark_pose_error_m"),
         "coverage": _mean(recs, "coverage"),
