@@ -652,8 +652,6 @@ def run_suite(
 
     from lidarnav.eval.records import discard
     from lidarnav.eval.runner import run_tasks
-    from lidarnav.eval.suite_report import write_report
-    from lidarnav.fileio import atomic_write_bytes, atomic_write_text
 
     if suite.evaluation == "faults":
         from lidarnav.eval.suite_faults import run_faults_suite
@@ -678,22 +676,35 @@ def run_suite(
     from lidarnav.eval.runner import task_sha
 
     resumed = sum(1 for t in tasks if before.get(t["key"]) == task_sha(t))
+    return finish_suite(suite, out, records, summarise_cells(records, suite), skipped=skipped, resumed=resumed,
+                        ran=len(tasks) - resumed, wall0=wall0, backend=backend, workers=workers,
+                        ray_address=ray_address, command=command, records_path=record_file,
+                        note=_training_worlds(suite))
+
+
+def finish_suite(suite: Suite, out: Path, records: list[dict], summary: dict, *, skipped: list, resumed: int, ran: int,
+                 wall0: float, backend: str, workers: int, ray_address: str | None, command: str, records_path,
+                 note: str | None = None, extra: dict | None = None) -> dict:
+    """Every suite's outputs from its episode records: ``results.parquet``, ``summary.json`` and ``report.html``
+    in ``out``; returns the command's JSON result (``extra`` keys added to it)."""
+    from lidarnav.eval.suite_report import write_report
+    from lidarnav.fileio import atomic_write_bytes, atomic_write_text
+
     rows = records_to_rows(records, suite.name)
     atomic_write_bytes(out / "results.parquet", parquet_bytes(rows))
-    summary = summarise_cells(records, suite)
-    wall = round(time.perf_counter() - wall0, 2)
     result = {
         "suite": suite.name,
         "source": suite.source,
         "command": command,
+        **({} if suite.evaluation == "suite" else {"evaluation": suite.evaluation}),
         "rows": len(rows),
         "cells": len(summary["per_cell"]),
         "not_applicable": skipped,
         "backend": backend if backend == "local" else f"ray ({ray_address or 'local'})",
         "workers": workers,
         "resumed": resumed,
-        "ran": len(tasks) - resumed,
-        "wall_s": wall,
+        "ran": ran,
+        "wall_s": round(time.perf_counter() - wall0, 2),
         "episode_wall_s": round(float(sum(r["wall_s"] for r in rows)), 2),
         "per_cell": [{k: c[k] for k in ("cell", "episodes", "success", "collision", "success_ci95",
                                         "collision_ci95")} for c in summary["per_cell"]],
@@ -702,11 +713,11 @@ def run_suite(
         "results": str(out / "results.parquet"),
         "report": str(out / "report.html"),
         "summary_file": str(out / "summary.json"),
-        "records": str(record_file),
+        "records": str(records_path),
+        **(extra or {}),
     }
-    training = _training_worlds(suite)
-    if training:
-        result["note"] = training
+    if note:
+        result["note"] = note
     atomic_write_text(out / "summary.json", json.dumps(
         {"settings": suite.settings(), **summary, **{k: v for k, v in result.items()
                                                       if k not in ("per_cell", "per_group")}}, indent=1) + "\n")

@@ -151,9 +151,7 @@ def run_faults_suite(suite, out, backend: str = "local", workers: int | None = N
     import os
 
     from lidarnav.eval.faults import run_matrix
-    from lidarnav.eval.suite import parquet_bytes, records_to_rows
-    from lidarnav.eval.suite_report import write_report
-    from lidarnav.fileio import atomic_write_bytes, atomic_write_text
+    from lidarnav.eval.suite import finish_suite
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -168,28 +166,10 @@ def run_faults_suite(suite, out, backend: str = "local", workers: int | None = N
                      {k: v for k, v in suite.config.items() if k != "realism"}, backend=backend,
                      ray_address=ray_address, bar=progress)
     records = matrix_records(out, suite, res["cells"])
-    rows = records_to_rows(records, suite.name)
-    atomic_write_bytes(out / "results.parquet", parquet_bytes(rows))
-    summary = summarise_matrix(records, suite)
     by_name = {_matrix_name(c): c.name for c in suite.controllers}
     skipped = [{"controller": by_name.get(c["controller"], c["controller"]), "fault": c["fault"]}
                for c in res["cells"] if not c.get("applies", True)]
-    resumed = min(before, len(rows))
-    result = {
-        "suite": suite.name, "source": suite.source, "command": command, "evaluation": "faults",
-        "rows": len(rows), "cells": len(summary["per_group"]), "not_applicable": skipped,
-        "backend": backend if backend == "local" else f"ray ({ray_address or 'local'})", "workers": workers,
-        "resumed": resumed, "ran": len(rows) - resumed, "wall_s": round(time.perf_counter() - wall0, 2),
-        "episode_wall_s": round(float(sum(r["wall_s"] for r in rows)), 2),
-        "per_cell": [{k: c[k] for k in ("cell", "episodes", "success", "collision", "success_ci95",
-                                        "collision_ci95")} for c in summary["per_cell"]],
-        "per_group": [{k: g[k] for k in ("controller", "fault", "episodes", "success", "collision", "success_ci95",
-                                         "collision_ci95")} for g in summary["per_group"]],
-        "results": str(out / "results.parquet"), "report": str(out / "report.html"),
-        "summary_file": str(out / "summary.json"), "records": str(out / "cells"),
-    }
-    atomic_write_text(out / "summary.json", json.dumps(
-        {"settings": suite.settings(), **summary, **{k: v for k, v in result.items()
-                                                      if k not in ("per_cell", "per_group")}}, indent=1) + "\n")
-    write_report(out / "report.html", suite, records, summary, result)
-    return result
+    resumed = min(before, len(records))
+    return finish_suite(suite, out, records, summarise_matrix(records, suite), skipped=skipped, resumed=resumed,
+                        ran=len(records) - resumed, wall0=wall0, backend=backend, workers=workers,
+                        ray_address=ray_address, command=command, records_path=out / "cells")
