@@ -24,7 +24,8 @@ command's; no ``episodes_per_cell``): the paper-000 tables as suites. A suite ma
 of ``lidarnav eval faults`` (``evaluation: faults``, with
 ``controllers``, ``faults``, ``episodes_per_cell``, ``seed``, ``kinds``, ``safety``, ``config``: see
 :mod:`lidarnav.eval.suite_faults`): its episodes and records are ``eval faults``'s, in that command's folder, and the
-suite adds the Parquet rows and the report.
+suite adds the Parquet rows and the report. ``evaluation: barn`` is the BARN benchmark the same way
+(:mod:`lidarnav.eval.suite_barn`: ``lidarnav eval barn``'s trials and rules, one row per trial).
 
 ``kinds`` and ``seeds`` may be left out when ``files`` is given. A given world is one world of the suite (its
 cells are named by the file name); its world seed, which seeds the sensors and the start/goal draws, is
@@ -133,7 +134,7 @@ class Suite:
     learning_curves: tuple[str, ...] = ()
     trajectory_every: int = TRAJECTORY_EVERY
     source: str = ""  # the file it was read from
-    evaluation: str = "suite"  # "suite" (worlds x controllers x faults) or "faults" (lidarnav.eval.suite_faults)
+    evaluation: str = "suite"  # "suite" (worlds x controllers x faults), "faults" or "barn" (suite_faults, suite_barn)
     seed: int = 0  # evaluation: faults: the evaluation seed of its episodes
     eval_seed: int | None = None  # worlds.eval_seed: the episodes of `lidarnav eval il --seed S` (one world each)
     eval_episodes: int = 0  # worlds.episodes: how many (over the kinds, interleaved)
@@ -221,9 +222,14 @@ def parse_suite(data, source: str = "", base_dir: Path | None = None) -> Suite:
         from lidarnav.eval.suite_faults import parse_faults_suite
 
         return parse_faults_suite(data, source, base_dir)
+    if evaluation == "barn":
+        from lidarnav.eval.suite_barn import parse_barn_suite
+
+        return parse_barn_suite(data, source, base_dir)
     if evaluation != "suite":
-        raise ConfigError(f"{_where(source)}evaluation: expected suite (worlds x controllers x faults) or faults "
-                          f"(the fault matrix of lidarnav eval faults), got {evaluation!r}")
+        raise ConfigError(f"{_where(source)}evaluation: expected suite (worlds x controllers x faults), faults "
+                          f"(the fault matrix of lidarnav eval faults) or barn (lidarnav eval barn), got "
+                          f"{evaluation!r}")
     bad = sorted(set(map(str, data)) - set(_TOP_KEYS))
     if bad:
         raise ConfigError(f"{_where(source)}unknown key(s) {', '.join(bad)}; known: {', '.join(_TOP_KEYS)}")
@@ -421,6 +427,11 @@ def suite_worlds(suite: Suite) -> list[tuple[str, int, str]]:
 def suite_scene(suite: Suite, kind: str, world_seed: int):
     """The scene of one world of the suite (generated, or its given file)."""
     from lidarnav.eval.il_eval import Episode
+
+    if suite.evaluation == "barn":
+        from lidarnav.eval.suite_barn import barn_scene
+
+        return barn_scene(suite, world_seed)
 
     files = {(k, ws): f for k, ws, f in suite_worlds(suite) if f}
     f = files.get((kind, int(world_seed)), "")
@@ -657,6 +668,10 @@ def run_suite(
         from lidarnav.eval.suite_faults import run_faults_suite
 
         return run_faults_suite(suite, out, backend, workers, ray_address, fresh, progress, command)
+    if suite.evaluation == "barn":
+        from lidarnav.eval.suite_barn import run_barn_suite
+
+        return run_barn_suite(suite, out, backend, workers, ray_address, fresh, progress, command)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if workers is None:
