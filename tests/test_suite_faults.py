@@ -27,7 +27,7 @@ WALL = ("wall_s", "control_ms_mean")
     ({"config": {"realism": False}}, r"realism: false"),
     ({"config": {"localisation": "odometry"}}, r"config: .*localisation"),
     ({"seed": -1}, r"seed: expected an integer >= 0"),
-    ({"evaluation": "barn"}, r"evaluation: expected suite .* or faults"),
+    ({"evaluation": "lko"}, r"evaluation: expected suite .* faults .* barn"),
 ])
 def test_faults_suite_errors_name_the_key(patch, match):
     with pytest.raises(ConfigError, match=match):
