@@ -65,8 +65,11 @@ part="${1:-all}"
 case "$part" in
   on|all) run on810 --controller all --faults all --episodes 100 --seed 810 --safety ;;&
   off|all) run off810 --controller all --faults none --episodes 100 --seed 810 ;;&
-  price|all) run on811 --controller all --faults none --episodes 300 --seed 811 --safety
-             run off811 --controller all --faults none --episodes 300 --seed 811 ;;
+  price|all) # monitor on and off side by side (half the workers each), so their pairs share a machine
+             W0="$W"; W=$(( W0 > 1 ? W0 / 2 : 1 ))
+             run on811 --controller all --faults none --episodes 300 --seed 811 --safety &
+             run off811 --controller all --faults none --episodes 300 --seed 811 &
+             wait; W="$W0" ;;
   save) save ;;
   restore) restore ;;
   on|off) ;;
