@@ -103,16 +103,16 @@ class _Rows:
 
 def record_dagger_tour(kind: str, world_seed: int, expert=None, dagger: DaggerConfig | None = None, episode: int = 0):
     """Generate world ``kind``/``world_seed`` and drive one DAgger tour in it; returns a ``Tour``."""
+    from lidarnav.learning.diversity import training_world
     from lidarnav.learning.expert import ExpertConfig, ExpertTourer, sample_waypoints, tour_stops
     from lidarnav.learning.il_controller import ILController, ILControllerConfig
     from lidarnav.navigation.navigator import _remaining
     from lidarnav.planning.base import Goal, Observation
-    from lidarnav.world.generators import generate
 
     ec = expert if isinstance(expert, ExpertConfig) else ExpertConfig.from_dict(expert or {})
     dc = dagger or DaggerConfig()
     ws = int(world_seed)
-    scene = generate(kind, ws, **dict(ec.world_params.get(kind, {})))
+    scene = training_world(kind, ws, ec)
     e = ExpertTourer(scene, ec, seed=ws % (2**31))
     learner = ILController(ILControllerConfig(model=dc.model, kind=None, robot=ec.robot, threads=1))
     rng = np.random.default_rng([ws, dc.seed_stream])

@@ -78,6 +78,10 @@ class ExpertConfig:
     max_steps: int | None = None  # cap on samples per tour (tests)
     keep_failed_leg: bool = False
     world_params: dict = field(default_factory=dict)  # per-kind generator parameters: {"corridor": {...}}
+    # issue 26's world diversity (lidarnav.learning.diversity): per training world drawn generator parameters
+    # {kind: {param: [lo, hi] | {choice: [...]}}} and a share of glass / black solids {material: max fraction}
+    world_param_ranges: dict = field(default_factory=dict)
+    surface_mix: dict = field(default_factory=dict)
     controller_params: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -91,6 +95,10 @@ class ExpertConfig:
             raise ConfigError("ExpertConfig needs dt, max_speed and leg_time_limit > 0")
         if self.max_steps is not None and self.max_steps < 1:
             raise ConfigError(f"ExpertConfig.max_steps must be >= 1 or None, got {self.max_steps}")
+        from lidarnav.learning.diversity import check_ranges, check_surfaces
+
+        object.__setattr__(self, "world_param_ranges", check_ranges(self.world_param_ranges))
+        object.__setattr__(self, "surface_mix", check_surfaces(self.surface_mix))
         if not 0.0 <= self.mount_height_jitter <= 0.2:
             raise ConfigError(f"ExpertConfig.mount_height_jitter must be in [0, 0.2] m, got {self.mount_height_jitter}")
 
@@ -415,10 +423,10 @@ class ExpertTourer:
 
 def record_tour(kind: str, world_seed: int, config: ExpertConfig | None = None, episode: int = 0) -> Tour:
     """Generate world ``kind``/``world_seed`` and record one tour in it (seeded by the world seed)."""
-    from lidarnav.world.generators import generate
+    from lidarnav.learning.diversity import training_world
 
     c = config or ExpertConfig()
-    scene = generate(kind, int(world_seed), **dict(c.world_params.get(kind, {})))
+    scene = training_world(kind, int(world_seed), c)
     tour = ExpertTourer(scene, c, seed=int(world_seed) % (2**31)).run()
     tour.arrays["episode"][:] = episode
     tour.meta.update(world_kind=kind, world_seed=int(world_seed), episode=int(episode))
