@@ -103,7 +103,7 @@ class _Rows:
 
 def record_dagger_tour(kind: str, world_seed: int, expert=None, dagger: DaggerConfig | None = None, episode: int = 0):
     """Generate world ``kind``/``world_seed`` and drive one DAgger tour in it; returns a ``Tour``."""
-    from lidarnav.learning.diversity import training_world
+    from lidarnav.learning.diversity import training_world, world_diversity_meta
     from lidarnav.learning.expert import ExpertConfig, ExpertTourer, sample_waypoints, tour_stops
     from lidarnav.learning.il_controller import ILController, ILControllerConfig
     from lidarnav.navigation.navigator import _remaining
@@ -231,6 +231,9 @@ def record_dagger_tour(kind: str, world_seed: int, expert=None, dagger: DaggerCo
         "failure": failure,
         "expert": ec.to_dict(),
         "dagger": dc.to_dict(),
+        "lidar_height_m": round(e.lidar_height, 4),
+        "max_speed_mps": round(e.max_speed, 4),
+        **world_diversity_meta(scene),
         "learner_steps": int(learner_steps),
         "safety_takeovers": int(safety),
         "world_kind": kind,

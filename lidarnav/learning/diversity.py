@@ -132,4 +132,13 @@ def training_world(kind: str, world_seed: int, config) -> object:
             raise
         raise ConfigError(f"training world {kind}/{world_seed} with the drawn parameters {params}: {e} (narrow "
                           f"world_param_ranges.{kind})") from None
+    if ranges.get(kind):
+        scene = dataclasses.replace(scene, meta={**dict(scene.meta or {}), "drawn_params": {
+            p: params[p] for p in sorted(ranges[kind])}})
     return mix_surfaces(scene, world_seed, mix)
+
+
+def world_diversity_meta(scene) -> dict:
+    """What a tour's metadata records of its world's diversity draws (empty for an undiversified world)."""
+    m = dict(getattr(scene, "meta", {}) or {})
+    return {k: m[k] for k in ("drawn_params", "surface_mix") if k in m}

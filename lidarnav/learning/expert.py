@@ -82,6 +82,9 @@ class ExpertConfig:
     # {kind: {param: [lo, hi] | {choice: [...]}}} and a share of glass / black solids {material: max fraction}
     world_param_ranges: dict = field(default_factory=dict)
     surface_mix: dict = field(default_factory=dict)
+    # m/s: the expert's speed limit drawn per tour from [lo, hi] (uniform) instead of max_speed — robots with other
+    # speed limits (issue 26); None: max_speed
+    max_speed_range: tuple[float, float] | None = None
     controller_params: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -99,6 +102,13 @@ class ExpertConfig:
 
         object.__setattr__(self, "world_param_ranges", check_ranges(self.world_param_ranges))
         object.__setattr__(self, "surface_mix", check_surfaces(self.surface_mix))
+        if self.max_speed_range is not None:
+            r = self.max_speed_range
+            if (not isinstance(r, list | tuple) or len(r) != 2 or isinstance(r[0], bool) or isinstance(r[1], bool)
+                    or not all(isinstance(v, int | float) for v in r) or not 0 < r[0] <= r[1] <= 2.0):
+                raise ConfigError(f"ExpertConfig.max_speed_range must be [lo, hi] with 0 < lo <= hi <= 2 m/s, "
+                                  f"got {r!r}")
+            object.__setattr__(self, "max_speed_range", (float(r[0]), float(r[1])))
         if not 0.0 <= self.mount_height_jitter <= 0.2:
             raise ConfigError(f"ExpertConfig.mount_height_jitter must be in [0, 0.2] m, got {self.mount_height_jitter}")
 
@@ -285,7 +295,10 @@ class ExpertTourer:
         self.config = c = config or ExpertConfig()
         self.seed = int(seed)
         self.robot = preset(c.robot)
-        ctrl = {"max_vel_x": c.max_speed, **c.controller_params}
+        self.max_speed = c.max_speed
+        if c.max_speed_range is not None:
+            self.max_speed = float(np.random.default_rng([seed, 19]).uniform(*c.max_speed_range))
+        ctrl = {"max_vel_x": self.max_speed, **c.controller_params}
         # the demonstrator is an oracle: the privileged true map and pose (never the robot under evaluation)
         self.nav_config = NavigatorConfig(
             map="true",
@@ -385,6 +398,8 @@ class ExpertTourer:
         if c.keep_failed_leg or failure == "max_steps":
             n_keep = len(rec.rows["cmd"])
         arrays = self._arrays(rec, stops, n_keep)
+        from lidarnav.learning.diversity import world_diversity_meta
+
         meta = {
             "world_name": self.scene.name,
             "tour_seed": int(self.seed if rng_seed is None else rng_seed),
@@ -395,6 +410,8 @@ class ExpertTourer:
             "failure": failure,
             "expert": c.to_dict(),
             "lidar_height_m": round(self.lidar_height, 4),
+            "max_speed_mps": round(self.max_speed, 4),
+            **world_diversity_meta(self.scene),
             "behaviour_thresholds": {"omega": BEHAVIOUR_OMEGA, "v": BEHAVIOUR_V},
         }
         return Tour(arrays, {"waypoints": stops, **meta})
