@@ -4,7 +4,8 @@
     python benchmarks/faults_report.py --pair ONDIR OFFDIR [--pair ONDIR OFFDIR ...]
 
 Each DIR's finished cells (``DIR/cells/C__F.json``, written as each cell completes, so a run still going or cut
-short counts what it finished) are read; the runs must share seed, episodes and safety (checked). Prints a markdown
+short counts what it finished; or the committed ``C__F.json.gz`` of ``benchmarks/results/judgement/NAME``) are
+read; the runs must share seed, episodes and safety (checked). Prints a markdown
 table success / **collision** per fault × controller, then per controller the pooled collisions over every cell
 with the Wilson 95 % upper bound (0 collisions in n episodes is not "never": it bounds the rate below 3.7 / n) and
 the collisions' faults; the last line is one JSON object. ``--off``: the runs without the monitor on the same
@@ -31,12 +32,15 @@ def load_cells(dirs: list[Path]) -> tuple[dict, dict]:
     """{(controller, fault): records}, and the shared settings (seed, episodes, safety)."""
     cells: dict[tuple[str, str], list[dict]] = {}
     shared: dict | None = None
+    import gzip
+
     for d in dirs:
-        files = sorted((d / "cells").glob("*__*.json"))
+        # a run's folder (DIR/cells/C__F.json), or committed records (benchmarks/results/judgement/NAME/C__F.json.gz)
+        files = sorted((d / "cells").glob("*__*.json")) or sorted(d.glob("*__*.json.gz"))
         if not files:
-            raise SystemExit(f"{d}: no finished cells under {d / 'cells'}")
+            raise SystemExit(f"{d}: no finished cells under {d / 'cells'} (nor C__F.json.gz in {d})")
         for f in files:
-            saved = json.loads(f.read_text())
+            saved = json.loads(gzip.decompress(f.read_bytes()) if f.suffix == ".gz" else f.read_text())
             st = saved["settings"]
             cfg = {k: v for k, v in st["config"].items() if k not in ("fault", "classic_controller")}
             key = {"seed": st["seed"], "episodes": st["episodes"], "kinds": st["kinds"], "config": cfg}
@@ -44,7 +48,7 @@ def load_cells(dirs: list[Path]) -> tuple[dict, dict]:
                 shared = key
             elif key != shared:
                 raise SystemExit(f"{f}: settings {key} differ from the other runs' {shared}")
-            ctrl, fault = f.stem.split("__", 1)
+            ctrl, fault = f.name.removesuffix(".gz").removesuffix(".json").split("__", 1)
             cells[(ctrl, fault)] = saved["records"]
     return cells, shared or {}
 

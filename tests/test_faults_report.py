@@ -65,3 +65,25 @@ def test_the_price_pooled_over_seeds(tmp_path, capsys):
         fr.main(["--pair", str(on5), str(off5), "--pair", str(on5), str(off5)])
     with pytest.raises(SystemExit, match="with and one without"):
         fr.main(["--pair", str(off5), str(on5)])
+
+
+def test_the_committed_records_read_as_the_run(tmp_path):
+    """benchmarks/faults_judgement.sh save's gzipped cells give the same report as the run's folder."""
+    import gzip
+    import subprocess
+
+    outcomes = {("classic-dwa", "none"): ["success"] * 3 + ["timeout"],
+                ("il-cnn-scan", "lidar_nan"): ["success", "collision", "success", "success"]}
+    run = _run(tmp_path / "out" / "on810", True, outcomes)
+    script = Path(__file__).resolve().parent.parent / "benchmarks" / "faults_judgement.sh"
+    res = tmp_path / "res"
+    env = {"PATH": "/usr/bin:/bin", "OUT": str(tmp_path / "out"), "RES": str(res)}
+    subprocess.run(["bash", str(script), "save"], check=True, env=env)
+    saved = sorted(p.name for p in (res / "on810").iterdir())
+    assert saved == ["classic-dwa__none.json.gz", "il-cnn-scan__lidar_nan.json.gz"]
+    assert json.loads(gzip.decompress((res / "on810" / saved[0]).read_bytes()))["records"][3]["outcome"] == "timeout"
+    a, b = fr.main([str(run)]), fr.main([str(res / "on810")])
+    assert a == b and a["collisions"] == 1
+    back = tmp_path / "back"
+    subprocess.run(["bash", str(script), "restore"], check=True, env={**env, "OUT": str(back)})
+    assert fr.main([str(back / "on810")]) == a
