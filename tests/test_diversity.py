@@ -105,3 +105,18 @@ def test_the_diverse_recipe_makes_every_kind():
     for k in cfg.kinds:
         assert c.world_param_ranges[k]
         training_world(k, 21_000_000 + 7, c)
+
+
+def test_the_lidar_pitch_is_drawn_per_tour():
+    from lidarnav.learning.expert import ExpertTourer, record_tour
+
+    with pytest.raises(ConfigError, match="mount_pitch_jitter"):
+        ExpertConfig(mount_pitch_jitter=7.0)
+    c = ExpertConfig(mount_pitch_jitter=2.0, max_steps=20)
+    scene = generate("corridor", 21_000_001)
+    pitches = {round(ExpertTourer(scene, c, seed=s).lidar_pitch, 6) for s in range(8)}
+    assert len(pitches) == 8 and all(abs(p) <= 2.0 for p in pitches)
+    t = ExpertTourer(scene, c, seed=3)
+    assert t.lidar3d.config.tilt_deg == (t.lidar_pitch, 0.0)
+    assert ExpertTourer(scene, ExpertConfig(), seed=3).lidar3d.config.tilt_deg == (0.0, 0.0)
+    assert abs(record_tour("corridor", 21_000_001, c).meta["lidar_pitch_deg"]) <= 2.0

@@ -274,6 +274,37 @@ def test_lidar3d_ground_rings_in_empty_scene():
     np.testing.assert_allclose(cloud.intensity, 0.2)
 
 
+@pytest.mark.parametrize("pitch, roll", [(2.0, 0.0), (-1.5, 1.0)])
+def test_a_tilted_lidar3d_reads_the_floor_at_its_true_beams(pitch, roll):
+    """A sensor mounted off its drawing (issue 26): its beams leave tilted, in steps of 1/16°, its points are
+    reported along its nominal rings; (0, 0) is the untilted sensor exactly."""
+    sc = Scene()
+    h = 0.6
+    state = RobotState(5.0, 5.0, 0.0)
+    flat = Lidar3D().read(packed_for(sc), 0, state)
+    np.testing.assert_array_equal(Lidar3D(tilt_deg=(0.0, 0.0)).read(packed_for(sc), 0, state).range_image,
+                                  flat.range_image)
+    lid = Lidar3D(tilt_deg=(pitch, roll))
+    scan = lid.read(packed_for(sc), 0, state)
+    ri = scan.range_image.astype(float)
+    step = math.radians(1 / 16)
+    off = np.round((math.radians(pitch) * np.cos(lid.azimuths) + math.radians(roll) * np.sin(lid.azimuths))
+                   / step) * step
+    for k in np.flatnonzero(lid.elevations < -math.radians(4.0)):  # rings that stay downward under the tilt
+        e_true = -(lid.elevations[k] + off)  # the beam's true depression
+        np.testing.assert_allclose(ri[k], h / np.sin(e_true), rtol=1e-5)
+    # looking forward a nose-up sensor reads the floor farther, looking back nearer, than its nominal ring says
+    front, back = np.argmin(np.abs(lid.azimuths)), np.argmin(np.abs(np.abs(lid.azimuths) - math.pi))
+    k0 = 0  # the -15° ring
+    nominal = h / math.sin(15 * math.pi / 180)
+    assert (ri[k0, front] > nominal) == (pitch > 0) and (ri[k0, back] < nominal) == (pitch > 0)
+    # the points lie along the nominal rings: the robot sees a sloping floor
+    z = scan.cloud.xyz[scan.cloud.ring == k0, 2].astype(float)
+    assert np.ptp(z) > 0.02
+    with pytest.raises(SensorError, match="tilt_deg"):
+        Lidar3DConfig(tilt_deg=(12.0, 0.0))
+
+
 def test_lidar3d_min_range_cuts_close_returns():
     sc = Scene()
     lid = Lidar3D(mount=Mount(0.0, 0.0, 0.1, 0.0), min_range=0.4)

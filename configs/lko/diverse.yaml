@@ -1,8 +1,9 @@
 # Leave-kind-out (issue 26), recipe "diverse": the dagger recipe (one DAgger round per fold) in more diverse
 # training worlds — every training world draws its generator parameters (sizes, widths, densities, clutter, the
 # share of glass) and re-makes up to 15 % of its solids in glass and up to 15 % in a black, absorbing material
-# (lidarnav/learning/diversity.py), and the VLP-16's height is drawn per tour (±5 cm). The test worlds are the
-# generators' defaults, as for every recipe. Judged on the unseen cells, paired with the dagger recipe.
+# (lidarnav/learning/diversity.py), the VLP-16's height (±5 cm) and pitch (±2°, unknown to the robot) are drawn
+# per tour. The test worlds are the generators' defaults, as for every recipe. Judged on the unseen cells, paired
+# with the dagger recipe.
 #   lidarnav eval il-lko --config configs/lko/diverse.yaml --workers 2
 name: diverse
 out: out/il_lko/diverse
@@ -15,6 +16,7 @@ collect:
   compress: true
   expert:
     mount_height_jitter: 0.05
+    mount_pitch_jitter: 2.0
     surface_mix: {glass: 0.15, black: 0.15}
     world_param_ranges:
       corridor: {width: [1.4, 3.0], n_clutter: [0, 8], open_door_fraction: [0.0, 0.6]}

@@ -232,6 +232,7 @@ def record_dagger_tour(kind: str, world_seed: int, expert=None, dagger: DaggerCo
         "expert": ec.to_dict(),
         "dagger": dc.to_dict(),
         "lidar_height_m": round(e.lidar_height, 4),
+        "lidar_pitch_deg": round(e.lidar_pitch, 4),
         "max_speed_mps": round(e.max_speed, 4),
         **world_diversity_meta(scene),
         "learner_steps": int(learner_steps),

@@ -72,6 +72,9 @@ class ExpertConfig:
     # m: the VLP-16's height is drawn per tour from nominal ± this (uniform; 0 = nominal), a training-diversity
     # ingredient of issue 26 (a real robot's sensor sits a few cm higher or lower than the one trained on)
     mount_height_jitter: float = 0.0
+    # degrees: the VLP-16's pitch as mounted drawn per tour from ± this (uniform; 0 = level), which the robot does
+    # not know (Lidar3DConfig.tilt_deg) — the other mounting ingredient of issue 26
+    mount_pitch_jitter: float = 0.0
     pipeline: str = "paper000"
     scan_z_band: tuple[float, float] = SCAN_Z_BAND
     scan_range_max: float = SCAN_RANGE_MAX
@@ -109,6 +112,9 @@ class ExpertConfig:
                 raise ConfigError(f"ExpertConfig.max_speed_range must be [lo, hi] with 0 < lo <= hi <= 2 m/s, "
                                   f"got {r!r}")
             object.__setattr__(self, "max_speed_range", (float(r[0]), float(r[1])))
+        if not 0.0 <= self.mount_pitch_jitter <= 5.0:
+            raise ConfigError(f"ExpertConfig.mount_pitch_jitter must be in [0, 5] degrees, got "
+                              f"{self.mount_pitch_jitter}")
         if not 0.0 <= self.mount_height_jitter <= 0.2:
             raise ConfigError(f"ExpertConfig.mount_height_jitter must be in [0, 0.2] m, got {self.mount_height_jitter}")
 
@@ -322,11 +328,16 @@ class ExpertTourer:
         if c.mount_height_jitter > 0:
             dz = float(np.random.default_rng([self.seed, 11]).uniform(-c.mount_height_jitter, c.mount_height_jitter))
         self.lidar_height = r.lidar_mount[2] + dz
+        self.lidar_pitch = 0.0
+        if c.mount_pitch_jitter > 0:
+            self.lidar_pitch = float(np.random.default_rng([self.seed, 29]).uniform(-c.mount_pitch_jitter,
+                                                                                    c.mount_pitch_jitter))
         self.lidar3d = Lidar3D(
             Lidar3DConfig(
                 mount=Mount(r.lidar_mount[0], r.lidar_mount[1], self.lidar_height, 0.0),
                 noise_std=c.lidar_noise,
                 seed=seed + 2,
+                tilt_deg=(self.lidar_pitch, 0.0),
             )
         )
         self.odom = WheelOdometry(WheelOdometryConfig(slip_std=c.odometry_slip, robot=r, seed=seed + 3))
@@ -410,6 +421,7 @@ class ExpertTourer:
             "failure": failure,
             "expert": c.to_dict(),
             "lidar_height_m": round(self.lidar_height, 4),
+            "lidar_pitch_deg": round(self.lidar_pitch, 4),
             "max_speed_mps": round(self.max_speed, 4),
             **world_diversity_meta(self.scene),
             "behaviour_thresholds": {"omega": BEHAVIOUR_OMEGA, "v": BEHAVIOUR_V},

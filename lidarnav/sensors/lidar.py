@@ -137,12 +137,18 @@ class Lidar3DConfig:
     motion_distortion: bool = True
     mount: Mount = field(default_factory=lambda: Mount(0.0, 0.0, 0.6, 0.0))
     seed: int | None = 0
+    # (pitch, roll) in degrees of the sensor as mounted, which the sensor does not know: its beams leave tilted
+    # (elevation + pitch·cos(azimuth) + roll·sin(azimuth), small angles, in steps of 1/16°), its points are
+    # reported along its nominal rings — a sensor a few degrees off its drawing (issue 26's mounting diversity)
+    tilt_deg: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         if len(self.elevations_deg) < 1 or self.n_azimuth < 1:
             raise SensorError("Lidar3D needs at least one ring and one azimuth")
         if not (self.max_range > self.min_range >= 0) or self.rate_hz <= 0:
             raise SensorError("Lidar3D needs max_range > min_range >= 0 and rate_hz > 0")
+        if len(self.tilt_deg) != 2 or not all(math.isfinite(v) and abs(v) <= 10.0 for v in self.tilt_deg):
+            raise SensorError(f"Lidar3D tilt_deg must be (pitch, roll) within ±10°, got {self.tilt_deg!r}")
 
 
 VLP16 = Lidar3DConfig()
@@ -189,6 +195,38 @@ class Lidar3D(Sensor):
         self._ring = np.broadcast_to(np.arange(R, dtype=np.uint16)[:, None], (R, A))
         self._az32 = np.broadcast_to(self.azimuths.astype(np.float32)[None], (R, A))
         self._t32 = np.broadcast_to(self.col_time.astype(np.float32)[None], (R, A))
+        self._tilt_groups = self._tilt_fans() if any(c.tilt_deg) else None
+
+    _TILT_STEP = math.radians(1.0 / 16.0)
+
+    def _tilt_fans(self) -> list[tuple[np.ndarray, RayFan, np.ndarray]]:
+        """A tilted sensor's columns grouped by their elevation offset (steps of 1/16°): per group the columns,
+        the fan of their true beams and those beams' 1 / cos(elevation)."""
+        c = self.config
+        pitch, roll = (math.radians(v) for v in c.tilt_deg)
+        off = pitch * np.cos(self.azimuths) + roll * np.sin(self.azimuths)
+        q = np.round(off / self._TILT_STEP).astype(np.int64)
+        out = []
+        for k in np.unique(q):
+            el = self.elevations + k * self._TILT_STEP
+            fan = RayFan(np.zeros(len(el)), np.tan(el), c.max_range * np.cos(el))
+            out.append((np.flatnonzero(q == k), fan, 1.0 / np.cos(el)))
+        return out
+
+    def _cast(self, packed, scene_id: int, origins: np.ndarray, u):
+        """(A, R) slant ranges of the sweep and the faces hit: the nominal fan, or a tilted sensor's true beams."""
+        if self._tilt_groups is None:
+            s, _, face = cast_fan(packed, scene_id, origins, self.fan, u)
+            return s * self._inv_cos[None, :], face
+        A, R = origins.shape[0], len(self.elevations)
+        rng = np.empty((A, R))
+        face = np.empty((A, R), np.int32)
+        for cols, fan, inv_cos in self._tilt_groups:
+            s, _, f = cast_fan(packed, scene_id, np.ascontiguousarray(origins[cols]), fan,
+                               None if u is None else np.ascontiguousarray(u[cols]))
+            rng[cols] = s * inv_cos[None, :]
+            face[cols] = f
+        return rng, face
 
     @property
     def n_rays(self) -> int:
@@ -225,8 +263,8 @@ class Lidar3D(Sensor):
         origins = self.origins(state)
         R = len(self.elevations)
         u = self.rng.random((c.n_azimuth, R)) if packed.has_partial else None
-        s, _, face = cast_fan(packed, scene_id, origins, self.fan, u)
-        rng = (s * self._inv_cos[None, :]).astype(np.float32)  # (A, R): column (firing) order
+        slant, face = self._cast(packed, scene_id, origins, u)
+        rng = slant.astype(np.float32)  # (A, R): column (firing) order
         ground = face == FACE_GROUND
         if c.noise_std > 0:
             fin = np.isfinite(rng)
