@@ -147,6 +147,22 @@ def test_dagger_tour_labels_are_the_experts(tiny_model, beta):
     assert all(np.array_equal(a[k], again.arrays[k]) for k in a)
 
 
+def test_dagger_tour_records_the_scan_matching_estimate(tiny_model):
+    """pose_estimate = scan_matching (issue 26): the DAgger tour's pose_odom is the scan matcher's estimate (near
+    the truth where the slipping wheels drift) and the learner is handed that estimate, as eval il does."""
+    base = dict(max_steps=60, **{**SHORT, "odometry_slip": 0.25})
+    dc = DaggerConfig(model=tiny_model, beta=1.0, safety_clearance=None)
+    sm = record_dagger_tour("corridor", 5, ExpertConfig(**base, pose_estimate="scan_matching"), dc)
+    wheels = record_dagger_tour("corridor", 5, ExpertConfig(**base), dc)
+    assert sm.meta["pose_estimate"] == "scan_matching"
+    np.testing.assert_array_equal(sm.arrays["pose_gt"], wheels.arrays["pose_gt"])  # beta 1: the same drive
+
+    def err(t):
+        return float(np.hypot(*(t.arrays["pose_odom"][-1, :2] - t.arrays["pose_gt"][-1, :2])))
+
+    assert err(sm) < err(wheels)
+
+
 def test_dagger_config_validation(tiny_model):
     for bad in (dict(beta=1.5), dict(beta=-0.1), dict(progress_timeout=0.0), dict(takeover_time=-1.0)):
         with pytest.raises(ConfigError):

@@ -120,3 +120,28 @@ def test_the_lidar_pitch_is_drawn_per_tour():
     assert t.lidar3d.config.tilt_deg == (t.lidar_pitch, 0.0)
     assert ExpertTourer(scene, ExpertConfig(), seed=3).lidar3d.config.tilt_deg == (0.0, 0.0)
     assert abs(record_tour("corridor", 21_000_001, c).meta["lidar_pitch_deg"]) <= 2.0
+
+
+def test_targets_from_the_scan_matching_estimate():
+    """pose_estimate = scan_matching records the estimate eval il gives the robot as pose_odom / target_odom: on a
+    tour whose wheels slip badly it stays near the truth where the wheels alone drift away."""
+    import numpy as np
+
+    from lidarnav.learning.expert import record_tour
+
+    with pytest.raises(ConfigError, match="pose_estimate must be one of wheels, scan_matching"):
+        ExpertConfig(pose_estimate="gps")
+    base = {"odometry_slip": 0.25, "max_steps": 150}
+    wheels = record_tour("corridor", 21_000_005, ExpertConfig(**base))
+    sm = record_tour("corridor", 21_000_005, ExpertConfig(**base, pose_estimate="scan_matching"))
+    assert sm.meta["pose_estimate"] == "scan_matching" and wheels.meta["pose_estimate"] == "wheels"
+    np.testing.assert_array_equal(sm.arrays["pose_gt"], wheels.arrays["pose_gt"])  # the same drive
+
+    def err(t):
+        d = t.arrays["pose_odom"][:, :2] - t.arrays["pose_gt"][:, :2]
+        return float(np.hypot(d[:, 0], d[:, 1])[-1])
+
+    assert err(sm) < 0.06 and err(sm) < 0.5 * err(wheels), (err(sm), err(wheels))  # 0.028 vs 0.100 m
+    goals = sm.arrays["target_gt"]  # the targets are recomputed from the recorded estimate
+    assert goals.shape == sm.arrays["target_odom"].shape
+    assert np.allclose(sm.arrays["target_odom"][0, :2], goals[0, :2], atol=0.05)

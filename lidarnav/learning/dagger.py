@@ -104,6 +104,7 @@ class _Rows:
 def record_dagger_tour(kind: str, world_seed: int, expert=None, dagger: DaggerConfig | None = None, episode: int = 0):
     """Generate world ``kind``/``world_seed`` and drive one DAgger tour in it; returns a ``Tour``."""
     from lidarnav.learning.diversity import training_world, world_diversity_meta
+    from lidarnav.learning.estimate import PoseEstimator
     from lidarnav.learning.expert import ExpertConfig, ExpertTourer, sample_waypoints, tour_stops
     from lidarnav.learning.il_controller import ILController, ILControllerConfig
     from lidarnav.navigation.navigator import _remaining
@@ -124,6 +125,8 @@ def record_dagger_tour(kind: str, world_seed: int, expert=None, dagger: DaggerCo
     obs = sim.reset((float(stops[0, 0]), float(stops[0, 1]), yaw0))
     e.odom.reset()
     e.odom.read(sim.packed, 0, sim.state)
+    estimator = PoseEstimator(ec.pose_estimate, e.lidar3d)
+    odom_twist = (0.0, 0.0)
     nav.controller.reset()
     learner.reset()
     m = nav.lidar.mount
@@ -178,12 +181,15 @@ def record_dagger_tour(kind: str, world_seed: int, expert=None, dagger: DaggerCo
                 expert_until = st.t + dc.takeover_time
                 safety += 1
             sweep = e.lidar3d.read(sim.packed, 0, st)
+            pose_est = estimator.update(st.t, e.odom.pose, sweep, odom_twist)
             cloud = np.asarray(e.pipeline(sweep.cloud).xyz, np.float32)
             twist = (st.v, st.omega)
             a = nav.controller.act(Observation(st.t, pose, twist, obs["scan"], 0.0, mount, path), ctrl_goal)
             scan = e.scan_of(sweep.cloud)
+            # the learner's target from the robot's estimate where the recipe trains on it, as eval il drives
+            lpose = pose_est if ec.pose_estimate == "scan_matching" else pose
             b = learner.act(
-                Observation(st.t, pose, twist, None, 0.0, mount, None,
+                Observation(st.t, lpose, twist, None, 0.0, mount, None,
                             {"cloud": cloud, "cloud_preprocessed": True, "scan_bins": scan}),
                 l_goal,
             )
@@ -196,12 +202,12 @@ def record_dagger_tour(kind: str, world_seed: int, expert=None, dagger: DaggerCo
             rows["cmd"].append((float(a.v), float(a.omega)))
             rows["cmd_exec"].append((float(ex.v), float(ex.omega)))
             rows["pose_gt"].append(pose)
-            rows["pose_odom"].append(tuple(e.odom.pose))
+            rows["pose_odom"].append(pose_est)
             rows["t"].append(st.t)
             rows["segment"].append(k)
             step = sim.step(ex)
             obs = step.observation
-            e.odom.read(sim.packed, 0, step.state)
+            odom_twist = tuple(float(v) for v in e.odom.read(sim.packed, 0, step.state).twist)
             if step.collided:
                 reason = "collision"
                 break
@@ -233,6 +239,7 @@ def record_dagger_tour(kind: str, world_seed: int, expert=None, dagger: DaggerCo
         "dagger": dc.to_dict(),
         "lidar_height_m": round(e.lidar_height, 4),
         "lidar_pitch_deg": round(e.lidar_pitch, 4),
+        "pose_estimate": ec.pose_estimate,
         "max_speed_mps": round(e.max_speed, 4),
         **world_diversity_meta(scene),
         "learner_steps": int(learner_steps),

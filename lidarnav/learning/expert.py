@@ -88,6 +88,9 @@ class ExpertConfig:
     # m/s: the expert's speed limit drawn per tour from [lo, hi] (uniform) instead of max_speed — robots with other
     # speed limits (issue 26); None: max_speed
     max_speed_range: tuple[float, float] | None = None
+    # the pose recorded as pose_odom / target_odom: "wheels" (wheel odometry) or "scan_matching" (wheel odometry +
+    # PL-ICP on the VLP-16 ring, the estimate eval il gives the robot; lidarnav.learning.estimate)
+    pose_estimate: str = "wheels"
     controller_params: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -112,6 +115,11 @@ class ExpertConfig:
                 raise ConfigError(f"ExpertConfig.max_speed_range must be [lo, hi] with 0 < lo <= hi <= 2 m/s, "
                                   f"got {r!r}")
             object.__setattr__(self, "max_speed_range", (float(r[0]), float(r[1])))
+        from lidarnav.learning.estimate import POSE_ESTIMATES
+
+        if self.pose_estimate not in POSE_ESTIMATES:
+            raise ConfigError(f"ExpertConfig.pose_estimate must be one of {', '.join(POSE_ESTIMATES)}, got "
+                              f"{self.pose_estimate!r}")
         if not 0.0 <= self.mount_pitch_jitter <= 5.0:
             raise ConfigError(f"ExpertConfig.mount_pitch_jitter must be in [0, 5] degrees, got "
                               f"{self.mount_pitch_jitter}")
@@ -271,12 +279,13 @@ class _Recorder:
             raise _TourFull
         st = sim.state
         sweep = e.lidar3d.read(sim.packed, 0, st)
+        pose_est = e.estimator.update(self.t0 + st.t, e.odom.pose, sweep, e.odom_twist)
         cloud = e.pipeline(sweep.cloud).xyz
         self.rows["cloud"].append(np.asarray(cloud, np.float32))
         self.rows["scan"].append(e.scan_of(sweep.cloud))
         self.rows["cmd"].append((float(command.v), float(command.omega)) if hasattr(command, "v") else command)
         self.rows["pose_gt"].append((st.x, st.y, st.theta))
-        self.rows["pose_odom"].append(tuple(e.odom.pose))
+        self.rows["pose_odom"].append(pose_est)
         self.rows["t"].append(self.t0 + st.t)
         self.rows["segment"].append(self.segment)
 
@@ -347,6 +356,7 @@ class ExpertTourer:
         return planar_scan(sweep_cloud, self.config.scan_z_band, self.config.scan_range_max)
 
     def run(self, rng_seed: int | None = None) -> Tour:
+        from lidarnav.learning.estimate import PoseEstimator
         from lidarnav.planning.base import Goal
         from lidarnav.robot import RobotState
 
@@ -361,13 +371,16 @@ class ExpertTourer:
         pose = (float(stops[0, 0]), float(stops[0, 1]), start_yaw)
         self.odom.reset()
         self.odom.read(self.sim.packed, 0, RobotState(*pose))
+        self.odom_twist = (0.0, 0.0)
+        self.estimator = PoseEstimator(c.pose_estimate, self.lidar3d)
         # odometry follows every state the simulator reaches, on the tour clock
         orig_step = self.sim.step
 
         def step_and_odom(command):
             out = orig_step(command)
             st = out.state
-            self.odom.read(self.sim.packed, 0, dataclasses.replace(st, t=rec.t0 + st.t))
+            reading = self.odom.read(self.sim.packed, 0, dataclasses.replace(st, t=rec.t0 + st.t))
+            self.odom_twist = tuple(float(v) for v in reading.twist)
             return out
 
         self.sim.step = step_and_odom
@@ -422,6 +435,7 @@ class ExpertTourer:
             "expert": c.to_dict(),
             "lidar_height_m": round(self.lidar_height, 4),
             "lidar_pitch_deg": round(self.lidar_pitch, 4),
+            "pose_estimate": c.pose_estimate,
             "max_speed_mps": round(self.max_speed, 4),
             **world_diversity_meta(self.scene),
             "behaviour_thresholds": {"omega": BEHAVIOUR_OMEGA, "v": BEHAVIOUR_V},
