@@ -25,7 +25,8 @@ of ``lidarnav eval faults`` (``evaluation: faults``, with
 ``controllers``, ``faults``, ``episodes_per_cell``, ``seed``, ``kinds``, ``safety``, ``config``: see
 :mod:`lidarnav.eval.suite_faults`): its episodes and records are ``eval faults``'s, in that command's folder, and the
 suite adds the Parquet rows and the report. ``evaluation: barn`` is the BARN benchmark the same way
-(:mod:`lidarnav.eval.suite_barn`: ``lidarnav eval barn``'s trials and rules, one row per trial).
+(:mod:`lidarnav.eval.suite_barn`: ``lidarnav eval barn``'s trials and rules, one row per trial), ``evaluation:
+obstacles`` paper 004's obstacle episodes (:mod:`lidarnav.eval.suite_obstacles`, ``lidarnav eval obstacles``).
 
 ``kinds`` and ``seeds`` may be left out when ``files`` is given. A given world is one world of the suite (its
 cells are named by the file name); its world seed, which seeds the sensors and the start/goal draws, is
@@ -134,7 +135,7 @@ class Suite:
     learning_curves: tuple[str, ...] = ()
     trajectory_every: int = TRAJECTORY_EVERY
     source: str = ""  # the file it was read from
-    evaluation: str = "suite"  # "suite" (worlds x controllers x faults), "faults" or "barn" (suite_faults, suite_barn)
+    evaluation: str = "suite"  # "suite" (worlds x controllers x faults); "faults", "barn", "obstacles" (suite_*.py)
     seed: int = 0  # evaluation: faults: the evaluation seed of its episodes
     eval_seed: int | None = None  # worlds.eval_seed: the episodes of `lidarnav eval il --seed S` (one world each)
     eval_episodes: int = 0  # worlds.episodes: how many (over the kinds, interleaved)
@@ -226,10 +227,14 @@ def parse_suite(data, source: str = "", base_dir: Path | None = None) -> Suite:
         from lidarnav.eval.suite_barn import parse_barn_suite
 
         return parse_barn_suite(data, source, base_dir)
+    if evaluation == "obstacles":
+        from lidarnav.eval.suite_obstacles import parse_obstacles_suite
+
+        return parse_obstacles_suite(data, source, base_dir)
     if evaluation != "suite":
         raise ConfigError(f"{_where(source)}evaluation: expected suite (worlds x controllers x faults), faults "
-                          f"(the fault matrix of lidarnav eval faults) or barn (lidarnav eval barn), got "
-                          f"{evaluation!r}")
+                          f"(the fault matrix of lidarnav eval faults), barn (lidarnav eval barn) or obstacles "
+                          f"(lidarnav eval obstacles), got {evaluation!r}")
     bad = sorted(set(map(str, data)) - set(_TOP_KEYS))
     if bad:
         raise ConfigError(f"{_where(source)}unknown key(s) {', '.join(bad)}; known: {', '.join(_TOP_KEYS)}")
@@ -432,6 +437,10 @@ def suite_scene(suite: Suite, kind: str, world_seed: int):
         from lidarnav.eval.suite_barn import barn_scene
 
         return barn_scene(suite, world_seed)
+    if suite.evaluation == "obstacles":
+        from lidarnav.eval.suite_obstacles import obstacles_scene
+
+        return obstacles_scene(suite, world_seed)
 
     files = {(k, ws): f for k, ws, f in suite_worlds(suite) if f}
     f = files.get((kind, int(world_seed)), "")
@@ -672,6 +681,10 @@ def run_suite(
         from lidarnav.eval.suite_barn import run_barn_suite
 
         return run_barn_suite(suite, out, backend, workers, ray_address, fresh, progress, command)
+    if suite.evaluation == "obstacles":
+        from lidarnav.eval.suite_obstacles import run_obstacles_suite
+
+        return run_obstacles_suite(suite, out, backend, workers, ray_address, fresh, progress, command)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if workers is None:

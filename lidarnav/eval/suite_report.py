@@ -224,6 +224,9 @@ def _worlds_text(suite) -> str:
     if getattr(suite, "evaluation", "suite") == "faults":
         return (f"{e(', '.join(suite.kinds))}: the episodes of <code>lidarnav eval faults</code>, seed {suite.seed}, "
                 f"{suite.episodes_per_cell} per cell (one world each, the same in every cell)")
+    if getattr(suite, "evaluation", "suite") == "obstacles":
+        return (f"the episodes of <code>lidarnav eval obstacles</code>: world seeds {suite.seed} .. "
+                f"{suite.seed + suite.episodes_per_cell - 1} ({e(', '.join(suite.faults))}), the crawler")
     if getattr(suite, "evaluation", "suite") == "barn":
         return (f"{len(suite.seeds)} BARN worlds ({e(str(suite.config.get('worlds')))}) × {suite.episodes_per_cell} "
                 f"trial(s), the rules of <code>lidarnav eval barn</code> (seed {suite.seed})")
