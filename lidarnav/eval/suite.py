@@ -26,7 +26,8 @@ of ``lidarnav eval faults`` (``evaluation: faults``, with
 :mod:`lidarnav.eval.suite_faults`): its episodes and records are ``eval faults``'s, in that command's folder, and the
 suite adds the Parquet rows and the report. ``evaluation: barn`` is the BARN benchmark the same way
 (:mod:`lidarnav.eval.suite_barn`: ``lidarnav eval barn``'s trials and rules, one row per trial), ``evaluation:
-obstacles`` paper 004's obstacle episodes (:mod:`lidarnav.eval.suite_obstacles`, ``lidarnav eval obstacles``).
+obstacles`` paper 004's obstacle episodes (:mod:`lidarnav.eval.suite_obstacles`, ``lidarnav eval obstacles``),
+``evaluation: fusion-laps`` paper 002's closed-loop laps (:mod:`lidarnav.eval.suite_fusion`).
 
 ``kinds`` and ``seeds`` may be left out when ``files`` is given. A given world is one world of the suite (its
 cells are named by the file name); its world seed, which seeds the sensors and the start/goal draws, is
@@ -135,7 +136,7 @@ class Suite:
     learning_curves: tuple[str, ...] = ()
     trajectory_every: int = TRAJECTORY_EVERY
     source: str = ""  # the file it was read from
-    evaluation: str = "suite"  # "suite" (worlds x controllers x faults); "faults", "barn", "obstacles" (suite_*.py)
+    evaluation: str = "suite"  # "suite" (worlds x controllers x faults); faults, barn, obstacles, fusion-laps
     seed: int = 0  # evaluation: faults: the evaluation seed of its episodes
     eval_seed: int | None = None  # worlds.eval_seed: the episodes of `lidarnav eval il --seed S` (one world each)
     eval_episodes: int = 0  # worlds.episodes: how many (over the kinds, interleaved)
@@ -231,10 +232,14 @@ def parse_suite(data, source: str = "", base_dir: Path | None = None) -> Suite:
         from lidarnav.eval.suite_obstacles import parse_obstacles_suite
 
         return parse_obstacles_suite(data, source, base_dir)
+    if evaluation == "fusion-laps":
+        from lidarnav.eval.suite_fusion import parse_fusion_suite
+
+        return parse_fusion_suite(data, source, base_dir)
     if evaluation != "suite":
         raise ConfigError(f"{_where(source)}evaluation: expected suite (worlds x controllers x faults), faults "
-                          f"(the fault matrix of lidarnav eval faults), barn (lidarnav eval barn) or obstacles "
-                          f"(lidarnav eval obstacles), got {evaluation!r}")
+                          f"(the fault matrix of lidarnav eval faults), barn (lidarnav eval barn), obstacles "
+                          f"(lidarnav eval obstacles) or fusion-laps (lidarnav eval fusion-laps), got {evaluation!r}")
     bad = sorted(set(map(str, data)) - set(_TOP_KEYS))
     if bad:
         raise ConfigError(f"{_where(source)}unknown key(s) {', '.join(bad)}; known: {', '.join(_TOP_KEYS)}")
@@ -441,6 +446,10 @@ def suite_scene(suite: Suite, kind: str, world_seed: int):
         from lidarnav.eval.suite_obstacles import obstacles_scene
 
         return obstacles_scene(suite, world_seed)
+    if suite.evaluation == "fusion-laps":
+        from lidarnav.eval.suite_fusion import fusion_scene
+
+        return fusion_scene(world_seed)
 
     files = {(k, ws): f for k, ws, f in suite_worlds(suite) if f}
     f = files.get((kind, int(world_seed)), "")
@@ -596,7 +605,7 @@ def _rates(recs: list[dict]) -> dict:
         k = sum(1 for r in recs if r["outcome"] == o)
         out[o] = round(k / n, 4) if n else None
         out[f"{o}_ci95"] = [round(v, 4) for v in wilson_interval(k, n)]
-    errs = [float(r["goal_error_m"]) for r in recs]
+    errs = [float(r["goal_error_m"]) for r in recs if math.isfinite(float(r["goal_error_m"]))]
     succ = [r for r in recs if r["outcome"] == "success"]
     speeds = [float(r.get("collision_speed_mps", 0.0)) for r in recs if r["outcome"] == "collision"]
     out["mean_goal_error_m"] = round(float(np.mean(errs)), 4) if errs else None
@@ -685,6 +694,10 @@ def run_suite(
         from lidarnav.eval.suite_obstacles import run_obstacles_suite
 
         return run_obstacles_suite(suite, out, backend, workers, ray_address, fresh, progress, command)
+    if suite.evaluation == "fusion-laps":
+        from lidarnav.eval.suite_fusion import run_fusion_suite
+
+        return run_fusion_suite(suite, out, backend, workers, ray_address, fresh, progress, command)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if workers is None:

@@ -224,6 +224,9 @@ def _worlds_text(suite) -> str:
     if getattr(suite, "evaluation", "suite") == "faults":
         return (f"{e(', '.join(suite.kinds))}: the episodes of <code>lidarnav eval faults</code>, seed {suite.seed}, "
                 f"{suite.episodes_per_cell} per cell (one world each, the same in every cell)")
+    if getattr(suite, "evaluation", "suite") == "fusion-laps":
+        return (f"{suite.episodes_per_cell} laps of unseen corridor_loop test floors (seed {suite.seed}), the laps of "
+                f"<code>lidarnav eval fusion-laps</code>")
     if getattr(suite, "evaluation", "suite") == "obstacles":
         return (f"the episodes of <code>lidarnav eval obstacles</code>: world seeds {suite.seed} .. "
                 f"{suite.seed + suite.episodes_per_cell - 1} ({e(', '.join(suite.faults))}), the crawler")
