@@ -27,7 +27,8 @@ of ``lidarnav eval faults`` (``evaluation: faults``, with
 suite adds the Parquet rows and the report. ``evaluation: barn`` is the BARN benchmark the same way
 (:mod:`lidarnav.eval.suite_barn`: ``lidarnav eval barn``'s trials and rules, one row per trial), ``evaluation:
 obstacles`` paper 004's obstacle episodes (:mod:`lidarnav.eval.suite_obstacles`, ``lidarnav eval obstacles``),
-``evaluation: fusion-laps`` paper 002's closed-loop laps (:mod:`lidarnav.eval.suite_fusion`).
+``evaluation: fusion-laps`` paper 002's closed-loop laps (:mod:`lidarnav.eval.suite_fusion`), ``evaluation:
+il-lko`` a leave-kind-out recipe (:mod:`lidarnav.eval.suite_lko`).
 
 ``kinds`` and ``seeds`` may be left out when ``files`` is given. A given world is one world of the suite (its
 cells are named by the file name); its world seed, which seeds the sensors and the start/goal draws, is
@@ -136,7 +137,7 @@ class Suite:
     learning_curves: tuple[str, ...] = ()
     trajectory_every: int = TRAJECTORY_EVERY
     source: str = ""  # the file it was read from
-    evaluation: str = "suite"  # "suite" (worlds x controllers x faults); faults, barn, obstacles, fusion-laps
+    evaluation: str = "suite"  # "suite" (worlds x controllers x faults); faults, barn, obstacles, fusion-laps, il-lko
     seed: int = 0  # evaluation: faults: the evaluation seed of its episodes
     eval_seed: int | None = None  # worlds.eval_seed: the episodes of `lidarnav eval il --seed S` (one world each)
     eval_episodes: int = 0  # worlds.episodes: how many (over the kinds, interleaved)
@@ -236,10 +237,15 @@ def parse_suite(data, source: str = "", base_dir: Path | None = None) -> Suite:
         from lidarnav.eval.suite_fusion import parse_fusion_suite
 
         return parse_fusion_suite(data, source, base_dir)
+    if evaluation == "il-lko":
+        from lidarnav.eval.suite_lko import parse_lko_suite
+
+        return parse_lko_suite(data, source, base_dir)
     if evaluation != "suite":
         raise ConfigError(f"{_where(source)}evaluation: expected suite (worlds x controllers x faults), faults "
                           f"(the fault matrix of lidarnav eval faults), barn (lidarnav eval barn), obstacles "
-                          f"(lidarnav eval obstacles) or fusion-laps (lidarnav eval fusion-laps), got {evaluation!r}")
+                          f"(lidarnav eval obstacles), fusion-laps (lidarnav eval fusion-laps) or il-lko (lidarnav "
+                          f"eval il-lko), got {evaluation!r}")
     bad = sorted(set(map(str, data)) - set(_TOP_KEYS))
     if bad:
         raise ConfigError(f"{_where(source)}unknown key(s) {', '.join(bad)}; known: {', '.join(_TOP_KEYS)}")
@@ -698,6 +704,10 @@ def run_suite(
         from lidarnav.eval.suite_fusion import run_fusion_suite
 
         return run_fusion_suite(suite, out, backend, workers, ray_address, fresh, progress, command)
+    if suite.evaluation == "il-lko":
+        from lidarnav.eval.suite_lko import run_lko_suite
+
+        return run_lko_suite(suite, out, backend, workers, ray_address, fresh, progress, command)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if workers is None:

@@ -224,6 +224,10 @@ def _worlds_text(suite) -> str:
     if getattr(suite, "evaluation", "suite") == "faults":
         return (f"{e(', '.join(suite.kinds))}: the episodes of <code>lidarnav eval faults</code>, seed {suite.seed}, "
                 f"{suite.episodes_per_cell} per cell (one world each, the same in every cell)")
+    if getattr(suite, "evaluation", "suite") == "il-lko":
+        return (f"{e(', '.join(suite.kinds))}: the leave-kind-out recipe <code>{e(suite.config.get('recipe', ''))}"
+                f"</code> ({e(suite.config.get('lko', ''))}), {suite.episodes_per_cell} episodes per test kind, "
+                f"evaluation seed {suite.seed}; <code>lidarnav eval il-lko</code>")
     if getattr(suite, "evaluation", "suite") == "fusion-laps":
         return (f"{suite.episodes_per_cell} laps of unseen corridor_loop test floors (seed {suite.seed}), the laps of "
                 f"<code>lidarnav eval fusion-laps</code>")

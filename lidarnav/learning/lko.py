@@ -368,6 +368,7 @@ def _cell(cfg: LKOConfig, name: str, kind: str, controller: str, model, workers:
     recs = evaluate(episodes(kind), controller, model, ecfg, workers, record_file=side)
     s = summarise(recs, controller=controller, model=None if model is None else str(model), seed=cfg.eval.seed)
     s["outcomes"] = [r["outcome"] for r in recs]  # in episode order: the pairing of the matrix's columns
+    s["records"] = recs  # the episodes themselves (a suite's Parquet rows: lidarnav.eval.suite_lko)
     _write_json_atomic(done, s)
     side.unlink(missing_ok=True)
     return s
