@@ -28,7 +28,8 @@ suite adds the Parquet rows and the report. ``evaluation: barn`` is the BARN ben
 (:mod:`lidarnav.eval.suite_barn`: ``lidarnav eval barn``'s trials and rules, one row per trial), ``evaluation:
 obstacles`` paper 004's obstacle episodes (:mod:`lidarnav.eval.suite_obstacles`, ``lidarnav eval obstacles``),
 ``evaluation: fusion-laps`` paper 002's closed-loop laps (:mod:`lidarnav.eval.suite_fusion`), ``evaluation:
-il-lko`` a leave-kind-out recipe (:mod:`lidarnav.eval.suite_lko`).
+il-lko`` a leave-kind-out recipe (:mod:`lidarnav.eval.suite_lko`), ``evaluation: 3dmrm`` paper 001's mission per
+decider (:mod:`lidarnav.eval.suite_mrm`).
 
 ``kinds`` and ``seeds`` may be left out when ``files`` is given. A given world is one world of the suite (its
 cells are named by the file name); its world seed, which seeds the sensors and the start/goal draws, is
@@ -137,7 +138,8 @@ class Suite:
     learning_curves: tuple[str, ...] = ()
     trajectory_every: int = TRAJECTORY_EVERY
     source: str = ""  # the file it was read from
-    evaluation: str = "suite"  # "suite" (worlds x controllers x faults); faults, barn, obstacles, fusion-laps, il-lko
+    evaluation: str = "suite"  # "suite" (worlds x controllers x faults), or faults, barn, obstacles, fusion-laps,
+    # il-lko, 3dmrm: a standard evaluation (lidarnav/eval/suite_*.py)
     seed: int = 0  # evaluation: faults: the evaluation seed of its episodes
     eval_seed: int | None = None  # worlds.eval_seed: the episodes of `lidarnav eval il --seed S` (one world each)
     eval_episodes: int = 0  # worlds.episodes: how many (over the kinds, interleaved)
@@ -241,11 +243,15 @@ def parse_suite(data, source: str = "", base_dir: Path | None = None) -> Suite:
         from lidarnav.eval.suite_lko import parse_lko_suite
 
         return parse_lko_suite(data, source, base_dir)
+    if evaluation == "3dmrm":
+        from lidarnav.eval.suite_mrm import parse_mrm_suite
+
+        return parse_mrm_suite(data, source, base_dir)
     if evaluation != "suite":
         raise ConfigError(f"{_where(source)}evaluation: expected suite (worlds x controllers x faults), faults "
                           f"(the fault matrix of lidarnav eval faults), barn (lidarnav eval barn), obstacles "
-                          f"(lidarnav eval obstacles), fusion-laps (lidarnav eval fusion-laps) or il-lko (lidarnav "
-                          f"eval il-lko), got {evaluation!r}")
+                          f"(lidarnav eval obstacles), fusion-laps (lidarnav eval fusion-laps), il-lko (lidarnav "
+                          f"eval il-lko) or 3dmrm (lidarnav eval 3dmrm), got {evaluation!r}")
     bad = sorted(set(map(str, data)) - set(_TOP_KEYS))
     if bad:
         raise ConfigError(f"{_where(source)}unknown key(s) {', '.join(bad)}; known: {', '.join(_TOP_KEYS)}")
@@ -602,6 +608,12 @@ def parquet_bytes(rows: list[dict]) -> bytes:
     return buf.getvalue()
 
 
+def _mean_of(recs: list[dict], key: str):
+    """The mean of a record field over the records that have a finite value of it (None when none has)."""
+    v = [float(r[key]) for r in recs if r.get(key) is not None and math.isfinite(float(r[key]))]
+    return round(float(np.mean(v)), 4) if v else None
+
+
 def _rates(recs: list[dict]) -> dict:
     from lidarnav.eval.stats import wilson_interval
 
@@ -708,6 +720,10 @@ def run_suite(
         from lidarnav.eval.suite_lko import run_lko_suite
 
         return run_lko_suite(suite, out, backend, workers, ray_address, fresh, progress, command)
+    if suite.evaluation == "3dmrm":
+        from lidarnav.eval.suite_mrm import run_mrm_suite
+
+        return run_mrm_suite(suite, out, backend, workers, ray_address, fresh, progress, command)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if workers is None:

@@ -202,7 +202,7 @@ def _example_figures(suite, records: list[dict]) -> list[tuple[str, bytes]]:
     """(caption, PNG) per controller: the suite's first world and episode, every fault's drive of it."""
     from lidarnav.eval.suite import suite_scene
 
-    if not records:
+    if not records or "start" not in records[0]:  # an evaluation whose records carry no start (3dmrm)
         return []
     first = records[0]
     kind, ws, ep = first["kind"], int(first["world_seed"]), int(first["episode"])
@@ -224,6 +224,12 @@ def _worlds_text(suite) -> str:
     if getattr(suite, "evaluation", "suite") == "faults":
         return (f"{e(', '.join(suite.kinds))}: the episodes of <code>lidarnav eval faults</code>, seed {suite.seed}, "
                 f"{suite.episodes_per_cell} per cell (one world each, the same in every cell)")
+    if getattr(suite, "evaluation", "suite") == "3dmrm":
+        c = suite.config
+        return (f"{e(', '.join(suite.kinds))}: {suite.episodes_per_cell} unseen worlds per kind (evaluation seed "
+                f"{suite.seed}), the missions of <code>lidarnav eval 3dmrm</code>; localisation "
+                f"{e(c.get('localization', ''))}{', pan-tilt frames in the 3D map' if c.get('pantilt_map') else ''}"
+                f"{', planar map only' if c.get('planar') else ''}")
     if getattr(suite, "evaluation", "suite") == "il-lko":
         return (f"{e(', '.join(suite.kinds))}: the leave-kind-out recipe <code>{e(suite.config.get('recipe', ''))}"
                 f"</code> ({e(suite.config.get('lko', ''))}), {suite.episodes_per_cell} episodes per test kind, "
