@@ -29,7 +29,7 @@ suite adds the Parquet rows and the report. ``evaluation: barn`` is the BARN ben
 obstacles`` paper 004's obstacle episodes (:mod:`lidarnav.eval.suite_obstacles`, ``lidarnav eval obstacles``),
 ``evaluation: fusion-laps`` paper 002's closed-loop laps (:mod:`lidarnav.eval.suite_fusion`), ``evaluation:
 il-lko`` a leave-kind-out recipe (:mod:`lidarnav.eval.suite_lko`), ``evaluation: 3dmrm`` paper 001's mission per
-decider (:mod:`lidarnav.eval.suite_mrm`).
+decider (:mod:`lidarnav.eval.suite_mrm`), ``evaluation: rl`` the TD3 evaluation (:mod:`lidarnav.eval.suite_rl`).
 
 ``kinds`` and ``seeds`` may be left out when ``files`` is given. A given world is one world of the suite (its
 cells are named by the file name); its world seed, which seeds the sensors and the start/goal draws, is
@@ -139,7 +139,7 @@ class Suite:
     trajectory_every: int = TRAJECTORY_EVERY
     source: str = ""  # the file it was read from
     evaluation: str = "suite"  # "suite" (worlds x controllers x faults), or faults, barn, obstacles, fusion-laps,
-    # il-lko, 3dmrm: a standard evaluation (lidarnav/eval/suite_*.py)
+    # il-lko, 3dmrm, rl: a standard evaluation (lidarnav/eval/suite_*.py)
     seed: int = 0  # evaluation: faults: the evaluation seed of its episodes
     eval_seed: int | None = None  # worlds.eval_seed: the episodes of `lidarnav eval il --seed S` (one world each)
     eval_episodes: int = 0  # worlds.episodes: how many (over the kinds, interleaved)
@@ -247,11 +247,15 @@ def parse_suite(data, source: str = "", base_dir: Path | None = None) -> Suite:
         from lidarnav.eval.suite_mrm import parse_mrm_suite
 
         return parse_mrm_suite(data, source, base_dir)
+    if evaluation == "rl":
+        from lidarnav.eval.suite_rl import parse_rl_suite
+
+        return parse_rl_suite(data, source, base_dir)
     if evaluation != "suite":
         raise ConfigError(f"{_where(source)}evaluation: expected suite (worlds x controllers x faults), faults "
                           f"(the fault matrix of lidarnav eval faults), barn (lidarnav eval barn), obstacles "
                           f"(lidarnav eval obstacles), fusion-laps (lidarnav eval fusion-laps), il-lko (lidarnav "
-                          f"eval il-lko) or 3dmrm (lidarnav eval 3dmrm), got {evaluation!r}")
+                          f"eval il-lko), 3dmrm (lidarnav eval 3dmrm) or rl (lidarnav eval rl), got {evaluation!r}")
     bad = sorted(set(map(str, data)) - set(_TOP_KEYS))
     if bad:
         raise ConfigError(f"{_where(source)}unknown key(s) {', '.join(bad)}; known: {', '.join(_TOP_KEYS)}")
@@ -724,6 +728,10 @@ def run_suite(
         from lidarnav.eval.suite_mrm import run_mrm_suite
 
         return run_mrm_suite(suite, out, backend, workers, ray_address, fresh, progress, command)
+    if suite.evaluation == "rl":
+        from lidarnav.eval.suite_rl import run_rl_suite
+
+        return run_rl_suite(suite, out, backend, workers, ray_address, fresh, progress, command)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if workers is None:

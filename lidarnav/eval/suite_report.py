@@ -204,6 +204,8 @@ def _example_figures(suite, records: list[dict]) -> list[tuple[str, bytes]]:
 
     if not records or "start" not in records[0]:  # an evaluation whose records carry no start (3dmrm)
         return []
+    if getattr(suite, "evaluation", "suite") == "rl":  # pool worlds of several kinds, drawn per episode: no picture
+        return []
     first = records[0]
     kind, ws, ep = first["kind"], int(first["world_seed"]), int(first["episode"])
     scene = suite_scene(suite, kind, ws)
@@ -224,6 +226,10 @@ def _worlds_text(suite) -> str:
     if getattr(suite, "evaluation", "suite") == "faults":
         return (f"{e(', '.join(suite.kinds))}: the episodes of <code>lidarnav eval faults</code>, seed {suite.seed}, "
                 f"{suite.episodes_per_cell} per cell (one world each, the same in every cell)")
+    if getattr(suite, "evaluation", "suite") == "rl":
+        return (f"{suite.episodes_per_cell} random start/goal episodes in {suite.config.get('pool')} unseen worlds "
+                f"(evaluation seed {suite.seed}{', kinds ' + e(', '.join(suite.kinds)) if suite.kinds else ''}), "
+                f"the episodes of <code>lidarnav eval rl</code>")
     if getattr(suite, "evaluation", "suite") == "3dmrm":
         c = suite.config
         return (f"{e(', '.join(suite.kinds))}: {suite.episodes_per_cell} unseen worlds per kind (evaluation seed "
