@@ -58,3 +58,30 @@ def test_train_two_stages_and_refusals(tmp_path):
     (d / "s.npz").write_bytes(b"broken")
     with pytest.raises(CheckpointError, match="sha256 differs"):
         load_fusion_data(d)
+
+
+@pytest.mark.slow
+def test_a_resumed_run_equals_an_uninterrupted_one(tmp_path):
+    """--resume continues weights, Adagrad state and both random streams (order, corruption, gate dropout)."""
+    import torch
+
+    d = _dataset(tmp_path / "data", n=10)
+    full = FusionTrainConfig(str(d), "gated_dropout", "compact", epochs=3, batch=4, seed=1, corrupt_fraction=0.6)
+    train_fusion(full, tmp_path / "a", log=lambda s: None)
+    half = FusionTrainConfig(str(d), "gated_dropout", "compact", epochs=1, batch=4, seed=1, corrupt_fraction=0.6)
+    train_fusion(half, tmp_path / "b", log=lambda s: None)
+    rep = train_fusion(full, tmp_path / "b", log=lambda s: None, resume=True)  # epochs 2 and 3
+    assert rep["resumed_after"] == 1 and rep["epochs_total"] == 3
+    a, _, ma = load_fusion(tmp_path / "a" / "model.pt")
+    b, _, mb = load_fusion(tmp_path / "b" / "model.pt")
+    for (k, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items(), strict=True):
+        assert torch.equal(x, y), k
+    assert [h["loss"] for h in ma["history"]] == [h["loss"] for h in mb["history"]] and mb["finished"]
+    done = train_fusion(full, tmp_path / "b", log=lambda s: None, resume=True)  # every epoch done: nothing runs
+    assert done["resumed_after"] == 3 and done["final_loss"] == mb["history"][-1]["loss"]
+    with pytest.raises(CheckpointError, match=r"other settings \(batch"):
+        train_fusion(FusionTrainConfig(str(d), "gated_dropout", "compact", epochs=4, batch=2, seed=1,
+                                       corrupt_fraction=0.6), tmp_path / "b", log=lambda s: None, resume=True)
+    (tmp_path / "b" / "optim.pt").unlink()
+    with pytest.raises(CheckpointError, match="nothing to resume"):
+        train_fusion(full, tmp_path / "b", log=lambda s: None, resume=True)

@@ -84,6 +84,8 @@ def train_fusion_cmd(
     corrupt_fraction: float = typer.Option(0.0, "--corrupt-fraction", help="§5.2 stage two: 0.6"),
     limit: int | None = typer.Option(None, "--limit", help="only the first N samples (smoke runs)"),
     threads: int = typer.Option(1, "--threads"),
+    resume: bool = typer.Option(False, "--resume", help="continue the run in --out from its last finished epoch "
+                                "(same settings; --epochs may grow): the same result as an uninterrupted run"),
 ) -> None:
     """Train a paper-002 fusion network (Huber δ = 1, Adagrad lr 0.01)."""
     from lidarnav.learning.fusion.train import FusionTrainConfig, train_fusion
@@ -103,7 +105,7 @@ def train_fusion_cmd(
             corrupt_fraction,
             limit,
         )
-        rep = train_fusion(cfg, out, log=lambda s: typer.echo(s, err=True))
+        rep = train_fusion(cfg, out, log=lambda s: typer.echo(s, err=True), resume=resume)
     except LidarnavError as e:
         _fail(e)
     typer.echo(json.dumps(rep))

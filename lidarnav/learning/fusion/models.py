@@ -266,7 +266,10 @@ def save_fusion(path, model: FusionNet, stats: Normalizer, meta: dict | None = N
     path = Path(path)
     cfg = asdict(model.config)
     buf = io.BytesIO()
-    torch.save({"format": FORMAT, "config": cfg, "stats": stats.to_dict(), "state": model.state_dict()}, buf)
+    payload = {"format": FORMAT, "config": cfg, "stats": stats.to_dict(), "state": model.state_dict()}
+    if meta and "epochs_total" in meta:  # a training run's weights say which epoch they are (resume checks it)
+        payload["epochs_total"] = int(meta["epochs_total"])
+    torch.save(payload, buf)
     atomic_write_bytes(path, buf.getvalue())
     side = {"format": FORMAT, "config": cfg, "stats": stats.to_dict(), **(meta or {})}
     atomic_write_text(path.with_suffix(".json"), json.dumps(side, indent=1) + "\n")

@@ -67,14 +67,54 @@ def batch_tensors(stats, camera: np.ndarray, lidar: np.ndarray, idx: np.ndarray,
     return torch.from_numpy(c), torch.from_numpy(l_)
 
 
-def train_fusion(config: FusionTrainConfig, out, log=print) -> dict:
-    """Train, write ``out/model.pt`` + ``model.json`` (config, stats, per-epoch metrics, provenance); the summary."""
+def _load_optim(path: Path):
+    """(epoch or None, Adagrad state dict, torch RNG state or None) of an ``optim.pt`` (tagged since resume)."""
+    import torch
+
+    obj = torch.load(path, map_location="cpu", weights_only=True)
+    if isinstance(obj, dict) and {"epoch", "state"} <= set(obj):
+        return int(obj["epoch"]), obj["state"], obj.get("torch_rng")
+    return None, obj, None
+
+
+def _resume_point(cfg: FusionTrainConfig, out: Path):
+    """(model, stats, meta, optimiser state, torch RNG state) of the run in ``out`` to continue, checked against
+    ``cfg``."""
+    from lidarnav.errors import CheckpointError
+    from lidarnav.learning.fusion.models import load_fusion
+    from lidarnav.learning.train_il import _torch_load
+
+    mp, op = out / "model.pt", out / "optim.pt"
+    if not mp.is_file() or not op.is_file():
+        raise CheckpointError(f"{out}: nothing to resume (model.pt and optim.pt of a run are needed)")
+    model, stats, meta = load_fusion(mp)
+    was = dict(meta.get("train_config") or {})
+    now = asdict(cfg)
+    diff = sorted(k for k in set(was) | set(now) if k != "epochs" and was.get(k) != now.get(k))
+    if diff:
+        raise CheckpointError(f"{out}: the run there was trained with other settings ({', '.join(diff)}: "
+                              f"{[was.get(k) for k in diff]} there, {[now.get(k) for k in diff]} now)")
+    e_pt = _torch_load(mp).get("epochs_total")
+    e_opt, state, torch_rng = _load_optim(op)
+    e_json = int(meta.get("epochs_total", -1))
+    if not (e_pt == e_json == e_opt) or "rng_state" not in meta:
+        raise CheckpointError(f"{out}: weights of epoch {e_pt}, metadata of epoch {e_json}, optimiser state of epoch "
+                              f"{e_opt}: the run was cut between its writes (or predates resume); continue it with "
+                              f"--init {mp} instead")
+    return model, stats, meta, state, torch_rng
+
+
+def train_fusion(config: FusionTrainConfig, out, log=print, resume: bool = False) -> dict:
+    """Train, write ``out/model.pt`` + ``model.json`` (config, stats, per-epoch metrics, provenance); the summary.
+    ``resume``: continue the run in ``out`` (same settings; ``epochs`` may grow) from its last finished epoch — its
+    weights, Adagrad state and random stream — so the result equals an uninterrupted run's."""
     import torch
 
     from lidarnav.learning.fusion.data import load_fusion_data
     from lidarnav.learning.fusion.models import FusionConfig, FusionNet, Normalizer, load_fusion
 
     cfg = config
+    out = Path(out)
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     data = load_fusion_data(cfg.data, cfg.limit)
@@ -82,7 +122,13 @@ def train_fusion(config: FusionTrainConfig, out, log=print) -> dict:
     n = int(y.shape[0])
     if n == 0:
         raise ConfigError(f"{cfg.data}: no samples")
-    if cfg.init:
+    resumed = None
+    if resume and (out / "model.pt").is_file():
+        resumed = _resume_point(cfg, out)
+    if resumed is not None:
+        model, stats, meta0, _, _ = resumed
+        epochs_before = int(meta0["epochs_total"]) - len(meta0["history"])
+    elif cfg.init:
         model, stats, init_meta = load_fusion(cfg.init)
         if (model.config.arch, model.config.size) != (cfg.arch, cfg.size):
             raise ConfigError(
@@ -96,20 +142,30 @@ def train_fusion(config: FusionTrainConfig, out, log=print) -> dict:
     model.train()
     opt = torch.optim.Adagrad(model.parameters(), lr=cfg.lr)
     optim_state = "fresh"
-    if cfg.init:
+    rng = np.random.default_rng(cfg.seed)
+    history: list = []
+    done = 0
+    if resumed is not None:
+        opt.load_state_dict(resumed[3])
+        optim_state = resumed[2].get("optimizer_state", "fresh")
+        rng.bit_generator.state = resumed[2]["rng_state"]
+        if resumed[4] is not None:  # the gate dropout's draws continue too
+            torch.set_rng_state(resumed[4])
+        history = list(resumed[2]["history"])
+        done = len(history)
+        log(f"resuming {out} after epoch {epochs_before + done}")
+    elif cfg.init:
         # continue the optimiser too: a fresh Adagrad restarts at the full lr 0.01 with empty squared-gradient
         # sums and wrecks the weights it continues from (measured: docs/BENCHMARKS.md, paper 002)
         op = Path(cfg.init).with_name("optim.pt")
         if op.is_file():
-            opt.load_state_dict(torch.load(op, map_location="cpu", weights_only=True))
+            opt.load_state_dict(_load_optim(op)[1])
             optim_state = str(op)
         else:
             log(f"warning: {op} not found: Adagrad restarts from empty accumulators")
     loss_fn = torch.nn.HuberLoss(delta=cfg.huber_delta)
-    rng = np.random.default_rng(cfg.seed)
-    history = []
     t_all = time.perf_counter()
-    for ep in range(cfg.epochs):
+    for ep in range(done, cfg.epochs):
         t0 = time.perf_counter()
         order = rng.permutation(n)
         names: list[str | None] = [None] * n
@@ -144,13 +200,19 @@ def train_fusion(config: FusionTrainConfig, out, log=print) -> dict:
         log(f"epoch {epochs_before + ep + 1}: huber {tot / seen:.3f}  {seen / dt:.1f} samples/s")
         # the weights after every epoch: a run cut short leaves its last finished epoch ("finished": false)
         model.eval()
+        # the optimiser first, the weights and their metadata (with the random stream) after: each tagged with
+        # the epoch, so a run cut between the writes is seen as such by resume
+        _save_optim(opt, out, epochs_before + ep + 1)
         _save(
-            model, stats, cfg, data, n, epochs_before + ep + 1, history, t_all, out, ep + 1 == cfg.epochs, optim_state
+            model, stats, cfg, data, n, epochs_before + ep + 1, history, t_all, out, ep + 1 == cfg.epochs, optim_state,
+            rng.bit_generator.state,
         )
-        _save_optim(opt, out)
         model.train()
     model.eval()
+    if not history:
+        raise ConfigError(f"{out}: nothing trained (epochs {cfg.epochs})")
     return {
+        "resumed_after": (epochs_before + done) if resumed is not None else None,
         "out": str(Path(out) / "model.pt"),
         "dataset_samples": n,
         "epochs_total": epochs_before + cfg.epochs,
@@ -160,15 +222,16 @@ def train_fusion(config: FusionTrainConfig, out, log=print) -> dict:
     }
 
 
-def _save_optim(opt, out) -> None:
+def _save_optim(opt, out, epoch: int) -> None:
     import io
 
     import torch
 
     from lidarnav.fileio import atomic_write_bytes
 
+    Path(out).mkdir(parents=True, exist_ok=True)
     buf = io.BytesIO()
-    torch.save(opt.state_dict(), buf)
+    torch.save({"epoch": int(epoch), "state": opt.state_dict(), "torch_rng": torch.get_rng_state()}, buf)
     atomic_write_bytes(Path(out) / "optim.pt", buf.getvalue())
 
 
@@ -184,6 +247,7 @@ def _save(
     out,
     finished: bool,
     optim_state: str = "fresh",
+    rng_state: dict | None = None,
 ) -> None:
     import torch
 
@@ -202,8 +266,9 @@ def _save(
         "parameters": sum(p.numel() for p in model.parameters()),
         "wall_s": round(time.perf_counter() - t_all, 1),
         "torch": torch.__version__,
+        "optimizer_state": optim_state,
+        "rng_state": rng_state,
     }
     if cfg.init:
         meta["init"] = str(cfg.init)
-        meta["optimizer_state"] = optim_state
     save_fusion(out / "model.pt", model, stats, meta)
