@@ -757,6 +757,20 @@ def run_suite(
                         note=_training_worlds(suite))
 
 
+def finished_tasks(path) -> set:
+    """The task keys already in a runner record file (empty when there is none): what a delegated suite resumes."""
+    path = Path(path)
+    if not path.exists():
+        return set()
+    from lidarnav.errors import CheckpointError
+    from lidarnav.eval.records import read_records
+
+    try:
+        return {r.get("task") for r in read_records(path)[1]}
+    except CheckpointError:  # not a record file: the runner refuses it, with its own error
+        return set()
+
+
 def finish_suite(suite: Suite, out: Path, records: list[dict], summary: dict, *, skipped: list, resumed: int, ran: int,
                  wall0: float, backend: str, workers: int, ray_address: str | None, command: str, records_path,
                  note: str | None = None, extra: dict | None = None) -> dict:

@@ -111,8 +111,7 @@ def run_fusion_suite(suite, out, backend: str = "local", workers: int | None = N
 
     from lidarnav.eval.fusion_eval import evaluate_laps
     from lidarnav.eval.records import discard
-    from lidarnav.eval.suite import _rates, finish_suite
-    from lidarnav.eval.suite_obstacles import _tasks_on_file
+    from lidarnav.eval.suite import _rates, finish_suite, finished_tasks
 
     if ray_address:
         raise ConfigError("evaluation: fusion-laps runs on local processes or a local Ray (--ray), not a cluster")
@@ -127,7 +126,7 @@ def run_fusion_suite(suite, out, backend: str = "local", workers: int | None = N
             path = out / _file_name(c.name, cond)
             if fresh:
                 discard(path)
-            before = _tasks_on_file(path)
+            before = finished_tasks(path)
             res = evaluate_laps(c.name, cond, suite.episodes_per_cell, suite.seed, workers, backend, path, progress)
             recs = res["records"]
             k = sum(1 for r in recs if r.get("task") in before)

@@ -108,8 +108,7 @@ def run_mrm_suite(suite, out, backend: str = "local", workers: int | None = None
 
     from lidarnav.eval.mrm import evaluate_mrm
     from lidarnav.eval.records import discard
-    from lidarnav.eval.suite import _mean_of, _rates, finish_suite
-    from lidarnav.eval.suite_obstacles import _tasks_on_file
+    from lidarnav.eval.suite import _mean_of, _rates, finish_suite, finished_tasks
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -122,7 +121,7 @@ def run_mrm_suite(suite, out, backend: str = "local", workers: int | None = None
         path = out / _file_name(c.name)
         if fresh:
             discard(path)
-        before = _tasks_on_file(path)
+        before = finished_tasks(path)
         _, recs = evaluate_mrm(c.il_controller, tuple(suite.kinds), suite.episodes_per_cell, suite.seed, workers,
                                localization=cfg["localization"], lidar3d=not cfg["planar"], record_file=path,
                                progress=progress, backend=backend, ray_address=ray_address, model=c.model,

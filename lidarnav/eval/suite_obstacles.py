@@ -84,18 +84,6 @@ def episode_records(recs: list[dict], sensor: str, scene: str, seed: int, lanes:
     return out
 
 
-def _tasks_on_file(path: Path) -> set:
-    if not path.exists():
-        return set()
-    from lidarnav.errors import CheckpointError
-    from lidarnav.eval.records import read_records
-
-    try:
-        return {r.get("task") for r in read_records(path)[1]}
-    except CheckpointError:  # not a record file: the runner refuses it, with its own error
-        return set()
-
-
 def run_obstacles_suite(suite, out, backend: str = "local", workers: int | None = None,
                         ray_address: str | None = None, fresh: bool = False, progress: bool = True,
                         command: str = "") -> dict:
@@ -105,7 +93,7 @@ def run_obstacles_suite(suite, out, backend: str = "local", workers: int | None 
 
     from lidarnav.eval.obstacles import evaluate
     from lidarnav.eval.records import discard
-    from lidarnav.eval.suite import _rates, finish_suite
+    from lidarnav.eval.suite import _rates, finish_suite, finished_tasks
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -118,7 +106,7 @@ def run_obstacles_suite(suite, out, backend: str = "local", workers: int | None 
             path = out / f"obstacles_{c.name}_{scene}.jsonl"
             if fresh:
                 discard(path)
-            before = _tasks_on_file(path)
+            before = finished_tasks(path)
             _, recs = evaluate(c.name, suite.episodes_per_cell, suite.seed, scene == "dynamic", workers, path,
                                progress, suite.safety, backend, ray_address, suite.config["lanes"])
             k = sum(1 for r in recs if r.get("task") in before)

@@ -99,8 +99,7 @@ def run_rl_suite(suite, out, backend: str = "local", workers: int | None = None,
     import os
 
     from lidarnav.eval.records import discard
-    from lidarnav.eval.suite import _rates, finish_suite
-    from lidarnav.eval.suite_obstacles import _tasks_on_file
+    from lidarnav.eval.suite import _rates, finish_suite, finished_tasks
     from lidarnav.learning.rl.evaluate import evaluate_rl
 
     out = Path(out)
@@ -115,7 +114,7 @@ def run_rl_suite(suite, out, backend: str = "local", workers: int | None = None,
             path = out / f"rl_{re.sub(r'[^A-Za-z0-9_.-]+', '_', Path(c.name).stem)}_{loc}.jsonl"
             if fresh:
                 discard(path)
-            before = _tasks_on_file(path)
+            before = finished_tasks(path)
             _, chunks = evaluate_rl(c.model, suite.episodes_per_cell, suite.seed, workers, suite.kinds or None,
                                     cfg["pool"], cfg["chunk"], loc, cfg["realism"], path, progress, backend,
                                     ray_address)
