@@ -40,7 +40,10 @@ save() {  # finished cells once (they never change), the unfinished cell's episo
     for f in "$d"/cells/*.json "$d"/cells/matrix.partial.jsonl; do
       [ -f "$f" ] || continue
       if [ "${f##*.}" = json ] && [ -f "$RES/$name/$(basename "$f").gz" ]; then continue; fi
-      gzip -9 -n -c "$f" > "$RES/$name/$(basename "$f").gz.tmp" && mv "$RES/$name/$(basename "$f").gz.tmp" "$RES/$name/$(basename "$f").gz"
+      # a copy first: the unfinished cell's file grows while the run goes on (a torn last line is read as absent)
+      cp "$f" "$RES/$name/.snapshot" && gzip -9 -n -c "$RES/$name/.snapshot" > "$RES/$name/$(basename "$f").gz.tmp" \
+        && mv "$RES/$name/$(basename "$f").gz.tmp" "$RES/$name/$(basename "$f").gz"
+      rm -f "$RES/$name/.snapshot"
     done
     [ -f "$d/cells/matrix.partial.jsonl" ] || rm -f "$RES/$name/matrix.partial.jsonl.gz"
     [ -f "$OUT/$name.done" ] && touch "$RES/$name/DONE"
