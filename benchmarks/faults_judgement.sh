@@ -40,10 +40,24 @@ save() {  # finished cells once (they never change), the unfinished cell's episo
     for f in "$d"/cells/*.json "$d"/cells/matrix.partial.jsonl; do
       [ -f "$f" ] || continue
       if [ "${f##*.}" = json ] && [ -f "$RES/$name/$(basename "$f").gz" ]; then continue; fi
-      # a copy first: the unfinished cell's file grows while the run goes on (a torn last line is read as absent)
-      cp "$f" "$RES/$name/.snapshot" && gzip -9 -n -c "$RES/$name/.snapshot" > "$RES/$name/$(basename "$f").gz.tmp" \
+      # a copy first: the unfinished cells' file grows while the run goes on (a torn last line is read as absent);
+      # the episodes of finished cells are dropped from it (the rerun skips those cells)
+      if [ "${f##*.}" = jsonl ]; then
+        for c in "$d"/cells/*__*.json; do
+          [ -f "$c" ] || continue
+          c="$(basename "$c" .json)"; printf '{"task":"%s/%s/\n' "${c%%__*}" "${c#*__}"
+        done > "$RES/$name/.finished"
+        cp "$f" "$RES/$name/.snapshot"
+        if [ -s "$RES/$name/.finished" ]; then
+          grep -v -F -f "$RES/$name/.finished" "$RES/$name/.snapshot" > "$RES/$name/.kept" || true
+          mv "$RES/$name/.kept" "$RES/$name/.snapshot"
+        fi
+      else
+        cp "$f" "$RES/$name/.snapshot"
+      fi
+      gzip -9 -n -c "$RES/$name/.snapshot" > "$RES/$name/$(basename "$f").gz.tmp" \
         && mv "$RES/$name/$(basename "$f").gz.tmp" "$RES/$name/$(basename "$f").gz"
-      rm -f "$RES/$name/.snapshot"
+      rm -f "$RES/$name/.snapshot" "$RES/$name/.finished"
     done
     [ -f "$d/cells/matrix.partial.jsonl" ] || rm -f "$RES/$name/matrix.partial.jsonl.gz"
     [ -f "$OUT/$name.done" ] && touch "$RES/$name/DONE"
