@@ -7,6 +7,11 @@ the new record is compared with the stored one but for wall-clock fields. Nothin
 
     python benchmarks/replay_fault_episodes.py out/judge/on810 classic-dwa/none/0 il-cnn-scan/none/3
     python benchmarks/replay_fault_episodes.py out/judge/on810 --sample 3      # three episodes of every finished cell
+    python benchmarks/replay_fault_episodes.py out/judge/on810 KEY --monitor-log 25   # a collision's last 2.5 s
+
+``--monitor-log N`` prints, for the last N control steps of each replayed episode, the command the collision monitor
+got and the one it let through, the measured twist, its live and remembered points, the sources' valid returns and
+the actions it took (a diagnosis of a collision with the monitor on).
 
 Prints one line per key (SAME, or DIFF with the fields that differ) and a JSON summary as the last line.
 """
@@ -75,6 +80,28 @@ def replay(key: str, seed: int, episodes: int, kinds: str, base: dict, safety: b
     return rec
 
 
+def monitor_logging(log: list):
+    """Wrap CollisionMonitor.filter to append one row per call to ``log``; returns the function that undoes it."""
+    from lidarnav.navigation import safety
+
+    orig = safety.CollisionMonitor.filter
+
+    def filt(self, t, command, sources, twist=(0.0, 0.0), odom_pose=None):
+        before = dict(self.stats)
+        out = orig(self, t, command, sources, twist, odom_pose)
+        live = [s for s in sources if s is not None]
+        log.append({"t": round(float(t), 2), "in": (round(command.v, 3), round(command.omega, 3)),
+                    "out": (round(out.v, 3), round(out.omega, 3)), "twist": tuple(round(float(x), 3) for x in twist),
+                    "live_points": int(sum(len(s.points) for s in live)), "memory": int(len(self._memory)),
+                    "valid": [int(s.valid_returns) for s in live],
+                    "actions": {k: v - before.get(k, 0) for k, v in self.stats.items() if k != "steps"
+                                and v - before.get(k, 0)}})
+        return out
+
+    safety.CollisionMonitor.filter = filt
+    return lambda: setattr(safety.CollisionMonitor, "filter", orig)
+
+
 def differences(a: dict, b: dict) -> list[str]:
     keys = (set(a) | set(b)) - set(WALL_FIELDS)
     return sorted(k for k in keys if a.get(k) != b.get(k))
@@ -87,6 +114,7 @@ def main(argv=None) -> int:
     ap.add_argument("--sample", type=int, default=0, help="this many episodes of every finished cell (first ones)")
     ap.add_argument("--seed", type=int, help="the run's seed (default: from its cells)")
     ap.add_argument("--episodes", type=int, help="the run's episodes per cell (default: from its cells)")
+    ap.add_argument("--monitor-log", type=int, default=0, help="print the monitor's last N steps of each episode")
     args = ap.parse_args(argv)
     recs, settings = stored_records(args.run)
     seed = args.seed if args.seed is not None else settings.get("seed")
@@ -110,7 +138,15 @@ def main(argv=None) -> int:
         if key not in recs:
             print(f"{key}: not in {args.run}", file=sys.stderr)
             return 2
-        new = replay(key, int(seed), int(episodes), kinds, cfg, safety)
+        mlog: list = []
+        undo = monitor_logging(mlog) if args.monitor_log else None
+        try:
+            new = replay(key, int(seed), int(episodes), kinds, cfg, safety)
+        finally:
+            if undo is not None:
+                undo()
+        for row in mlog[-args.monitor_log:] if args.monitor_log else []:
+            print("   ", json.dumps(row))
         d = differences(recs[key], new)
         same += not d
         diff += bool(d)
