@@ -109,6 +109,32 @@ def test_memory_keeps_what_left_the_field_of_view():
                          odom_pose=(0.7, 0.0, 0.0)) == Command(0.4, 0.0)
 
 
+def test_memory_in_both_frames_keeps_an_obstacle_where_either_frame_puts_it():
+    """memory_frames "both" (session 22's collision: a drifting estimate moved a remembered glass wall): a wall
+    seen once, then the two frames disagree by 0.5 m about where the robot went; with one memory in the estimate's
+    frame the wall has moved out of the way, with both it still stops the robot."""
+    wall = [_wall(1.0, y0=-0.2, y1=0.2)]
+    blind = [Source("scan", np.array([[5.0, 3.0]] * 20), 0.1, 360)]
+    one, both = _mon(), _mon(memory_frames="both")
+    for m in (one, both):
+        m.filter(0.0, Command(0.0, 0.0), wall, odom_pose=(0.0, 0.0, 0.0), odom_pose2=(0.0, 0.0, 0.0))
+    # 0.7 m driven: the wheels put the wall 0.3 m ahead; the estimate says the robot also slid 0.6 m sideways, so
+    # in its frame the wall is off to the side
+    args = (0.1, Command(0.4, 0.0), blind)
+    assert one.filter(*args, odom_pose=(0.7, 0.6, 0.0), odom_pose2=(0.7, 0.0, 0.0)) == Command(0.4, 0.0)
+    assert both.filter(*args, odom_pose=(0.7, 0.6, 0.0), odom_pose2=(0.7, 0.0, 0.0)) == Command(0.0, 0.0)
+    # frames that agree count a point once: the same verdicts as one memory
+    a, b = _mon(), _mon(memory_frames="both")
+    for m in (a, b):
+        m.filter(0.0, Command(0.0, 0.0), wall, odom_pose=(0.0, 0.0, 0.0), odom_pose2=(0.0, 0.0, 0.0))
+    for x in (0.3, 0.7):
+        assert a.filter(*args, odom_pose=(x, 0.0, 0.0)) == b.filter(*args, odom_pose=(x, 0.0, 0.0),
+                                                                     odom_pose2=(x, 0.0, 0.0))
+    assert b.stats == a.stats
+    with pytest.raises(ConfigError, match="memory_frames must be one or both"):
+        CollisionMonitorConfig(memory_frames="three")
+
+
 def test_config_errors():
     with pytest.raises(ConfigError):
         PolygonConfig("x", "explode")
@@ -302,9 +328,10 @@ def test_point_memory_frame_is_the_lidar_odometry_where_the_robot_has_one(locali
     seen = []
     orig = CollisionMonitor.filter
 
-    def spy(self, t, command, sources, twist=(0.0, 0.0), odom_pose=None):
+    def spy(self, t, command, sources, twist=(0.0, 0.0), odom_pose=None, odom_pose2=None):
         seen.append((odom_pose, tuple(nav.localizer.pose), tuple(nav.odom.pose)))
-        return orig(self, t, command, sources, twist, odom_pose)
+        assert np.allclose(odom_pose2, nav.odom.pose)  # the second frame, for memory_frames "both": the wheels'
+        return orig(self, t, command, sources, twist, odom_pose, odom_pose2)
 
     monkeypatch.setattr(CollisionMonitor, "filter", spy)
     nav.run((0.0, 0.0, 0.0), Goal(3.5, 0.0))

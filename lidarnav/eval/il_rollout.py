@@ -176,7 +176,7 @@ def _run_learned(ep: Episode, scene, controller, cfg: ILEvalConfig) -> dict:
             if depth is not None:
                 srcs.append(depth_source(depth.read(sim.packed, 0, st), depth, monitor.config.min_height,
                                          monitor.max_z))
-            cmd = monitor.filter(st.t, cmd, srcs, (mv, mw), frame)
+            cmd = monitor.filter(st.t, cmd, srcs, (mv, mw), frame, odom.pose)
         v_before = st.v
         step = sim.step(cmd)
         reading = odom.read(sim.packed, 0, step.state)

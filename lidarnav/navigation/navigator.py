@@ -532,7 +532,7 @@ class Navigator:
         frame = self.odom.pose
         if self.config.localization == "scan_matching":
             frame = tuple(float(v) for v in self.localizer.pose)
-        return self.monitor.filter(t, cmd, src, self._measured_twist(obs), frame)
+        return self.monitor.filter(t, cmd, src, self._measured_twist(obs), frame, self.odom.pose)
 
     def _measured_twist(self, obs) -> tuple[float, float]:
         """The twist the robot measures (wheel odometry's; the true one under ground-truth localisation)."""

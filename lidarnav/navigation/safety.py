@@ -160,6 +160,10 @@ class CollisionMonitorConfig:
     blind_memory: float = 60.0  # s: a point out of the 3D LiDAR's sight (below its lowest ring), kept this long
     memory_range: float = 3.0  # m
     memory_cell: float = 0.05  # m
+    # "one": remembered points live in the frame filter() is given (the estimate); "both": a second memory in a
+    # second frame (filter's odom_pose2, the wheel odometry) and a point counts where either puts it — a frame that
+    # drifts (scan matching on a few returns; wheels that slip) cannot move a remembered obstacle away alone
+    memory_frames: str = "one"
     sensor_margin: float = 0.0  # m: range error tolerated (default polygons only)
     unchecked_margin: float = 0.0  # m: the margin while no floor fit measures the error (a 2D-only robot)
     floor_check: bool = True  # raise the margin by the long-reading error the 3D LiDAR shows on the floor
@@ -189,6 +193,8 @@ class CollisionMonitorConfig:
                               "time_allowance > 0")
         if not (math.isfinite(self.sweep_period) and 0.0 <= self.sweep_period <= 1.0):
             raise ConfigError(f"CollisionMonitorConfig.sweep_period must be in [0, 1] s, got {self.sweep_period!r}")
+        if self.memory_frames not in ("one", "both"):
+            raise ConfigError(f"CollisionMonitorConfig.memory_frames must be one or both, got {self.memory_frames!r}")
         if not (self.max_margin >= max(self.sensor_margin, self.unchecked_margin) and self.floor_check_sweeps >= 1):
             raise ConfigError("CollisionMonitorConfig needs max_margin >= sensor_margin, unchecked_margin and "
                               "floor_check_sweeps >= 1")
@@ -446,6 +452,7 @@ class CollisionMonitor:
 
     def reset(self) -> None:
         self._memory = np.empty((0, 5))  # odometry frame x, y; time seen; height; time vouched for
+        self._memory2 = np.empty((0, 5))  # the same in the second frame (memory_frames "both")
         self._floor_fits: list[tuple[float, float]] = []
         self._set_margin(max(self.config.sensor_margin, self.config.unchecked_margin))  # nothing measured yet
         self.stats = {"steps": 0, "stop": 0, "slowdown": 0, "limit": 0, "approach": 0, "failsafe": 0, "rotation": 0,
@@ -531,9 +538,11 @@ class CollisionMonitor:
         return float(ts[int(np.argmax(hits))])
 
     # -- the filter -------------------------------------------------------------------------------
-    def filter(self, t: float, command: Command, sources, twist=(0.0, 0.0), odom_pose=None) -> Command:
+    def filter(self, t: float, command: Command, sources, twist=(0.0, 0.0), odom_pose=None,
+               odom_pose2=None) -> Command:
         """The command the motors get. ``sources``: this step's :class:`Source` list (None = missing);
-        ``twist``: the measured (v, ω); ``odom_pose``: the wheel odometry's (x, y, θ) for the point memory."""
+        ``twist``: the measured (v, ω); ``odom_pose``: the (x, y, θ) of the point memory's frame; ``odom_pose2``:
+        a second frame's (``memory_frames`` "both": the wheel odometry beside an estimate)."""
         c = self.config
         self.stats["steps"] += 1
         live = []
@@ -551,7 +560,15 @@ class CollisionMonitor:
             pts, hz = pts[keep], hz[keep]
         if c.point_memory > 0 and odom_pose is not None:
             view = next((s.view for s in live if s.view is not None), None)
-            pts = self._remember(t, pts, hz, odom_pose, view)
+            fresh, fresh_h = pts, hz
+            pts, self._memory = self._remember(t, fresh, fresh_h, odom_pose, view, self._memory)
+            if c.memory_frames == "both" and odom_pose2 is not None:
+                pts2, self._memory2 = self._remember(t, fresh, fresh_h, odom_pose2, view, self._memory2)
+                if len(pts2):  # a point where the two frames agree (this step's, a still robot's) counts once
+                    both = np.concatenate([pts, pts2])
+                    key = np.round(both / c.memory_cell).astype(np.int64)
+                    _, first = np.unique(key, axis=0, return_index=True)
+                    pts = both[np.sort(first)]
         mv, mw = (float(x) for x in twist)
         if c.recovery_after > 0:
             out = self._recover(t, command, pts, mv, mw, degraded)
@@ -668,19 +685,21 @@ class CollisionMonitor:
                 return False
         return True
 
-    def _remember(self, t: float, pts: np.ndarray, hz: np.ndarray, odom_pose, view=None) -> np.ndarray:
+    def _remember(self, t: float, pts: np.ndarray, hz: np.ndarray, odom_pose, view=None, memory=None):
         """Add this step's points to the memory (odometry frame) and return them with the remembered ones, in
         the base frame now. A remembered point the 3D LiDAR cannot see from here (``view``: its lowest ring
         passes over the point's height at the point's distance — a low box beside the robot) is not forgotten
         by time, only after ``blind_memory`` s; one it could see but did not see again goes after
-        ``point_memory`` s. (A robot held beside an ottoman for longer than the memory forgot it and drove on.)"""
+        ``point_memory`` s. (A robot held beside an ottoman for longer than the memory forgot it and drove on.)
+        ``memory``: the memory to update (rows x, y, seen, height, vouched in that frame); returns (points, memory)."""
         c = self.config
         ox, oy, oth = (float(x) for x in odom_pose)
         cs, sn = math.cos(oth), math.sin(oth)
         n = len(pts)
         new = (np.column_stack([ox + cs * pts[:, 0] - sn * pts[:, 1], oy + sn * pts[:, 0] + cs * pts[:, 1],
                                 np.full(n, t), hz, np.full(n, t)]) if n else np.empty((0, 5)))
-        mem = np.concatenate([new, self._memory]) if len(self._memory) else new
+        memory = self._memory if memory is None else memory
+        mem = np.concatenate([new, memory]) if len(memory) else new
         dx, dy = mem[:, 0] - ox, mem[:, 1] - oy
         q = np.column_stack([cs * dx + sn * dy, -sn * dx + cs * dy])
         if view is not None and len(mem):  # out of the LiDAR's sight: vouched for while it stays so
@@ -704,8 +723,7 @@ class CollisionMonitor:
             mem = mem[idx]
             mem[:, 3], mem[:, 4] = top[order], vouched[order]
             q = q[idx]
-        self._memory = mem
-        return q[self._gap(q) >= -0.01] if len(q) else q
+        return (q[self._gap(q) >= -0.01] if len(q) else q), mem
 
     def _points_now(self, t: float, sources, twist) -> tuple[np.ndarray, np.ndarray]:
         """This step's points (N, 2) in the base frame now, and their heights above the floor (+inf: a planar
