@@ -172,11 +172,11 @@ def test_dqfd_update_carries_the_margin_loss_on_the_demonstrations():
         action_space = gym.spaces.Discrete(3)
 
         def reset(self, *, seed=None, options=None):
-            super().reset(seed=seed)
-            return self.observation_space.sample(), {}
+            super().reset(seed=seed)  # SB3 seeds it: the observations are the same on every run
+            return self.np_random.uniform(-5, 5, 4).astype(np.float32), {}
 
         def step(self, action):
-            return self.observation_space.sample(), 0.0, False, False, {}
+            return self.np_random.uniform(-5, 5, 4).astype(np.float32), 0.0, False, False, {}
 
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)

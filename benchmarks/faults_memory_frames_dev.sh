@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Issue 23, session 23: the dev-seed check of CollisionMonitorConfig.memory_frames = both (the candidate fix of the
+# collision found in the seed-810 judgement) against the default `one`, on dev seed 800 (never a judgement seed).
+#   none, 100 episodes per controller, both and one (paired: the price of the change without faults);
+#   the faults where the two memory frames disagree most, 50 per controller: both (collisions), and one on the two
+#   odometry faults (where the wheel-odometry frame is the wrong one: the price of `both` under faults).
+# Env: W (workers, default 2), OUT (default out/dev800), LIDARNAV (default .venv/bin/lidarnav). Resumable.
+# Report: python benchmarks/faults_report.py $OUT/both_faults ; --pair $OUT/both_none $OUT/one_none
+set -euo pipefail
+W="${W:-2}"; OUT="${OUT:-out/dev800}"; LIDARNAV="${LIDARNAV:-.venv/bin/lidarnav}"
+mkdir -p "$OUT"
+run() {  # name, then eval faults arguments
+  local name="$1"; shift
+  [ -f "$OUT/$name.done" ] && return 0
+  echo "$(date -u +%FT%TZ) $name commit $(git rev-parse --short HEAD) host $(hostname)" >> "$OUT/environment.log"
+  "$LIDARNAV" eval faults --controller all --seed 800 --safety "$@" --workers "$W" --out "$OUT/$name" --progress \
+    --json > "$OUT/$name.json" 2>> "$OUT/$name.log"
+  touch "$OUT/$name.done"
+}
+BOTH=(--set 'safety_params={memory_frames: both}')
+run both_none --faults none --episodes 100 "${BOTH[@]}"
+run one_none --faults none --episodes 100
+run both_faults --faults lidar_dropout_90,lidar_frozen,lidar_blackout,glass,black_surfaces,odom_slip,odom_scale \
+  --episodes 50 "${BOTH[@]}"
+run one_odom --faults odom_slip,odom_scale --episodes 50
