@@ -86,13 +86,14 @@ def monitor_logging(log: list):
 
     orig = safety.CollisionMonitor.filter
 
-    def filt(self, t, command, sources, twist=(0.0, 0.0), odom_pose=None):
+    def filt(self, t, command, sources, twist=(0.0, 0.0), odom_pose=None, odom_pose2=None):
         before = dict(self.stats)
-        out = orig(self, t, command, sources, twist, odom_pose)
+        out = orig(self, t, command, sources, twist, odom_pose, odom_pose2)
         live = [s for s in sources if s is not None]
         log.append({"t": round(float(t), 2), "in": (round(command.v, 3), round(command.omega, 3)),
                     "out": (round(out.v, 3), round(out.omega, 3)), "twist": tuple(round(float(x), 3) for x in twist),
                     "live_points": int(sum(len(s.points) for s in live)), "memory": int(len(self._memory)),
+                    "memory2": int(len(getattr(self, "_memory2", ()))),
                     "valid": [int(s.valid_returns) for s in live],
                     "actions": {k: v - before.get(k, 0) for k, v in self.stats.items() if k != "steps"
                                 and v - before.get(k, 0)}})

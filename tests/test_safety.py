@@ -131,6 +131,16 @@ def test_memory_in_both_frames_keeps_an_obstacle_where_either_frame_puts_it():
         assert a.filter(*args, odom_pose=(x, 0.0, 0.0)) == b.filter(*args, odom_pose=(x, 0.0, 0.0),
                                                                      odom_pose2=(x, 0.0, 0.0))
     assert b.stats == a.stats
+    # ... and judge the very same points (dense clutter puts points near every cell's edges: none is dropped)
+    seen = {}
+    for name, m in (("one", _mon()), ("both", _mon(memory_frames="both"))):
+        judge, seen[name] = m._judge, []
+        m._judge = lambda cmd, pts, *r, _j=judge, _s=seen[name]: (_s.append(pts.copy()), _j(cmd, pts, *r))[1]
+        for k, x in enumerate((0.0, 0.1, 0.2)):
+            pts = np.random.default_rng(k).uniform((1.2, -0.3), (1.5, 0.3), (300, 2)) - (x, 0.0)  # clutter
+            dense = dataclasses.replace(_wall(1.0), points=pts, stamp=0.1 * k)
+            m.filter(0.1 * k, Command(0.2, 0.0), [dense], odom_pose=(x, 0.0, 0.0), odom_pose2=(x, 0.0, 0.0))
+    assert len(seen["one"]) == 3 and all(np.array_equal(p, q) for p, q in zip(seen["one"], seen["both"], strict=True))
     with pytest.raises(ConfigError, match="memory_frames must be one or both"):
         CollisionMonitorConfig(memory_frames="three")
 

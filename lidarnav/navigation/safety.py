@@ -228,6 +228,18 @@ class Source:
     lead: np.ndarray | None = None  # (N,) s each point was captured before ``stamp`` (None: all at the stamp)
 
 
+def _same_cell(p: np.ndarray, q: np.ndarray, cell: float) -> np.ndarray:
+    """For each point of ``p`` (N, 2), whether a point of ``q`` lies in the same ``cell``-sized square."""
+    if not len(p) or not len(q):
+        return np.zeros(len(p), dtype=bool)
+
+    def key(a):
+        c = np.floor(a / cell).astype(np.int64)
+        return (c[:, 0] << 32) ^ (c[:, 1] & 0xFFFFFFFF)
+
+    return np.isin(key(p), key(q))
+
+
 def shift_to_now(p: np.ndarray, age, v: float, w: float) -> np.ndarray:
     """Base-frame points (N, 2) seen ``age`` s ago (scalar or (N,)) in the base frame now, the base having moved
     along the constant twist (v, ω) since (the exact arc, as :func:`lidarnav.robot.integrate_arc`)."""
@@ -564,11 +576,8 @@ class CollisionMonitor:
             pts, self._memory = self._remember(t, fresh, fresh_h, odom_pose, view, self._memory)
             if c.memory_frames == "both" and odom_pose2 is not None:
                 pts2, self._memory2 = self._remember(t, fresh, fresh_h, odom_pose2, view, self._memory2)
-                if len(pts2):  # a point where the two frames agree (this step's, a still robot's) counts once
-                    both = np.concatenate([pts, pts2])
-                    key = np.round(both / c.memory_cell).astype(np.int64)
-                    _, first = np.unique(key, axis=0, return_index=True)
-                    pts = both[np.sort(first)]
+                if len(pts2):  # the second frame adds only what the first has not (where they agree: nothing)
+                    pts = np.concatenate([pts, pts2[~_same_cell(pts2, pts, c.memory_cell)]])
         mv, mw = (float(x) for x in twist)
         if c.recovery_after > 0:
             out = self._recover(t, command, pts, mv, mw, degraded)
