@@ -5,7 +5,8 @@
 #   the faults where the two memory frames disagree most, 50 per controller: both (collisions), and one on the two
 #   odometry faults (where the wheel-odometry frame is the wrong one: the price of `both` under faults).
 # Env: W (workers, default 2), OUT (default out/dev800), LIDARNAV (default .venv/bin/lidarnav). Resumable.
-# Report: python benchmarks/faults_report.py $OUT/both_faults ; --pair $OUT/both_none $OUT/one_none
+# Report: python benchmarks/faults_report.py $OUT/both_faults   (and $OUT/both_none: collisions per cell)
+#         python benchmarks/faults_report.py --versus $OUT/one_none $OUT/both_none --versus $OUT/one_odom $OUT/both_faults
 set -euo pipefail
 W="${W:-2}"; OUT="${OUT:-out/dev800}"; LIDARNAV="${LIDARNAV:-.venv/bin/lidarnav}"
 mkdir -p "$OUT"

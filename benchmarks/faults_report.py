@@ -2,6 +2,7 @@
 
     python benchmarks/faults_report.py DIR [DIR ...] [--off OFFDIR ...]
     python benchmarks/faults_report.py --pair ONDIR OFFDIR [--pair ONDIR OFFDIR ...]
+    python benchmarks/faults_report.py --versus ADIR BDIR [--versus ADIR BDIR ...]
 
 Each DIR's finished cells (``DIR/cells/C__F.json``, written as each cell completes, so a run still going or cut
 short counts what it finished; or the committed ``C__F.json.gz`` of ``benchmarks/results/judgement/NAME``) are
@@ -14,6 +15,9 @@ episode by episode (the same world, start and goal, checked), with the discordan
 ``--pair``: the price alone, pooled over several seeds — each pair is a run with and one without the monitor on
 the same episodes (checked as above); per controller the paired episodes of every pair are added up (McNemar on
 the pooled discordant counts). The last line is one JSON object ``{"pooled": [...], "pairs": [...]}``.
+``--versus``: two versions of the monitor (or of anything in the settings) on the same episodes — every cell the
+two runs share, paired episode by episode (checked), success A / B, discordant counts, McNemar's exact p and
+collisions; the last line one JSON object ``{"cells": [...]}``.
 """
 
 from __future__ import annotations
@@ -119,6 +123,34 @@ def pooled_price(pairs: list[tuple[Path, Path]]) -> dict:
     return out
 
 
+def versus(pairs: list[tuple[Path, Path]]) -> dict:
+    """Two runs on the same episodes (seed, episodes per cell and kinds checked), every shared cell paired."""
+    rows = []
+    for a_dir, b_dir in pairs:
+        a, s_a = load_cells([a_dir])
+        b, s_b = load_cells([b_dir])
+        same = ("seed", "episodes", "kinds")
+        if any(s_a.get(k) != s_b.get(k) for k in same):
+            raise SystemExit(f"--versus {a_dir} {b_dir}: not the same episodes "
+                             f"({[s_a.get(k) for k in same]} vs {[s_b.get(k) for k in same]})")
+        for key in sorted(set(a) & set(b)):
+            p = paired_price(a[key], b[key])
+            rows.append({"controller": key[0], "fault": key[1], "a": str(a_dir), "b": str(b_dir),
+                         "episodes": p["episodes"], "success_a": p["success_on"], "success_b": p["success_off"],
+                         "b_minus_a_points": p["price_points"], "only_a": p["only_on"], "only_b": p["only_off"],
+                         "p": p["p"], "collisions_a": p["collisions_on"], "collisions_b": p["collisions_off"]})
+    print("| controller | fault | paired episodes | success A | B | B − A (points) | only A / only B | McNemar p "
+          "| collisions A / B |")
+    print("|---|---|---:|---:|---:|---:|---|---:|---|")
+    for r in rows:
+        print(f"| {r['controller']} | `{r['fault']}` | {r['episodes']} | {r['success_a']:.2f} | {r['success_b']:.2f} "
+              f"| {r['b_minus_a_points']:+.1f} | {r['only_a']} / {r['only_b']} | {r['p']:.2f} | "
+              f"{r['collisions_a']} / {r['collisions_b']} |")
+    out = {"cells": rows}
+    print(json.dumps(out))
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dirs", nargs="*", type=Path)
@@ -126,7 +158,13 @@ def main(argv: list[str] | None = None) -> dict:
                     help="runs without the monitor on the same episodes: the price on their `none` cells")
     ap.add_argument("--pair", nargs=2, type=Path, action="append", metavar=("ONDIR", "OFFDIR"),
                     help="the price pooled over seeds: a run with and one without the monitor (repeat per seed)")
+    ap.add_argument("--versus", nargs=2, type=Path, action="append", metavar=("ADIR", "BDIR"),
+                    help="two runs on the same episodes, every shared cell paired (repeat per pair)")
     args = ap.parse_args(argv)
+    if args.versus:
+        if args.dirs or args.off or args.pair:
+            raise SystemExit("--versus takes no other run directories")
+        return versus([tuple(p) for p in args.versus])
     if args.pair:
         if args.dirs or args.off:
             raise SystemExit("--pair takes no other run directories")

@@ -87,3 +87,23 @@ def test_the_committed_records_read_as_the_run(tmp_path):
     back = tmp_path / "back"
     subprocess.run(["bash", str(script), "restore"], check=True, env={**env, "OUT": str(back)})
     assert fr.main([str(back / "on810")]) == a
+
+
+def test_two_versions_of_the_monitor_on_the_same_episodes(tmp_path, capsys):
+    """--versus: every cell both runs hold, paired episode by episode (two monitor-on runs, as memory_frames)."""
+    a = _run(tmp_path / "a", True, {("classic-dwa", "none"): ["success"] * 3 + ["timeout"],
+                                    ("classic-dwa", "glass"): ["success", "collision", "success", "timeout"],
+                                    ("il-cnn-scan", "none"): ["success"] * 4})
+    b = _run(tmp_path / "b", True, {("classic-dwa", "none"): ["timeout"] + ["success"] * 3,
+                                    ("classic-dwa", "glass"): ["success", "timeout", "success", "success"]})
+    out = fr.main(["--versus", str(a), str(b)])
+    rows = {r["fault"]: r for r in out["cells"]}
+    assert sorted(rows) == ["glass", "none"]  # il-cnn-scan is in one run only
+    g = rows["glass"]
+    assert (g["success_a"], g["success_b"], g["b_minus_a_points"]) == (0.5, 0.75, 25.0)
+    assert (g["only_a"], g["only_b"], g["collisions_a"], g["collisions_b"]) == (0, 1, 1, 0)
+    assert (rows["none"]["only_a"], rows["none"]["only_b"], rows["none"]["b_minus_a_points"]) == (1, 1, 0.0)
+    assert "| classic-dwa | `glass` | 4 | 0.50 | 0.75 | +25.0 | 0 / 1 |" in capsys.readouterr().out
+    other = _run(tmp_path / "c", True, {("classic-dwa", "none"): ["success"] * 4}, seed=9)
+    with pytest.raises(SystemExit, match="not the same episodes"):
+        fr.main(["--versus", str(a), str(other)])
