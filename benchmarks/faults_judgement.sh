@@ -7,12 +7,15 @@
 #   bash benchmarks/faults_judgement.sh all    # on, off, price in turn
 #   bash benchmarks/faults_judgement.sh save     # the records so far, gzipped, into benchmarks/results/judgement/
 #   bash benchmarks/faults_judgement.sh restore  # them back into $OUT (a new machine resumes where the last stopped)
-# Env: W (workers, default 2), OUT (results folder, default out/judge), LIDARNAV (the CLI, default .venv/bin/lidarnav;
+# Env: MATRIX_SEED (810), PRICE_SEED (811): the fresh seeds, parts named on<seed> / off<seed>;
+# W (workers, default 2), OUT (results folder, default out/judge), LIDARNAV (the CLI, default .venv/bin/lidarnav;
 # to run a frozen worktree: cd into it and set PYTHONPATH=$PWD). Every part resumes from its records.
 # Reports: python benchmarks/faults_report.py $OUT/on810 --off $OUT/off810
 #          python benchmarks/faults_report.py --pair $OUT/on810 $OUT/off810 --pair $OUT/on811 $OUT/off811
 set -euo pipefail
 W="${W:-2}"
+MS="${MATRIX_SEED:-810}"  # the matrix's fresh seed (and its `none` cells without the monitor)
+PS="${PRICE_SEED:-811}"   # the price run's fresh seed
 OUT="${OUT:-out/judge}"
 LIDARNAV="${LIDARNAV:-.venv/bin/lidarnav}"
 mkdir -p "$OUT"
@@ -34,7 +37,7 @@ run() {  # name, then eval faults arguments
 RES="${RES:-benchmarks/results/judgement}"
 save() {  # finished cells once (they never change), the unfinished cell's episodes each time
   local d name f
-  for d in "$OUT"/on810 "$OUT"/off810 "$OUT"/on811 "$OUT"/off811; do
+  for d in "$OUT"/on[0-9]* "$OUT"/off[0-9]*; do
     [ -d "$d/cells" ] || continue
     name="$(basename "$d")"; mkdir -p "$RES/$name"
     for f in "$d"/cells/*.json "$d"/cells/matrix.partial.jsonl; do
@@ -80,12 +83,12 @@ restore() {
 }
 part="${1:-all}"
 case "$part" in
-  on|all) run on810 --controller all --faults all --episodes 100 --seed 810 --safety ;;&
-  off|all) run off810 --controller all --faults none --episodes 100 --seed 810 ;;&
+  on|all) run "on$MS" --controller all --faults all --episodes 100 --seed "$MS" --safety ;;&
+  off|all) run "off$MS" --controller all --faults none --episodes 100 --seed "$MS" ;;&
   price|all) # monitor on and off side by side (half the workers each), so their pairs share a machine
              W0="$W"; W=$(( W0 > 1 ? W0 / 2 : 1 ))
-             run on811 --controller all --faults none --episodes 300 --seed 811 --safety &
-             run off811 --controller all --faults none --episodes 300 --seed 811 &
+             run "on$PS" --controller all --faults none --episodes 300 --seed "$PS" --safety &
+             run "off$PS" --controller all --faults none --episodes 300 --seed "$PS" &
              wait; W="$W0" ;;
   save) save ;;
   restore) restore ;;
