@@ -7,6 +7,7 @@
 #   bash benchmarks/faults_judgement.sh all    # on, off, price in turn
 #   bash benchmarks/faults_judgement.sh save     # the records so far, gzipped, into benchmarks/results/judgement/
 #   bash benchmarks/faults_judgement.sh restore  # them back into $OUT (a new machine resumes where the last stopped)
+#   bash benchmarks/faults_judgement.sh autosave # save + git commit of $RES every INTERVAL s (1200) while a run goes on
 # Env: MATRIX_SEED (810), PRICE_SEED (811): the fresh seeds, parts named on<seed> / off<seed>;
 # W (workers, default 2), OUT (results folder, default out/judge), LIDARNAV (the CLI, default .venv/bin/lidarnav;
 # to run a frozen worktree: cd into it and set PYTHONPATH=$PWD). Every part resumes from its records.
@@ -81,6 +82,15 @@ restore() {
   [ -f "$RES/environment.log" ] && cat "$RES/environment.log" >> "$OUT/environment.log"
   return 0
 }
+autosave() {  # save and commit the records every INTERVAL s while a judgement runs (a session can be cut any time)
+  local interval="${INTERVAL:-1200}"
+  while :; do
+    sleep "$interval"
+    save
+    git add -- "$RES" && git commit -q -m "judgement records so far ($(date -u +%FT%TZ), autosave)" -- "$RES" || true
+    pgrep -f "eval faults" > /dev/null || break
+  done
+}
 part="${1:-all}"
 case "$part" in
   on|all) run "on$MS" --controller all --faults all --episodes 100 --seed "$MS" --safety ;;&
@@ -92,6 +102,7 @@ case "$part" in
              wait; W="$W0" ;;
   save) save ;;
   restore) restore ;;
+  autosave) autosave ;;
   on|off) ;;
-  *) echo "usage: $0 on|off|price|all" >&2; exit 2 ;;
+  *) echo "usage: $0 on|off|price|all|save|restore|autosave" >&2; exit 2 ;;
 esac
