@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Issue 23, session 23: the dev-seed check of CollisionMonitorConfig.memory_frames = both (the candidate fix of the
-# collision found in the seed-810 judgement) against the default `one`, on dev seed 800 (never a judgement seed).
-#   none, 100 episodes per controller, both and one (paired: the price of the change without faults);
+# Issue 23, session 23: the dev-seed check of CollisionMonitorConfig.memory_frames = both / degraded (candidate fixes
+# of the collision found in the seed-810 judgement) against the default `one`, on dev seed 800 (never a judgement
+# seed). `both` was run first (none: a price of 1.7 points, timeouts at doors); `degraded` came from it.
+#   none, 100 episodes per controller, one, degraded and both (paired: the price of the change without faults);
 #   the faults where the two memory frames disagree most, 50 per controller: both (collisions), and one on the two
 #   odometry faults (where the wheel-odometry frame is the wrong one: the price of `both` under faults).
 # Env: W (workers, default 2), OUT (default out/dev800), LIDARNAV (default .venv/bin/lidarnav). Resumable.
@@ -19,8 +20,12 @@ run() {  # name, then eval faults arguments
   touch "$OUT/$name.done"
 }
 BOTH=(--set 'safety_params={memory_frames: both}')
+DEGR=(--set 'safety_params={memory_frames: degraded}')
+FAULTS=lidar_dropout_90,lidar_frozen,lidar_blackout,glass,black_surfaces,odom_slip,odom_scale
+run one_none --faults none --episodes 100
+run degraded_none --faults none --episodes 100 "${DEGR[@]}"
+run degraded_faults --faults "$FAULTS" --episodes 50 "${DEGR[@]}"
 run both_none --faults none --episodes 100 "${BOTH[@]}"
 run one_none --faults none --episodes 100
-run both_faults --faults lidar_dropout_90,lidar_frozen,lidar_blackout,glass,black_surfaces,odom_slip,odom_scale \
-  --episodes 50 "${BOTH[@]}"
+run both_faults --faults "$FAULTS" --episodes 50 "${BOTH[@]}"
 run one_odom --faults odom_slip,odom_scale --episodes 50

@@ -141,8 +141,27 @@ def test_memory_in_both_frames_keeps_an_obstacle_where_either_frame_puts_it():
             dense = dataclasses.replace(_wall(1.0), points=pts, stamp=0.1 * k)
             m.filter(0.1 * k, Command(0.2, 0.0), [dense], odom_pose=(x, 0.0, 0.0), odom_pose2=(x, 0.0, 0.0))
     assert len(seen["one"]) == 3 and all(np.array_equal(p, q) for p, q in zip(seen["one"], seen["both"], strict=True))
-    with pytest.raises(ConfigError, match="memory_frames must be one or both"):
+    with pytest.raises(ConfigError, match="memory_frames must be one, both or degraded"):
         CollisionMonitorConfig(memory_frames="three")
+
+
+def test_memory_frames_degraded_counts_the_second_frame_only_while_few_returns_come_back():
+    """memory_frames "degraded": the same geometry as above; with a scan that returns 20 of 360 rays (degraded:
+    the estimate matches on little) the wheels' frame holds the wall and stops the robot, with every ray back the
+    estimate's frame alone judges (as one memory: the wheels may be the ones slipping)."""
+    wall = [_wall(1.0, y0=-0.2, y1=0.2)]
+    few = [Source("scan", np.array([[5.0, 3.0]] * 20), 0.1, 20, rays=360)]
+    many = [Source("scan", np.array([[5.0, 3.0]] * 20), 0.1, 360, rays=360)]
+    verdicts = {}
+    for mode in ("one", "degraded"):
+        for name, src in (("few", few), ("many", many)):
+            m = _mon(memory_frames=mode)
+            m.filter(0.0, Command(0.0, 0.0), wall, odom_pose=(0.0, 0.0, 0.0), odom_pose2=(0.0, 0.0, 0.0))
+            verdicts[mode, name] = m.filter(0.1, Command(0.4, 0.0), src, odom_pose=(0.7, 0.6, 0.0),
+                                            odom_pose2=(0.7, 0.0, 0.0))
+    assert verdicts["degraded", "few"] == Command(0.0, 0.0)
+    assert verdicts["one", "few"].v > 0.0  # degraded mode only slows it: the wall is out of the way in its frame
+    assert verdicts["degraded", "many"] == verdicts["one", "many"] == Command(0.4, 0.0)
 
 
 def test_config_errors():

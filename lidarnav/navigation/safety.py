@@ -162,7 +162,9 @@ class CollisionMonitorConfig:
     memory_cell: float = 0.05  # m
     # "one": remembered points live in the frame filter() is given (the estimate); "both": a second memory in a
     # second frame (filter's odom_pose2, the wheel odometry) and a point counts where either puts it — a frame that
-    # drifts (scan matching on a few returns; wheels that slip) cannot move a remembered obstacle away alone
+    # drifts (scan matching on a few returns; wheels that slip) cannot move a remembered obstacle away alone;
+    # "degraded": both kept, the second counted only while the sources are degraded (few returns: the estimate
+    # matches on little and drifts; with many returns it is the better frame, and the wheels' slips only on floors)
     memory_frames: str = "one"
     sensor_margin: float = 0.0  # m: range error tolerated (default polygons only)
     unchecked_margin: float = 0.0  # m: the margin while no floor fit measures the error (a 2D-only robot)
@@ -193,8 +195,9 @@ class CollisionMonitorConfig:
                               "time_allowance > 0")
         if not (math.isfinite(self.sweep_period) and 0.0 <= self.sweep_period <= 1.0):
             raise ConfigError(f"CollisionMonitorConfig.sweep_period must be in [0, 1] s, got {self.sweep_period!r}")
-        if self.memory_frames not in ("one", "both"):
-            raise ConfigError(f"CollisionMonitorConfig.memory_frames must be one or both, got {self.memory_frames!r}")
+        if self.memory_frames not in ("one", "both", "degraded"):
+            raise ConfigError("CollisionMonitorConfig.memory_frames must be one, both or degraded, got "
+                              f"{self.memory_frames!r}")
         if not (self.max_margin >= max(self.sensor_margin, self.unchecked_margin) and self.floor_check_sweeps >= 1):
             raise ConfigError("CollisionMonitorConfig needs max_margin >= sensor_margin, unchecked_margin and "
                               "floor_check_sweeps >= 1")
@@ -574,9 +577,11 @@ class CollisionMonitor:
             view = next((s.view for s in live if s.view is not None), None)
             fresh, fresh_h = pts, hz
             pts, self._memory = self._remember(t, fresh, fresh_h, odom_pose, view, self._memory)
-            if c.memory_frames == "both" and odom_pose2 is not None:
+            if c.memory_frames != "one" and odom_pose2 is not None:
                 pts2, self._memory2 = self._remember(t, fresh, fresh_h, odom_pose2, view, self._memory2)
-                if len(pts2):  # the second frame adds only what the first has not (where they agree: nothing)
+                # the second frame adds only what the first has not (where they agree: nothing); "degraded": only
+                # while few returns come back (scan matching on them drifts; with many, its frame is the better)
+                if len(pts2) and (c.memory_frames == "both" or degraded):
                     pts = np.concatenate([pts, pts2[~_same_cell(pts2, pts, c.memory_cell)]])
         mv, mw = (float(x) for x in twist)
         if c.recovery_after > 0:
