@@ -1,22 +1,23 @@
 #!/usr/bin/env bash
 # Issue 23's registered judgement of the collision monitor, as one resumable command per part.
 #   bash benchmarks/faults_judgement.sh on     # the matrix: every controller x every fault, 100 episodes per cell,
-#                                              # fresh seed 810, monitor on (12,600 episodes)
+#                                              # fresh seed 812, monitor on (12,600 episodes)
 #   bash benchmarks/faults_judgement.sh off    # the same episodes' `none` cells without the monitor (600)
-#   bash benchmarks/faults_judgement.sh price  # seed 811, `none` cells, 300 per controller, monitor on and off (3,600)
+#   bash benchmarks/faults_judgement.sh price  # seed 813, `none` cells, 300 per controller, monitor on and off (3,600)
 #   bash benchmarks/faults_judgement.sh all    # on, off, price in turn
 #   bash benchmarks/faults_judgement.sh save     # the records so far, gzipped, into benchmarks/results/judgement/
 #   bash benchmarks/faults_judgement.sh restore  # them back into $OUT (a new machine resumes where the last stopped)
 #   bash benchmarks/faults_judgement.sh autosave # save + git commit of $RES every INTERVAL s (1200) while a run goes on
-# Env: MATRIX_SEED (810), PRICE_SEED (811): the fresh seeds, parts named on<seed> / off<seed>;
+# Env: MATRIX_SEED (812), PRICE_SEED (813): the fresh seeds, parts named on<seed> / off<seed> (810 / 811 were the
+# judgement of the monitor before memory_frames "degraded", commit da25cd3: stopped at its first collision);
 # W (workers, default 2), OUT (results folder, default out/judge), LIDARNAV (the CLI, default .venv/bin/lidarnav;
 # to run a frozen worktree: cd into it and set PYTHONPATH=$PWD). Every part resumes from its records.
 # Reports: python benchmarks/faults_report.py $OUT/on810 --off $OUT/off810
 #          python benchmarks/faults_report.py --pair $OUT/on810 $OUT/off810 --pair $OUT/on811 $OUT/off811
 set -euo pipefail
 W="${W:-2}"
-MS="${MATRIX_SEED:-810}"  # the matrix's fresh seed (and its `none` cells without the monitor)
-PS="${PRICE_SEED:-811}"   # the price run's fresh seed
+MS="${MATRIX_SEED:-812}"  # the matrix's fresh seed (and its `none` cells without the monitor)
+PS="${PRICE_SEED:-813}"   # the price run's fresh seed
 OUT="${OUT:-out/judge}"
 LIDARNAV="${LIDARNAV:-.venv/bin/lidarnav}"
 mkdir -p "$OUT"

@@ -115,7 +115,7 @@ def test_memory_in_both_frames_keeps_an_obstacle_where_either_frame_puts_it():
     frame the wall has moved out of the way, with both it still stops the robot."""
     wall = [_wall(1.0, y0=-0.2, y1=0.2)]
     blind = [Source("scan", np.array([[5.0, 3.0]] * 20), 0.1, 360)]
-    one, both = _mon(), _mon(memory_frames="both")
+    one, both = _mon(memory_frames="one"), _mon(memory_frames="both")
     for m in (one, both):
         m.filter(0.0, Command(0.0, 0.0), wall, odom_pose=(0.0, 0.0, 0.0), odom_pose2=(0.0, 0.0, 0.0))
     # 0.7 m driven: the wheels put the wall 0.3 m ahead; the estimate says the robot also slid 0.6 m sideways, so
@@ -124,7 +124,7 @@ def test_memory_in_both_frames_keeps_an_obstacle_where_either_frame_puts_it():
     assert one.filter(*args, odom_pose=(0.7, 0.6, 0.0), odom_pose2=(0.7, 0.0, 0.0)) == Command(0.4, 0.0)
     assert both.filter(*args, odom_pose=(0.7, 0.6, 0.0), odom_pose2=(0.7, 0.0, 0.0)) == Command(0.0, 0.0)
     # frames that agree count a point once: the same verdicts as one memory
-    a, b = _mon(), _mon(memory_frames="both")
+    a, b = _mon(memory_frames="one"), _mon(memory_frames="both")
     for m in (a, b):
         m.filter(0.0, Command(0.0, 0.0), wall, odom_pose=(0.0, 0.0, 0.0), odom_pose2=(0.0, 0.0, 0.0))
     for x in (0.3, 0.7):
@@ -133,7 +133,7 @@ def test_memory_in_both_frames_keeps_an_obstacle_where_either_frame_puts_it():
     assert b.stats == a.stats
     # ... and judge the very same points (dense clutter puts points near every cell's edges: none is dropped)
     seen = {}
-    for name, m in (("one", _mon()), ("both", _mon(memory_frames="both"))):
+    for name, m in (("one", _mon(memory_frames="one")), ("both", _mon(memory_frames="both"))):
         judge, seen[name] = m._judge, []
         m._judge = lambda cmd, pts, *r, _j=judge, _s=seen[name]: (_s.append(pts.copy()), _j(cmd, pts, *r))[1]
         for k, x in enumerate((0.0, 0.1, 0.2)):
@@ -141,6 +141,7 @@ def test_memory_in_both_frames_keeps_an_obstacle_where_either_frame_puts_it():
             dense = dataclasses.replace(_wall(1.0), points=pts, stamp=0.1 * k)
             m.filter(0.1 * k, Command(0.2, 0.0), [dense], odom_pose=(x, 0.0, 0.0), odom_pose2=(x, 0.0, 0.0))
     assert len(seen["one"]) == 3 and all(np.array_equal(p, q) for p, q in zip(seen["one"], seen["both"], strict=True))
+    assert CollisionMonitorConfig().memory_frames == "degraded"  # the default since session 23 (dev seed 800)
     with pytest.raises(ConfigError, match="memory_frames must be one, both or degraded"):
         CollisionMonitorConfig(memory_frames="three")
 

@@ -43,6 +43,8 @@ def test_all_expands_to_every_registered_controller_and_fault():
     assert list(s.faults) == list(FAULTS) and s.kinds == ("corridor", "office", "hall") and s.seed == 0
     judged = load_suite(ROOT / "configs" / "suites" / "fault_matrix_810.yaml")
     assert judged.evaluation == "faults" and judged.seed == 810 and judged.episodes_per_cell == 100
+    rejudged = load_suite(ROOT / "configs" / "suites" / "fault_matrix_812.yaml")
+    assert rejudged.evaluation == "faults" and rejudged.seed == 812 and rejudged.episodes_per_cell == 100
     assert judged.safety and [c.name for c in judged.controllers] == list(fault_controllers())
 
 

@@ -165,7 +165,9 @@ class CollisionMonitorConfig:
     # drifts (scan matching on a few returns; wheels that slip) cannot move a remembered obstacle away alone;
     # "degraded": both kept, the second counted only while the sources are degraded (few returns: the estimate
     # matches on little and drifts; with many returns it is the better frame, and the wheels' slips only on floors)
-    memory_frames: str = "one"
+    # (default "degraded" since session 23: on dev seed 800 it drives every fault-free episode as "one" does, where
+    # "both" cost 1.7 points; the seed-810 collision it removes: docs/BENCHMARKS.md, fault matrix)
+    memory_frames: str = "degraded"
     sensor_margin: float = 0.0  # m: range error tolerated (default polygons only)
     unchecked_margin: float = 0.0  # m: the margin while no floor fit measures the error (a 2D-only robot)
     floor_check: bool = True  # raise the margin by the long-reading error the 3D LiDAR shows on the floor
