@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Issue 23, session 23: the dev-seed check of CollisionMonitorConfig.memory_frames = both / degraded (candidate fixes
 # of the collision found in the seed-810 judgement) against the default `one`, on dev seed 800 (never a judgement
-# seed). `both` was run first (none: a price of 1.7 points, timeouts at doors); `degraded` came from it.
+# seed). `both` was run first (none: a price of 1.7 points, timeouts at doors); `degraded` came from it; its faults
+# run showed two lidar_blackout contacts at 1.6 cm/s (the approach rule let a robot creep into a corner seen as one
+# return), fixed by approach_check_travel and approach_touch_gap: `fix_*` runs the monitor's defaults after that.
 #   none, 100 episodes per controller, one, degraded and both (paired: the price of the change without faults);
 #   the faults where the two memory frames disagree most, 50 per controller: both (collisions), and one on the two
 #   odometry faults (where the wheel-odometry frame is the wrong one: the price of `both` under faults).
@@ -23,6 +25,9 @@ BOTH=(--set 'safety_params={memory_frames: both}')
 DEGR=(--set 'safety_params={memory_frames: degraded}')
 FAULTS=lidar_dropout_90,lidar_frozen,lidar_blackout,glass,black_surfaces,odom_slip,odom_scale
 run one_none --faults none --episodes 100
+# from commit 7c0ffee on (the approach rule's creep and one-return fixes, defaults): `fix` = the default monitor
+run fix_none --faults none --episodes 100
+run fix_faults --faults "$FAULTS" --episodes 50
 run degraded_none --faults none --episodes 100 "${DEGR[@]}"
 run degraded_faults --faults "$FAULTS" --episodes 50 "${DEGR[@]}"
 run both_none --faults none --episodes 100 "${BOTH[@]}"

@@ -165,6 +165,40 @@ def test_memory_frames_degraded_counts_the_second_frame_only_while_few_returns_c
     assert verdicts["degraded", "many"] == verdicts["one", "many"] == Command(0.4, 0.0)
 
 
+@pytest.mark.parametrize("v", [0.3, 0.1, 0.015])
+def test_no_creeping_into_a_point_already_within_the_approach_padding(v):
+    """Seed 800's two lidar_blackout contacts: a learned controller crept at 1.6 cm/s into a desk corner that the
+    sparse returns put 2 cm from the footprint; the approach rule's "brought closer by the first step" missed a
+    motion that slow (under 1 mm per step). Now a point within the padding that the first
+    ``approach_check_travel`` of motion brings closer stops the robot at any speed (the old rule, travel 0: only
+    where one 0.05 s step brings it 1 mm closer; from 0.3 m/s the two agree); backing away passes."""
+    a = np.linspace(0.0, 0.3, 15)
+    c = np.array([0.10, math.sqrt((P3DX.radius + 0.02) ** 2 - 0.10**2)])  # a corner 2 cm off the front-left
+    corner = [Source("scan", np.vstack([c + np.column_stack([a, 0 * a]), c + np.column_stack([0 * a, a])]), 0.0, 360)]
+    new, old = _mon(allow_rotation=False), _mon(allow_rotation=False, approach_check_travel=0.0)
+    assert new.filter(0.0, Command(v, 0.0), corner, twist=(v, 0.0)) == Command(0.0, 0.0)
+    crept = old.filter(0.0, Command(v, 0.0), corner, twist=(v, 0.0))
+    assert (crept.v > 0.0) == (v < 0.05)  # the old rule: creeping at 1.5 cm/s (under 1 mm closer per step)
+    assert _mon().filter(0.0, Command(-0.1, 0.0), corner, twist=(0.0, 0.0)) == Command(-0.1, 0.0)
+    with pytest.raises(ConfigError, match="approach_check_travel"):
+        CollisionMonitorConfig(approach_check_travel=-0.1)
+
+
+def test_one_return_at_a_corner_close_by_stops_an_approach():
+    """The same contacts, as they were: the desk corner came back as one return 2 cm off the footprint, under the
+    approach polygon's min_points (3), so nothing held the robot; a point within ``approach_touch_gap`` that the
+    motion brings closer stops it alone (0 = off: the old verdict); one 5 cm away still needs company."""
+    def one_point(gap):
+        return [Source("scan", np.array([[0.10, math.sqrt((P3DX.radius + gap) ** 2 - 0.10**2)]]), 0.0, 360)]
+    cmd = Command(0.3, 0.0)
+    assert _mon(allow_rotation=False).filter(0.0, cmd, one_point(0.02), twist=(0.3, 0.0)) == Command(0.0, 0.0)
+    off = _mon(allow_rotation=False, approach_touch_gap=0.0).filter(0.0, cmd, one_point(0.02), twist=(0.3, 0.0))
+    assert off.v > 0.0
+    assert _mon(allow_rotation=False).filter(0.0, cmd, one_point(0.05), twist=(0.3, 0.0)).v > 0.0
+    with pytest.raises(ConfigError, match="approach_touch_gap"):
+        CollisionMonitorConfig(approach_touch_gap=1.0)
+
+
 def test_config_errors():
     with pytest.raises(ConfigError):
         PolygonConfig("x", "explode")

@@ -153,6 +153,12 @@ class CollisionMonitorConfig:
     min_valid_returns: int = 10
     sweep_period: float = 0.1  # s: the 3D LiDAR's sweep time (its points' capture times; 0 = one instant)
     allow_rotation: bool = True
+    # m: a point already within the approach padding stops the robot when the motion brings it closer within this
+    # much travel (footprint corners included): the first 0.05 s step at 0.3 m/s; a slower robot looks further ahead
+    approach_check_travel: float = 0.015
+    # m: a point within this of the footprint that the motion brings closer stops the robot alone (min_points
+    # does not apply: a corner is one return); 0 = off
+    approach_touch_gap: float = 0.03
     degraded_fraction: float = 0.3
     degraded_linear_limit: float = 0.15  # m/s
     degraded_min_points: int = 1
@@ -195,6 +201,12 @@ class CollisionMonitorConfig:
                 and self.time_allowance > 0):
             raise ConfigError("CollisionMonitorConfig needs recovery_after >= 0 and backup_dist, backup_speed, "
                               "time_allowance > 0")
+        if not (math.isfinite(self.approach_touch_gap) and 0.0 <= self.approach_touch_gap <= 0.5):
+            raise ConfigError("CollisionMonitorConfig.approach_touch_gap must be in [0, 0.5] m, got "
+                              f"{self.approach_touch_gap!r}")
+        if not (math.isfinite(self.approach_check_travel) and 0.0 <= self.approach_check_travel <= 1.0):
+            raise ConfigError("CollisionMonitorConfig.approach_check_travel must be in [0, 1] m, got "
+                              f"{self.approach_check_travel!r}")
         if not (math.isfinite(self.sweep_period) and 0.0 <= self.sweep_period <= 1.0):
             raise ConfigError(f"CollisionMonitorConfig.sweep_period must be in [0, 1] s, got {self.sweep_period!r}")
         if self.memory_frames not in ("one", "both", "degraded"):
@@ -544,12 +556,18 @@ class CollisionMonitor:
         if poly.points is None:
             g = self._gap(q)
             hit = (g <= poly.footprint_padding) & (g < g[:1] - 1e-3)
-            # already within the padding and brought closer by the first step: in contact now (T = 0), or the
-            # approach rule would creep on at one step's fraction of the speed until it touched
-            hit[0] = (g[0] <= poly.footprint_padding) & hit[1]
+            # already within the padding and brought closer by the first `approach_check_travel` of motion (the
+            # first step, or as many as that travel takes a slow robot): in contact now (T = 0), or the approach
+            # rule would creep on at a fraction of the speed until it touched (seed 800: 1.6 cm/s into a desk
+            # corner the sparse returns put 2 cm away)
+            moved = (abs(v) + abs(w) * self._reach(poly)) * ts
+            k = min(max(1, int(np.searchsorted(moved, self.config.approach_check_travel - 1e-9))), n)
+            hit[0] = (g[0] <= poly.footprint_padding) & hit[1:k + 1].any(axis=0)
+            hits = np.count_nonzero(hit, axis=1) >= poly.min_points
+            # one point this close is enough (a corner the sparse returns hit once: seed 800's desk and wall)
+            hits[0] |= bool(np.any(hit[0] & (g[0] <= self.config.approach_touch_gap)))
         else:
-            hit = self._inside(poly, q)
-        hits = np.count_nonzero(hit, axis=1) >= poly.min_points
+            hits = np.count_nonzero(self._inside(poly, q), axis=1) >= poly.min_points
         if not hits.any():
             return math.inf
         return float(ts[int(np.argmax(hits))])
