@@ -25,7 +25,7 @@ BOTH=(--set 'safety_params={memory_frames: both}')
 DEGR=(--set 'safety_params={memory_frames: degraded}')
 FAULTS=lidar_dropout_90,lidar_frozen,lidar_blackout,glass,black_surfaces,odom_slip,odom_scale
 run one_none --faults none --episodes 100
-# from commit 7c0ffee on (the approach rule's creep and one-return fixes, defaults): `fix` = the default monitor
+# from commit 9cde248 on (the approach rule's creep and one-return fixes, defaults): `fix` = the default monitor
 run fix_none --faults none --episodes 100
 run fix_faults --faults "$FAULTS" --episodes 50
 run degraded_none --faults none --episodes 100 "${DEGR[@]}"
