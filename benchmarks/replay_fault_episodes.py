@@ -31,9 +31,12 @@ def stored_records(run: Path) -> tuple[dict, dict]:
     """``({key: record}, settings)`` of a faults run folder; settings from its finished cells (the same in all)."""
     recs: dict = {}
     settings: dict = {}
+    import gzip
+
     cells = run / "cells"
-    for f in sorted(cells.glob("*__*.json")):
-        d = json.loads(f.read_text())
+    # a run's folder, or committed records (benchmarks/results/.../NAME/C__F.json.gz)
+    for f in sorted(cells.glob("*__*.json")) or sorted(run.glob("*__*.json.gz")):
+        d = json.loads(gzip.decompress(f.read_bytes()) if f.suffix == ".gz" else f.read_text())
         settings = settings or d["settings"]
         for r in d["records"]:
             recs[r["task"]] = r
