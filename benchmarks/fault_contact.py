@@ -35,10 +35,7 @@ def main(argv=None) -> dict:
     recs, st = rfe.stored_records(args.run)
     if args.key not in recs:
         raise SystemExit(f"{args.key}: not in {args.run}")
-    cfg = dict(st["config"])
-    monitored = bool(cfg.pop("safety", False))
-    for k in ("fault", "classic_controller"):
-        cfg.pop(k, None)
+    cfg, monitored, kinds = rfe.replay_settings(st)
     steps, judged, sims = [], [], []
     step0, judge0 = simmod.Simulator.step, safety.CollisionMonitor._judge
 
@@ -63,8 +60,7 @@ def main(argv=None) -> dict:
 
     simmod.Simulator.step, safety.CollisionMonitor._judge = step, judge
     try:
-        rec = rfe.replay(args.key, int(st["seed"]), int(st["episodes"]), st.get("kinds", "corridor,office,hall"),
-                         cfg, monitored)
+        rec = rfe.replay(args.key, int(st["seed"]), int(st["episodes"]), kinds, cfg, monitored)
     finally:
         simmod.Simulator.step, safety.CollisionMonitor._judge = step0, judge0
     out = {"key": args.key, "outcome": rec["outcome"], "time_s": rec.get("time_s"), "solid": None}

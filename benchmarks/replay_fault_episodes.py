@@ -49,6 +49,15 @@ def stored_records(run: Path) -> tuple[dict, dict]:
     return recs, settings
 
 
+def replay_settings(settings: dict) -> tuple[dict, bool, str]:
+    """A run's (ILEvalConfig fields but the per-cell ones, monitor on, kinds) from its cells' settings."""
+    cfg = dict(settings.get("config") or {"realism": True})
+    safety = bool(cfg.pop("safety", False))
+    for k in ("fault", "classic_controller"):
+        cfg.pop(k, None)
+    return cfg, safety, settings.get("kinds", "corridor,office,hall")
+
+
 def _cell_helpers():
     """``eval.faults``'s cell_config and cell_task; for a checkout older than them (PYTHONPATH=an older worktree, to
     compare two versions of the code), the same construction they replaced."""
@@ -125,11 +134,7 @@ def main(argv=None) -> int:
     episodes = args.episodes if args.episodes is not None else settings.get("episodes")
     if seed is None or episodes is None:
         ap.error("no finished cell to read the seed and episodes from: give --seed and --episodes")
-    cfg = dict(settings.get("config") or {"realism": True})
-    safety = bool(cfg.pop("safety", False))
-    for k in ("fault", "classic_controller"):
-        cfg.pop(k, None)
-    kinds = settings.get("kinds", "corridor,office,hall")
+    cfg, safety, kinds = replay_settings(settings)
     keys = list(args.keys)
     if args.sample:
         cells: dict = {}

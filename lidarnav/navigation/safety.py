@@ -245,16 +245,17 @@ class Source:
     lead: np.ndarray | None = None  # (N,) s each point was captured before ``stamp`` (None: all at the stamp)
 
 
+def _cell_keys(xy: np.ndarray, cell: float) -> np.ndarray:
+    """One int64 per point (N, 2): the ``cell``-sized square it lies in."""
+    c = np.floor(xy / cell).astype(np.int64)
+    return (c[:, 0] << 32) ^ (c[:, 1] & 0xFFFFFFFF)
+
+
 def _same_cell(p: np.ndarray, q: np.ndarray, cell: float) -> np.ndarray:
     """For each point of ``p`` (N, 2), whether a point of ``q`` lies in the same ``cell``-sized square."""
     if not len(p) or not len(q):
         return np.zeros(len(p), dtype=bool)
-
-    def key(a):
-        c = np.floor(a / cell).astype(np.int64)
-        return (c[:, 0] << 32) ^ (c[:, 1] & 0xFFFFFFFF)
-
-    return np.isin(key(p), key(q))
+    return np.isin(_cell_keys(p, cell), _cell_keys(q, cell))
 
 
 def shift_to_now(p: np.ndarray, age, v: float, w: float) -> np.ndarray:
@@ -481,7 +482,7 @@ class CollisionMonitor:
 
     def reset(self) -> None:
         self._memory = np.empty((0, 5))  # odometry frame x, y; time seen; height; time vouched for
-        self._memory2 = np.empty((0, 5))  # the same in the second frame (memory_frames "both")
+        self._memory2 = np.empty((0, 5))  # the same in the second frame (memory_frames "both" / "degraded")
         self._floor_fits: list[tuple[float, float]] = []
         self._set_margin(max(self.config.sensor_margin, self.config.unchecked_margin))  # nothing measured yet
         self.stats = {"steps": 0, "stop": 0, "slowdown": 0, "limit": 0, "approach": 0, "failsafe": 0, "rotation": 0,
@@ -545,7 +546,8 @@ class CollisionMonitor:
         ts = np.arange(0, n + 1) * poly.simulation_time_step
         # a point farther than the footprint's padded reach plus the distance travelled cannot be touched within
         # the horizon: leave it out (the same verdict, less work)
-        reach = abs(v) * float(ts[-1]) + self._reach(poly) + 1e-6
+        poly_reach = self._reach(poly)
+        reach = abs(v) * float(ts[-1]) + poly_reach + 1e-6
         pts = pts[np.einsum("ij,ij->i", pts, pts) <= reach * reach]
         if len(pts) == 0:
             return math.inf
@@ -560,7 +562,7 @@ class CollisionMonitor:
             # first step, or as many as that travel takes a slow robot): in contact now (T = 0), or the approach
             # rule would creep on at a fraction of the speed until it touched (seed 800: 1.6 cm/s into a desk
             # corner the sparse returns put 2 cm away)
-            moved = (abs(v) + abs(w) * self._reach(poly)) * ts
+            moved = (abs(v) + abs(w) * poly_reach) * ts
             k = min(max(1, int(np.searchsorted(moved, self.config.approach_check_travel - 1e-9))), n)
             hit[0] = (g[0] <= poly.footprint_padding) & hit[1:k + 1].any(axis=0)
             hits = np.count_nonzero(hit, axis=1) >= poly.min_points
@@ -577,7 +579,7 @@ class CollisionMonitor:
                odom_pose2=None) -> Command:
         """The command the motors get. ``sources``: this step's :class:`Source` list (None = missing);
         ``twist``: the measured (v, ω); ``odom_pose``: the (x, y, θ) of the point memory's frame; ``odom_pose2``:
-        a second frame's (``memory_frames`` "both": the wheel odometry beside an estimate)."""
+        a second frame's (``memory_frames`` "both" / "degraded": the wheel odometry beside an estimate)."""
         c = self.config
         self.stats["steps"] += 1
         live = []
@@ -719,7 +721,7 @@ class CollisionMonitor:
                 return False
         return True
 
-    def _remember(self, t: float, pts: np.ndarray, hz: np.ndarray, odom_pose, view=None, memory=None):
+    def _remember(self, t: float, pts: np.ndarray, hz: np.ndarray, odom_pose, view, memory: np.ndarray):
         """Add this step's points to the memory (odometry frame) and return them with the remembered ones, in
         the base frame now. A remembered point the 3D LiDAR cannot see from here (``view``: its lowest ring
         passes over the point's height at the point's distance — a low box beside the robot) is not forgotten
@@ -732,7 +734,6 @@ class CollisionMonitor:
         n = len(pts)
         new = (np.column_stack([ox + cs * pts[:, 0] - sn * pts[:, 1], oy + sn * pts[:, 0] + cs * pts[:, 1],
                                 np.full(n, t), hz, np.full(n, t)]) if n else np.empty((0, 5)))
-        memory = self._memory if memory is None else memory
         mem = np.concatenate([new, memory]) if len(memory) else new
         dx, dy = mem[:, 0] - ox, mem[:, 1] - oy
         q = np.column_stack([cs * dx + sn * dy, -sn * dx + cs * dy])
@@ -745,9 +746,7 @@ class CollisionMonitor:
             dx * dx + dy * dy <= c.memory_range**2)
         mem, q = mem[keep], q[keep]
         if len(mem):
-            cell = np.floor(mem[:, :2] / c.memory_cell).astype(np.int64)
-            key = (cell[:, 0] << 32) ^ (cell[:, 1] & 0xFFFFFFFF)
-            _, first, inv = np.unique(key, return_index=True, return_inverse=True)
+            _, first, inv = np.unique(_cell_keys(mem[:, :2], c.memory_cell), return_index=True, return_inverse=True)
             top = np.full(len(first), -np.inf)
             np.maximum.at(top, inv, mem[:, 3])  # a cell is as tall as its tallest sighting
             vouched = np.full(len(first), -np.inf)
